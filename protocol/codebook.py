@@ -1,0 +1,170 @@
+"""The codebook Θ: the abstraction templates both robots know (paper §II, DESIGN.md §4).
+
+A template partitions (part of) the Supporter's square window into blocks; the abstraction sends
+one value per block, the mean of the block's cells. Cells a template leaves out are not described
+(the paper's grey cells). Templates are data: the default set lives in
+``protocol/data/default_codebook.json`` and a scenario may name another file of the same format::
+
+    {"format": "commap-codebook/1", "window": 7,
+     "templates": [{"name": "full", "blocks": [[[0, 0]], [[0, 1]], ...]}, ...]}
+
+Offsets are ``[row, column]`` inside the window, ``(0, 0)`` at its top-left. Rules (checked on
+load): the window is odd; every block is non-empty and inside the window; the blocks of a template
+are disjoint; names are unique; at most ``MAX_TEMPLATES`` templates.
+
+What is sent (DESIGN.md §4): only a block's cells inside the map count, and a block whose in-map
+cells the Seeker already knows is not sent, so ``k_θ`` is the number of blocks actually sent.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import CodebookError
+
+CODEBOOK_FORMAT = "commap-codebook/1"
+MAX_TEMPLATES = 256
+MAX_WINDOW = 31
+DEFAULT_CODEBOOK = "default"
+
+IndexArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True, slots=True)
+class Template:
+    """One abstraction θ: its name and its blocks as arrays of ``(row, col)`` window offsets."""
+
+    name: str
+    blocks: tuple[IndexArray, ...]
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Codebook:
+    """The set Θ of templates over a ``window`` × ``window`` square."""
+
+    window: int
+    templates: tuple[Template, ...]
+
+    def __post_init__(self) -> None:
+        _validate(self.window, self.templates)
+
+    def __len__(self) -> int:
+        return len(self.templates)
+
+    @property
+    def index_bits(self) -> int:
+        """``n_i = ceil(log2 |Θ|)``: bits that name a template (0 for a one-template codebook)."""
+        return math.ceil(math.log2(len(self.templates))) if len(self.templates) > 1 else 0
+
+    def blocks_at(
+        self, theta: int, center: tuple[int, int], shape: tuple[int, int]
+    ) -> list[IndexArray]:
+        """Flat map indices of each block of template ``theta`` for a window at ``center``.
+
+        Cells outside the map are dropped; a block wholly outside the map is an empty array.
+        """
+        half = self.window // 2
+        rows, cols = shape
+        out = []
+        for block in self.templates[theta].blocks:
+            r = block[:, 0] + (center[0] - half)
+            c = block[:, 1] + (center[1] - half)
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            out.append((r[inside] * cols + c[inside]).astype(np.int64))
+        return out
+
+    def sent_blocks(
+        self,
+        theta: int,
+        center: tuple[int, int],
+        shape: tuple[int, int],
+        known: npt.NDArray[np.bool_],
+    ) -> list[IndexArray]:
+        """The blocks of ``theta`` that are actually sent, in template order.
+
+        A block is sent when it has at least one in-map cell the receiver does not know yet
+        (``known`` is the receiver's flat mask of cells it knows). Sender and receiver both call
+        this with the same ``known`` mask, so they agree on ``k_θ`` without sending it.
+        """
+        return [b for b in self.blocks_at(theta, center, shape) if b.size and not known[b].all()]
+
+
+def _validate(window: int, templates: tuple[Template, ...]) -> None:
+    if not (1 <= window <= MAX_WINDOW and window % 2 == 1):
+        raise CodebookError(f"window must be odd and in [1, {MAX_WINDOW}], got {window}")
+    if not 1 <= len(templates) <= MAX_TEMPLATES:
+        raise CodebookError(f"a codebook holds 1 to {MAX_TEMPLATES} templates, got {len(templates)}")
+    names = [t.name for t in templates]
+    if len(set(names)) != len(names):
+        raise CodebookError(f"template names must be unique, got {names}")
+    for t in templates:
+        if not t.blocks:
+            raise CodebookError(f"template {t.name!r} has no blocks; give it at least one")
+        seen = np.zeros((window, window), dtype=bool)
+        for j, b in enumerate(t.blocks):
+            if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] == 0:
+                raise CodebookError(f"template {t.name!r} block {j}: need a non-empty [[r, c], ...]")
+            if b.min() < 0 or b.max() >= window:
+                raise CodebookError(
+                    f"template {t.name!r} block {j} leaves the {window}x{window} window: "
+                    f"offsets must be in [0, {window - 1}]"
+                )
+            if seen[b[:, 0], b[:, 1]].any() or len({tuple(x) for x in b.tolist()}) != len(b):
+                raise CodebookError(
+                    f"template {t.name!r} block {j} overlaps another block: blocks must be disjoint"
+                )
+            seen[b[:, 0], b[:, 1]] = True
+
+
+def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
+    """Build a validated codebook from its JSON document."""
+    if not isinstance(doc, dict) or doc.get("format") != CODEBOOK_FORMAT:
+        raise CodebookError(f"{source}: not a codebook, expected \"format\": \"{CODEBOOK_FORMAT}\"")
+    try:
+        window = int(doc["window"])
+        templates = tuple(
+            Template(
+                name=str(t["name"]),
+                blocks=tuple(np.asarray(b, dtype=np.int64).reshape(-1, 2) for b in t["blocks"]),
+                description=str(t.get("description", "")),
+            )
+            for t in doc["templates"]
+        )
+    except (KeyError, TypeError, ValueError) as exn:
+        raise CodebookError(f"{source}: malformed codebook ({exn!r}); see {CODEBOOK_FORMAT}") from exn
+    try:
+        return Codebook(window=window, templates=templates)
+    except CodebookError as exn:
+        raise CodebookError(f"{source}: {exn}") from None
+
+
+def load_codebook(source: str | Path = DEFAULT_CODEBOOK) -> Codebook:
+    """Load ``"default"`` (the packaged codebook) or a codebook JSON file."""
+    if str(source) == DEFAULT_CODEBOOK:
+        text = resources.files("protocol").joinpath("data/default_codebook.json").read_text()
+        return codebook_from_dict(json.loads(text), "default codebook")
+    path = Path(source)
+    try:
+        text = path.read_text()
+    except OSError as exn:
+        raise CodebookError(f"cannot read codebook {path}: {exn.strerror}; check the path") from exn
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exn:
+        raise CodebookError(f"{path}: not JSON ({exn}); fix the file") from exn
+    return codebook_from_dict(doc, str(path))
+
+
+def full_resolution(window: int) -> Codebook:
+    """The one-template codebook of the FI strategy: every cell on its own."""
+    cells = tuple(np.array([[r, c]], dtype=np.int64) for r in range(window) for c in range(window))
+    return Codebook(window=window, templates=(Template("full", cells, "every cell"),))

@@ -1,0 +1,46 @@
+"""The parameters both robots share for one run (sent by the world at the handshake)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .codebook import Codebook, full_resolution
+
+MODES = ("as", "fi", "u")
+Cell = tuple[int, int]
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    """What the Seeker and the Supporter both know before tick 0."""
+
+    shape: tuple[int, int]
+    mode: str  # "as" abstraction selection, "fi" fully informed, "u" uninformed
+    seeker_start: Cell
+    goal: Cell
+    seeker_window: int
+    supporter_route: tuple[Cell, ...]
+    supporter_window: int
+    a: float
+    epsilon: float
+    sigma: float
+    n_m: int
+    lambda0: float
+    codebook: Codebook
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+
+    @property
+    def t_max(self) -> int:
+        return len(self.supporter_route)
+
+    @property
+    def active_codebook(self) -> Codebook:
+        """The codebook the Supporter picks from: Θ for AS, full resolution for FI."""
+        return full_resolution(self.supporter_window) if self.mode == "fi" else self.codebook
+
+    @property
+    def active_lambda0(self) -> float:
+        return 0.0 if self.mode == "fi" else self.lambda0

@@ -1,0 +1,267 @@
+"""The normative decoder (paper eq. ``decod_paper``, DESIGN.md §4 and §7).
+
+The estimate is the point of the constraint polytope closest to ½·1::
+
+    x̂ = argmin ||x − ½·1||²   s.t.  0 ≤ x ≤ 1,  x_j = v_j for measured cells,
+                                    |mean(x_B) − o_B| ≤ half_step for every row (block B, level o_B)
+
+Rows only couple the unknown cells they contain, so the problem splits into independent
+components (connected through shared unknown cells). Each is solved on its own:
+
+- a cell in no row keeps ½ (the prior mean);
+- a component with one row has a closed form: every unknown cell of the row takes ``s/u`` with
+  ``s`` the point of ``[lo, hi] ∩ [0, u]`` closest to ``u/2`` (by symmetry all cells are equal);
+- a component with several rows is one Clarabel QP, polished on its active set to machine
+  precision, and cached by content so an unchanged component is never solved twice.
+
+``decode_reference`` keeps the naive formulation (one QP over every unknown cell) as the reference
+that tests and benchmarks compare against. Both sides of the link run this module, which is what
+lets the Supporter's encoder predict the Seeker's reconstruction exactly.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import SolverError
+from .knowledge import FloatArray, IndexArray, Knowledge, Rows
+from .quantize import half_step, levels
+
+PRIOR = 0.5
+DEFAULT_CACHE_SIZE = 4096
+_ACTIVE_TOL = 1e-6  # slack below which an inequality is treated as active when polishing
+_FEAS_TOL = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """A decoded map: ``x`` (flat, in [0, 1]; NaN where a fixed cell's value is unknown)."""
+
+    x: FloatArray
+    qp_solved: int
+    qp_cached: int
+    closed_form: int
+    seconds: float
+
+
+@dataclass(frozen=True, slots=True)
+class _Reduced:
+    """Rows restricted to unknown cells: ``lo ≤ Σ_{j ∈ row} x_j ≤ hi``."""
+
+    rid: IndexArray  # row of each (row, unknown cell) entry
+    cell: IndexArray  # unknown cell of each entry
+    lo: FloatArray  # per row
+    hi: FloatArray
+    u: IndexArray  # unknown cells per row
+
+
+def _reduce(k: Knowledge, rows: Rows) -> _Reduced:
+    n_rows = len(rows)
+    sizes = np.diff(rows.ptr)
+    rid = np.repeat(np.arange(n_rows, dtype=np.int64), sizes)
+    cells = rows.cells
+    fixed = k.fixed[cells]
+    fixed_sum = np.bincount(rid, weights=np.where(fixed, k.values[cells], 0.0), minlength=n_rows)
+    if np.isnan(fixed_sum).any():
+        bad = int(rid[np.isnan(np.where(fixed, k.values[cells], 0.0))][0])
+        raise SolverError(f"row {bad} contains a measured cell whose value is unknown")
+    o = rows.levels / levels(k.n_m)
+    tol = half_step(k.n_m)
+    lo = sizes * (o - tol) - fixed_sum
+    hi = sizes * (o + tol) - fixed_sum
+    free = ~fixed
+    u = np.bincount(rid[free], minlength=n_rows).astype(np.int64)
+    return _Reduced(rid=rid[free], cell=cells[free], lo=lo, hi=hi, u=u)
+
+
+def _concat(a: Rows, b: Rows) -> Rows:
+    if not len(b):
+        return a
+    return Rows(
+        ptr=np.concatenate((a.ptr, b.ptr[1:] + a.ptr[-1])),
+        cells=np.concatenate((a.cells, b.cells)),
+        levels=np.concatenate((a.levels, b.levels)),
+    )
+
+
+class Decoder:
+    """Decodes a :class:`Knowledge` (optionally with extra candidate rows), caching components."""
+
+    def __init__(self, cache_size: int = DEFAULT_CACHE_SIZE) -> None:
+        self._cache: OrderedDict[bytes, FloatArray] = OrderedDict()
+        self._cache_size = cache_size
+
+    def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
+        """The estimate of eq. ``decod_paper`` for ``k`` plus the rows ``extra``."""
+        t0 = time.perf_counter()
+        rows = k.rows if extra is None else _concat(k.rows, extra)
+        x = np.full(k.size, PRIOR)
+        x[k.fixed] = k.values[k.fixed]
+        if not len(rows):
+            return Estimate(x, 0, 0, 0, time.perf_counter() - t0)
+        red = _reduce(k, rows)
+        n_rows = len(rows)
+        active = red.u > 0
+        # bipartite graph cells (0..N-1) — rows (N..N+R-1); components of rows give the QPs
+        n = k.size
+        g = sp.coo_matrix(
+            (np.ones(red.cell.size), (red.cell, n + red.rid)), shape=(n + n_rows, n + n_rows)
+        )
+        _, label = connected_components(g, directed=False)
+        row_label = label[n:]
+        rows_per_label = np.bincount(row_label[active], minlength=label.max() + 1)
+        single = active & (rows_per_label[row_label] == 1)
+        # closed form for one-row components
+        u = np.maximum(red.u, 1)
+        s = np.clip(red.u / 2.0, np.maximum(red.lo, 0.0), np.minimum(red.hi, red.u))
+        entry_single = single[red.rid]
+        x[red.cell[entry_single]] = (s / u)[red.rid[entry_single]]
+        # one QP per multi-row component, entries grouped by label in a deterministic order
+        multi = ~entry_single
+        solved = cached = 0
+        if multi.any():
+            e_rid, e_cell = red.rid[multi], red.cell[multi]
+            e_lab = row_label[e_rid]
+            order = np.lexsort((e_cell, e_rid, e_lab))
+            e_rid, e_cell, e_lab = e_rid[order], e_cell[order], e_lab[order]
+            cuts = np.flatnonzero(np.diff(e_lab)) + 1
+            for r_part, c_part in zip(np.split(e_rid, cuts), np.split(e_cell, cuts), strict=True):
+                values, hit = self._component(r_part, c_part, red.lo, red.hi)
+                x[np.unique(c_part)] = values
+                cached += hit
+                solved += not hit
+        return Estimate(x, solved, cached, int(single.sum()), time.perf_counter() - t0)
+
+    def _component(
+        self, rid: IndexArray, cell: IndexArray, lo_all: FloatArray, hi_all: FloatArray
+    ) -> tuple[FloatArray, bool]:
+        var_ids, col = np.unique(cell, return_inverse=True)
+        row_ids, row = np.unique(rid, return_inverse=True)
+        lo, hi = lo_all[row_ids], hi_all[row_ids]
+        key = b"".join((var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes()))
+        got = self._cache.get(key)
+        if got is not None:
+            self._cache.move_to_end(key)
+            return got, True
+        values = solve_component(row, col, row_ids.size, var_ids.size, lo, hi)
+        self._cache[key] = values
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return values, False
+
+
+def solve_component(
+    row: IndexArray, col: IndexArray, n_rows: int, n_vars: int, lo: FloatArray, hi: FloatArray
+) -> FloatArray:
+    """Solve one component, first merging cells that lie in exactly the same rows.
+
+    The objective and the box treat all cells alike and a row only sees the sum of its cells, so
+    swapping two cells with the same rows maps the (unique) optimum onto itself: they are equal
+    at the optimum. One variable per class, weighted by its size, gives the same solution from a
+    much smaller QP (exact, not an approximation).
+    """
+    order = np.lexsort((row, col))
+    col_s, row_s = col[order], row[order]
+    cuts = np.flatnonzero(np.diff(col_s)) + 1
+    classes: dict[bytes, int] = {}
+    cls = np.empty(n_vars, dtype=np.int64)
+    members: list[IndexArray] = []
+    for j, rows_of_j in zip(col_s[np.r_[0, cuts]], np.split(row_s, cuts), strict=True):
+        k = classes.setdefault(rows_of_j.tobytes(), len(classes))
+        if k == len(members):
+            members.append(rows_of_j)
+        cls[j] = k
+    size = np.bincount(cls, minlength=len(classes)).astype(np.float64)
+    r_idx = np.concatenate(members)
+    c_idx = np.repeat(np.arange(len(members)), [m.size for m in members])
+    a = sp.csc_matrix((size[c_idx], (r_idx, c_idx)), shape=(n_rows, len(members)))
+    return solve_box_qp(a, lo, hi, size)[cls]
+
+
+def solve_box_qp(
+    a: sp.csc_matrix, lo: FloatArray, hi: FloatArray, weight: FloatArray | None = None
+) -> FloatArray:
+    """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel, then polished)."""
+    m, n = a.shape
+    w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
+    eye = sp.identity(n, format="csc")
+    g = sp.vstack((a, -a, eye, -eye), format="csc")
+    h = np.concatenate((hi, -lo, np.ones(n), np.zeros(n)))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
+    settings.tol_feas = 1e-10
+    settings.max_iter = 200
+    try:
+        solver = clarabel.DefaultSolver(
+            sp.diags(w, format="csc"), -PRIOR * w, g, h,
+            [clarabel.NonnegativeConeT(2 * m + 2 * n)], settings,
+        )
+        sol = solver.solve()
+    except BaseException as exn:  # the Rust extension raises its own (Panic) types
+        raise SolverError(f"Clarabel failed on a {m}x{n} decoder QP: {exn}") from exn
+    status = str(sol.status)
+    if status not in ("Solved", "AlmostSolved"):
+        raise SolverError(
+            f"Clarabel returned {status} on a {m}x{n} decoder QP; the rows are inconsistent "
+            "(a level outside what its cells allow); check the quantization width n_m"
+        )
+    x = np.clip(np.asarray(sol.x, dtype=np.float64), 0.0, 1.0)
+    return _polish(a.toarray(), lo, hi, w, x)
+
+
+def _polish(a: FloatArray, lo: FloatArray, hi: FloatArray, w: FloatArray, x: FloatArray) -> FloatArray:
+    """Re-solve exactly on the active set of the interior-point solution; keep it if feasible.
+
+    With the bounds at the IPM's active set fixed and its active rows as equalities, the optimum
+    is ``y = ½ + W⁻¹ Aᵀ λ`` with ``(A W⁻¹ Aᵀ) λ = b − A ½``: a small dense solve that restores
+    machine precision (interior-point iterates stop ~1e-7 short of the active constraints).
+    """
+    at_lo, at_hi = x < _ACTIVE_TOL, x > 1.0 - _ACTIVE_TOL
+    free = ~(at_lo | at_hi)
+    y = np.where(at_hi, 1.0, 0.0)
+    y[free] = PRIOR
+    ax = a @ x
+    act_hi, act_lo = ax > hi - _ACTIVE_TOL, ax < lo + _ACTIVE_TOL
+    act = act_hi | act_lo
+    if act.any() and free.any():
+        af = a[act][:, free]
+        target = np.where(act_hi, hi, lo)[act] - a[act][:, ~free] @ y[~free] - af @ y[free]
+        winv = 1.0 / w[free]
+        lam, *_ = np.linalg.lstsq((af * winv) @ af.T, target, rcond=None)
+        y[free] += winv * (af.T @ lam)
+    ay = a @ y
+    feasible = (
+        (y >= -_FEAS_TOL).all() and (y <= 1 + _FEAS_TOL).all()
+        and (ay <= hi + _FEAS_TOL).all() and (ay >= lo - _FEAS_TOL).all()
+    )
+    if feasible and np.max(np.abs(y - x)) < 1e-4:
+        return np.clip(y, 0.0, 1.0)
+    return x
+
+
+def decode_reference(k: Knowledge, extra: Rows | None = None) -> FloatArray:
+    """The naive decoder: one QP over every unknown cell (reference for tests and benchmarks)."""
+    rows = k.rows if extra is None else _concat(k.rows, extra)
+    x = np.full(k.size, PRIOR)
+    x[k.fixed] = k.values[k.fixed]
+    unknown = np.flatnonzero(~k.fixed)
+    if not len(rows) or not unknown.size:
+        return x
+    red = _reduce(k, rows)
+    keep = red.u > 0
+    new_row = np.cumsum(keep) - 1
+    col = np.searchsorted(unknown, red.cell)
+    a = sp.csc_matrix(
+        (np.ones(red.cell.size), (new_row[red.rid], col)), shape=(int(keep.sum()), unknown.size)
+    )
+    x[unknown] = solve_box_qp(a, red.lo[keep], red.hi[keep])
+    return x

@@ -1,0 +1,117 @@
+"""What the Seeker knows about the map: exact cells and averaging rows (paper eq. ``constraints``).
+
+The Seeker's own measurements are exact (``fixed``). Every abstraction adds one *row* per block
+sent: the block's cells and the quantized level of their mean. The Supporter keeps a mirror of
+the same object, built from the same messages, so both sides decode the same problem.
+
+``known`` is what both sides use to decide which blocks are worth sending (DESIGN.md §4): a cell
+is known when it is fixed or when a row describes it alone (a full-resolution value). Both sides
+derive it from the same messages, so it never travels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from .quantize import check_value_bits
+
+IndexArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Rows:
+    """A batch of averaging rows in CSR form: row ``r`` is ``cells[ptr[r]:ptr[r+1]]``."""
+
+    ptr: IndexArray
+    cells: IndexArray
+    levels: IndexArray
+
+    @staticmethod
+    def from_blocks(blocks: list[IndexArray], levels: npt.ArrayLike) -> Rows:
+        lv = np.asarray(levels, dtype=np.int64).reshape(-1)
+        if len(blocks) != lv.size:
+            raise ValueError(f"{len(blocks)} blocks but {lv.size} levels")
+        sizes = np.array([b.size for b in blocks], dtype=np.int64)
+        ptr = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
+        cells = np.concatenate(blocks).astype(np.int64) if blocks else np.zeros(0, np.int64)
+        return Rows(ptr=ptr, cells=cells, levels=lv)
+
+    @staticmethod
+    def empty() -> Rows:
+        z = np.zeros(0, dtype=np.int64)
+        return Rows(ptr=np.zeros(1, dtype=np.int64), cells=z, levels=z)
+
+    def __len__(self) -> int:
+        return self.levels.size
+
+
+@dataclass
+class Knowledge:
+    """Exact cells plus averaging rows over a ``shape`` map, with ``n_m``-bit levels."""
+
+    shape: tuple[int, int]
+    n_m: int
+    fixed: npt.NDArray[np.bool_] = field(init=False)
+    values: FloatArray = field(init=False)
+    known: npt.NDArray[np.bool_] = field(init=False)
+    _blocks: list[IndexArray] = field(init=False, default_factory=list)
+    _levels: list[int] = field(init=False, default_factory=list)
+    _rows: Rows | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        check_value_bits(self.n_m)
+        n = self.shape[0] * self.shape[1]
+        self.fixed = np.zeros(n, dtype=bool)
+        self.values = np.full(n, np.nan)
+        self.known = np.zeros(n, dtype=bool)
+
+    @property
+    def size(self) -> int:
+        return self.fixed.size
+
+    def measure(self, cells: npt.ArrayLike, values: npt.ArrayLike) -> None:
+        """Add exact measurements (flat indices and their true values; NaN = value unknown)."""
+        idx = np.asarray(cells, dtype=np.int64)
+        self.fixed[idx] = True
+        self.values[idx] = values
+        self.known[idx] = True
+
+    def fill_values(self, truth: FloatArray) -> None:
+        """Fill fixed cells whose value was unknown (NaN) from ``truth`` where it is finite.
+
+        The Supporter's mirror learns *which* cells the Seeker measured from its path, and their
+        values only once it senses them itself.
+        """
+        gap = self.fixed & np.isnan(self.values) & np.isfinite(truth)
+        self.values[gap] = truth[gap]
+
+    def add_rows(self, blocks: list[IndexArray], levels: npt.ArrayLike) -> None:
+        """Add one averaging row per block: the mean of its cells quantized to ``levels``."""
+        lv = np.asarray(levels, dtype=np.int64).reshape(-1)
+        for b, q in zip(blocks, lv, strict=True):
+            self._blocks.append(np.asarray(b, dtype=np.int64))
+            self._levels.append(int(q))
+            if b.size == 1:
+                self.known[b] = True
+        self._rows = None
+
+    @property
+    def rows(self) -> Rows:
+        """All rows so far, in the order they were added."""
+        if self._rows is None:
+            self._rows = Rows.from_blocks(self._blocks, self._levels)
+        return self._rows
+
+    def copy(self) -> Knowledge:
+        other = Knowledge(self.shape, self.n_m)
+        other.fixed = self.fixed.copy()
+        other.values = self.values.copy()
+        other.known = self.known.copy()
+        other._blocks = list(self._blocks)
+        other._levels = list(self._levels)
+        other._rows = self._rows
+        return other

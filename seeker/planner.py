@@ -1,0 +1,102 @@
+"""The Seeker's path planner: cell cost (eq. ``cell_cost``) and the optimal path (eq. ``path``).
+
+The graph is the 4-connected grid (U = {UP, DOWN, LEFT, RIGHT}). Entering a cell costs
+``c_ε(p) = x_p + a`` if ``x_p ≤ ε`` and ``N (ε + a)`` otherwise, so an infeasible cell is used
+only when no feasible path exists. A path's cost is the sum over the cells it enters (the start
+cell is already paid for).
+
+Tie-breaking is explicit and deterministic: distances to the goal come from scipy's compiled
+Dijkstra; the path is then walked from the start, taking at each cell the first move, in the
+order UP, DOWN, LEFT, RIGHT, whose ``cost(next) + dist(next)`` is within ``TIE_TOL`` of the best.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+Cell = tuple[int, int]
+FloatArray = npt.NDArray[np.float64]
+
+# (d_row, d_col) of UP, DOWN, LEFT, RIGHT: also the 2-bit move codes 0..3 on the wire
+MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
+MOVE_NAMES = ("UP", "DOWN", "LEFT", "RIGHT")
+TIE_TOL = 1e-9
+
+
+def cell_cost(x: FloatArray, a: float, eps: float) -> FloatArray:
+    """Eq. ``cell_cost``: ``x + a`` on feasible cells (``x ≤ ε``), ``N (ε + a)`` elsewhere."""
+    return np.where(x <= eps, x + a, x.size * (eps + a))
+
+
+@lru_cache(maxsize=16)
+def _grid_edges(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Directed 4-neighbour edges (src, dst) of a rows×cols grid, flat indices."""
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    pairs = [
+        (idx[1:, :], idx[:-1, :]), (idx[:-1, :], idx[1:, :]),
+        (idx[:, 1:], idx[:, :-1]), (idx[:, :-1], idx[:, 1:]),
+    ]
+    src = np.concatenate([p[0].ravel() for p in pairs])
+    dst = np.concatenate([p[1].ravel() for p in pairs])
+    return src, dst
+
+
+def cost_to_go(cost: FloatArray, goal: Cell) -> FloatArray:
+    """For every cell, the least cost of the cells entered on a path from it to ``goal``."""
+    rows, cols = cost.shape
+    src, dst = _grid_edges(rows, cols)
+    flat = cost.ravel()
+    # reversed graph: an edge dst -> src weighted by the cost of entering dst in the forward graph
+    g = sp.csr_matrix((flat[dst], (dst, src)), shape=(flat.size, flat.size))
+    dist = dijkstra(g, directed=True, indices=goal[0] * cols + goal[1])
+    return np.asarray(dist, dtype=np.float64).reshape(rows, cols)
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """An optimal path (cells from the start to the goal inclusive) and its cost."""
+
+    path: tuple[Cell, ...]
+    cost: float
+
+
+def plan(cost: FloatArray, start: Cell, goal: Cell) -> Plan:
+    """Eq. ``path``: the least-cost 4-connected path from ``start`` to ``goal``."""
+    dist = cost_to_go(cost, goal)
+    rows, cols = cost.shape
+    if not np.isfinite(dist[start]):
+        raise ValueError(f"goal {goal} is unreachable from {start}")
+    path = [start]
+    r, c = start
+    total = 0.0
+    while (r, c) != goal:
+        best = np.inf
+        options = []
+        for dr, dc in MOVES:
+            nr, nc = r + dr, c + dc
+            if 0 <= nr < rows and 0 <= nc < cols:
+                v = cost[nr, nc] + dist[nr, nc]
+                options.append((v, nr, nc))
+                best = min(best, v)
+        _, r, c = next(o for o in options if o[0] <= best + TIE_TOL * max(1.0, best))
+        total += float(cost[r, c])
+        path.append((r, c))
+        if len(path) > rows * cols:
+            raise RuntimeError("path extraction did not terminate; costs must be positive")
+    return Plan(tuple(path), total)
+
+
+def path_cost(cost: FloatArray, path: tuple[Cell, ...] | list[Cell]) -> float:
+    """Cost of the cells a path enters (eq. ``acc_cost`` when ``cost`` is the true cost)."""
+    return float(sum(cost[p] for p in path[1:]))
+
+
+def move_of(a: Cell, b: Cell) -> int:
+    """Index in ``MOVES`` of the step from ``a`` to the neighbouring cell ``b``."""
+    return MOVES.index((b[0] - a[0], b[1] - a[1]))

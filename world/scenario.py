@@ -1,0 +1,221 @@
+"""Scenarios: everything one run needs, from a TOML file or a built-in name.
+
+Coordinates are ``(row, column)`` from the top-left cell ``(0, 0)``, as in an image. A scenario is
+a frozen, validated dataclass; ``load_scenario`` reads TOML (see ``world/data/realistic.toml`` for
+the annotated format) and every problem raises a :class:`ScenarioError` naming the field and the
+fix. The map a scenario describes is built by :func:`world.mapsource.build_map`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from protocol.codebook import DEFAULT_CODEBOOK
+
+from .errors import ScenarioError
+from .routes import family_route, route_from_moves
+
+Cell = tuple[int, int]
+BUILTIN = ("realistic", "maze")
+MAX_STEPS_LIMIT = 1_000_000
+VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints")
+
+
+@dataclass(frozen=True, slots=True)
+class MapSpec:
+    """Where the ground truth comes from: a generator (``realistic`` | ``maze``) or a file."""
+
+    generator: str | None = None
+    file: str | None = None
+    size: tuple[int, int] | None = None  # generator size, or resample target for files
+    seed: int = 0
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One run's parameters (paper symbols in comments)."""
+
+    name: str
+    map: MapSpec
+    seeker_start: Cell  # p_A,0
+    goal: Cell  # p_A,G
+    seeker_window: int  # L_A
+    supporter_route: tuple[Cell, ...]  # p_B,0 .. p_B,T_B,max-1
+    supporter_window: int  # L_B
+    a: float = 0.025
+    epsilon: float = 0.501
+    sigma: float = 10.0
+    n_m: int = 12
+    codebook: str = DEFAULT_CODEBOOK
+    lambda0: float = 0.0  # λ(θ) = λ₀ n_θ
+    max_steps: int = 1000
+    seed: int = 0
+    vary: str = "none"  # what an experiment varies between simulations
+    source: str = "<memory>"
+
+    @property
+    def t_max(self) -> int:
+        """``T_B,max``: the ticks during which the Supporter senses and sends."""
+        return len(self.supporter_route)
+
+    def replace(self, **changes: Any) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+
+def _cell(doc: dict[str, Any], key: str, where: str) -> Cell:
+    v = doc.get(key)
+    if not (isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v)):
+        raise ScenarioError(f"{where}.{key} must be [row, column] integers, got {v!r}")
+    return (v[0], v[1])
+
+
+def _get(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, default: Any = ...) -> Any:
+    if key not in doc:
+        if default is ...:
+            raise ScenarioError(f"{where}.{key} is missing; add it to the scenario")
+        return default
+    v = doc[key]
+    if isinstance(v, bool) or not isinstance(v, kind):
+        raise ScenarioError(f"{where}.{key} must be {kind}, got {v!r}")
+    return v
+
+
+def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>", base: Path | None = None) -> Scenario:
+    """Build and validate a scenario from its TOML document (paths relative to ``base``)."""
+    try:
+        m = doc.get("map", {})
+        sk = doc.get("seeker", {})
+        sp = doc.get("supporter", {})
+        pl = doc.get("planner", {})
+        en = doc.get("encoder", {})
+        size = m.get("size")
+        if isinstance(size, int):
+            size = [size, size]
+        if size is not None and not (isinstance(size, list) and len(size) == 2):
+            raise ScenarioError(f"map.size must be an integer or [rows, columns], got {size!r}")
+        file = m.get("file")
+        if file is not None and base is not None and not Path(file).is_absolute():
+            file = str(base / file)
+        options = {k: v for k, v in m.items() if k not in ("generator", "file", "size", "seed")}
+        mapspec = MapSpec(
+            generator=m.get("generator"), file=file,
+            size=tuple(size) if size is not None else None,  # type: ignore[arg-type]
+            seed=_get(m, "seed", int, "map", doc.get("seed", 0)), options=options,
+        )
+        start_b = _cell(sp, "start", "supporter")
+        t_max = _get(sp, "t_max", int, "supporter", None)
+        route_spec = sp.get("route", "family")
+        scen = Scenario(
+            name=_get(doc, "name", str, "scenario", Path(source).stem),
+            map=mapspec,
+            seeker_start=_cell(sk, "start", "seeker"),
+            goal=_cell(sk, "goal", "seeker"),
+            seeker_window=_get(sk, "window", int, "seeker"),
+            supporter_route=tuple((start_b,)),  # completed below once the map shape is known
+            supporter_window=_get(sp, "window", int, "supporter"),
+            a=float(_get(pl, "a", (int, float), "planner", 0.025)),
+            epsilon=float(_get(pl, "epsilon", (int, float), "planner", 0.501)),
+            sigma=float(_get(en, "sigma", (int, float), "encoder", 10.0)),
+            n_m=_get(en, "n_m", int, "encoder", 12),
+            codebook=_get(en, "codebook", str, "encoder", DEFAULT_CODEBOOK),
+            lambda0=float(_get(en, "lambda0", (int, float), "encoder", 0.0)),
+            max_steps=_get(doc, "max_steps", int, "scenario", 1000),
+            seed=_get(doc, "seed", int, "scenario", 0),
+            vary=_get(doc, "vary", str, "scenario", "none"),
+            source=source,
+        )
+    except ScenarioError as exn:
+        raise ScenarioError(f"{source}: {exn}") from None
+    if scen.codebook != DEFAULT_CODEBOOK and base is not None and not Path(scen.codebook).is_absolute():
+        scen = scen.replace(codebook=str(base / scen.codebook))
+    return _with_route(scen, route_spec, t_max)
+
+
+def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
+    """Expand ``supporter.route`` ("family" or a move string) into cells."""
+    start = scen.supporter_route[0]
+    if not isinstance(route_spec, str):
+        raise ScenarioError(f"{scen.source}: supporter.route must be \"family\" or a U/D/L/R string")
+    if route_spec == "family":
+        if t_max is None:
+            raise ScenarioError(f"{scen.source}: supporter.t_max is required with route = \"family\"")
+        from .mapsource import map_shape  # the family route needs the map's size
+
+        route = family_route(start, map_shape(scen.map), t_max)
+    else:
+        route = route_from_moves(start, route_spec)
+        if t_max is not None:
+            if t_max > len(route):
+                raise ScenarioError(
+                    f"{scen.source}: supporter.t_max = {t_max} but the route has only "
+                    f"{len(route)} cells; lengthen supporter.route or lower t_max"
+                )
+            route = route[:t_max]
+    return scen.replace(supporter_route=tuple(route))
+
+
+def validate(scen: Scenario, shape: tuple[int, int]) -> None:
+    """Check a scenario against its map's ``shape``; raise ``ScenarioError`` naming the field."""
+    src = scen.source
+
+    def inside(c: Cell, what: str) -> None:
+        if not (0 <= c[0] < shape[0] and 0 <= c[1] < shape[1]):
+            raise ScenarioError(
+                f"{src}: {what} {list(c)} is outside the {shape[0]}x{shape[1]} map; "
+                f"rows must be in [0, {shape[0] - 1}] and columns in [0, {shape[1] - 1}]"
+            )
+
+    inside(scen.seeker_start, "seeker.start")
+    inside(scen.goal, "seeker.goal")
+    for i, c in enumerate(scen.supporter_route):
+        inside(c, f"supporter route cell {i}")
+        if i and abs(c[0] - scen.supporter_route[i - 1][0]) + abs(c[1] - scen.supporter_route[i - 1][1]) != 1:
+            raise ScenarioError(
+                f"{src}: supporter route step {i} goes from {list(scen.supporter_route[i - 1])} to "
+                f"{list(c)}, which is not a neighbouring cell; the Supporter moves one cell per tick"
+            )
+    for key, w in (("seeker.window", scen.seeker_window), ("supporter.window", scen.supporter_window)):
+        if w < 3 or w % 2 == 0 or w > min(shape):
+            raise ScenarioError(
+                f"{src}: {key} = {w}; a window must be odd, at least 3 (the Seeker must see its "
+                f"neighbours) and at most the map's side {min(shape)}"
+            )
+    if not 0.0 < scen.a:
+        raise ScenarioError(f"{src}: planner.a = {scen.a} must be > 0 (a move always costs time)")
+    if not 0.0 <= scen.epsilon <= 1.0:
+        raise ScenarioError(f"{src}: planner.epsilon = {scen.epsilon} must be in [0, 1]")
+    if not scen.sigma > 0.0:
+        raise ScenarioError(f"{src}: encoder.sigma = {scen.sigma} must be > 0")
+    if not 1 <= scen.n_m <= 32:
+        raise ScenarioError(f"{src}: encoder.n_m = {scen.n_m} must be in [1, 32] bits")
+    if scen.lambda0 < 0:
+        raise ScenarioError(f"{src}: encoder.lambda0 = {scen.lambda0} must be >= 0")
+    if not 1 <= scen.max_steps <= MAX_STEPS_LIMIT:
+        raise ScenarioError(f"{src}: max_steps = {scen.max_steps} must be in [1, {MAX_STEPS_LIMIT}]")
+    if scen.vary not in VARY_CHOICES:
+        raise ScenarioError(f"{src}: vary = {scen.vary!r}; choose one of {', '.join(VARY_CHOICES)}")
+    if not scen.supporter_route:
+        raise ScenarioError(f"{src}: the supporter route is empty; set supporter.t_max >= 1")
+
+
+def load_scenario(source: str | Path) -> Scenario:
+    """A built-in scenario by name (``realistic``, ``maze``) or a TOML file."""
+    if str(source) in BUILTIN:
+        text = resources.files("world").joinpath(f"data/{source}.toml").read_text()
+        return scenario_from_dict(tomllib.loads(text), str(source))
+    path = Path(source)
+    if not path.is_file():
+        raise ScenarioError(
+            f"scenario {str(source)!r} is neither a built-in ({', '.join(BUILTIN)}) nor a file"
+        )
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exn:
+        raise ScenarioError(f"{path}: not valid TOML ({exn}); fix the file") from exn
+    return scenario_from_dict(doc, str(path), base=path.parent)
