@@ -11,8 +11,9 @@ components (connected through shared unknown cells). Each is solved on its own:
 - a cell in no row keeps ½ (the prior mean);
 - a component with one row has a closed form: every unknown cell of the row takes ``s/u`` with
   ``s`` the point of ``[lo, hi] ∩ [0, u]`` closest to ``u/2`` (by symmetry all cells are equal);
-- a component with several rows is one Clarabel QP, polished on its active set to machine
-  precision, and cached by content so an unchanged component is never solved twice.
+- a component with several rows is one Clarabel QP, after merging the cells that lie in exactly
+  the same rows (they are equal at the optimum), cached by content so an unchanged component is
+  never solved twice.
 
 ``decode_reference`` keeps the naive formulation (one QP over every unknown cell) as the reference
 that tests and benchmarks compare against. Both sides of the link run this module, which is what
@@ -37,8 +38,6 @@ from .quantize import half_step, levels
 
 PRIOR = 0.5
 DEFAULT_CACHE_SIZE = 4096
-_ACTIVE_TOL = 1e-6  # slack below which an inequality is treated as active when polishing
-_FEAS_TOL = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,7 +188,7 @@ def solve_component(
 def solve_box_qp(
     a: sp.csc_matrix, lo: FloatArray, hi: FloatArray, weight: FloatArray | None = None
 ) -> FloatArray:
-    """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel, then polished)."""
+    """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel)."""
     m, n = a.shape
     w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
     eye = sp.identity(n, format="csc")
@@ -215,36 +214,6 @@ def solve_box_qp(
             "(a level outside what its cells allow); check the quantization width n_m"
         )
     x = np.clip(np.asarray(sol.x, dtype=np.float64), 0.0, 1.0)
-    return _polish(a.toarray(), lo, hi, w, x)
-
-
-def _polish(a: FloatArray, lo: FloatArray, hi: FloatArray, w: FloatArray, x: FloatArray) -> FloatArray:
-    """Re-solve exactly on the active set of the interior-point solution; keep it if feasible.
-
-    With the bounds at the IPM's active set fixed and its active rows as equalities, the optimum
-    is ``y = ½ + W⁻¹ Aᵀ λ`` with ``(A W⁻¹ Aᵀ) λ = b − A ½``: a small dense solve that restores
-    machine precision (interior-point iterates stop ~1e-7 short of the active constraints).
-    """
-    at_lo, at_hi = x < _ACTIVE_TOL, x > 1.0 - _ACTIVE_TOL
-    free = ~(at_lo | at_hi)
-    y = np.where(at_hi, 1.0, 0.0)
-    y[free] = PRIOR
-    ax = a @ x
-    act_hi, act_lo = ax > hi - _ACTIVE_TOL, ax < lo + _ACTIVE_TOL
-    act = act_hi | act_lo
-    if act.any() and free.any():
-        af = a[act][:, free]
-        target = np.where(act_hi, hi, lo)[act] - a[act][:, ~free] @ y[~free] - af @ y[free]
-        winv = 1.0 / w[free]
-        lam, *_ = np.linalg.lstsq((af * winv) @ af.T, target, rcond=None)
-        y[free] += winv * (af.T @ lam)
-    ay = a @ y
-    feasible = (
-        (y >= -_FEAS_TOL).all() and (y <= 1 + _FEAS_TOL).all()
-        and (ay <= hi + _FEAS_TOL).all() and (ay >= lo - _FEAS_TOL).all()
-    )
-    if feasible and np.max(np.abs(y - x)) < 1e-4:
-        return np.clip(y, 0.0, 1.0)
     return x
 
 

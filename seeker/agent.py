@@ -10,7 +10,7 @@ from protocol.decoder import Decoder
 from protocol.knowledge import Knowledge
 from protocol.messages import Path, decode_abstraction, encode_path
 
-from .planner import Plan, cell_cost, move_of, plan
+from .planner import Plan, move_of, plan, planning_cost
 
 Cell = tuple[int, int]
 
@@ -28,7 +28,10 @@ class SeekerAgent:
 
     def _replan(self) -> Plan:
         self.estimate = self.decoder.decode(self.knowledge).x
-        cost = cell_cost(self.estimate.reshape(self.cfg.shape), self.cfg.a, self.cfg.epsilon)
+        cost = planning_cost(
+            self.estimate.reshape(self.cfg.shape), self.knowledge.fixed.reshape(self.cfg.shape),
+            self.cfg.a, self.cfg.epsilon,
+        )
         self.plan = plan(cost, self.position, self.cfg.goal)
         return self.plan
 

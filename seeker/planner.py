@@ -34,6 +34,20 @@ def cell_cost(x: FloatArray, a: float, eps: float) -> FloatArray:
     return np.where(x <= eps, x + a, x.size * (eps + a))
 
 
+def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float) -> FloatArray:
+    """The cost the Seeker plans with: eq. ``cell_cost``, with infeasible cells in two tiers.
+
+    The paper gives every infeasible cell the same ``N (ε + a)``, so when the estimate leaves no
+    ε-feasible path (a coarse block whose mean is above ε over a free corridor), a wall the
+    Seeker has *measured* and a cell it only *estimates* infeasible cost the same, and it may
+    drive through the wall. We keep the paper's cost for estimated cells and multiply it by
+    ``N`` for cells known exactly to be infeasible, so the Seeker first goes to look at the
+    uncertain ones. With no known infeasible cell on the best path this is the paper's planner.
+    """
+    cost = cell_cost(x, a, eps)
+    return np.where(known & (x > eps), cost * x.size, cost)
+
+
 @lru_cache(maxsize=16)
 def _grid_edges(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Directed 4-neighbour edges (src, dst) of a rows×cols grid, flat indices."""

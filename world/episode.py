@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.codebook import load_codebook
+from protocol.errors import CodebookError
 from protocol.config import RunConfig
 from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
@@ -70,7 +71,10 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
     """The shared parameters the robots get for ``scen`` under ``mode`` (validated)."""
     truth = build_map(scen.map)
     validate(scen, truth.shape)
-    codebook = load_codebook(scen.codebook)
+    try:
+        codebook = load_codebook(scen.codebook)
+    except CodebookError as exn:
+        raise ScenarioError(f"{scen.source}: encoder.codebook: {exn}") from exn
     if codebook.window != scen.supporter_window:
         raise ScenarioError(
             f"{scen.source}: the codebook's window is {codebook.window} but supporter.window is "

@@ -46,8 +46,9 @@ def route_family(start: Cell, shape: tuple[int, int]) -> int:
 def family_route(start: Cell, shape: tuple[int, int], length: int, margin: int = 3) -> list[Cell]:
     """``length`` cells of the route family selected by ``start`` (see the module docstring)."""
     rows, cols = shape
-    lo_r, hi_r = min(margin, rows - 1), max(rows - 1 - margin, 0)
-    lo_c, hi_c = min(margin, cols - 1), max(cols - 1 - margin, 0)
+    # the turning box: ``margin`` cells inside the map, widened to contain the start
+    lo_r, hi_r = min(margin, start[0]), max(rows - 1 - margin, start[0])
+    lo_c, hi_c = min(margin, start[1]), max(cols - 1 - margin, start[1])
     dr, dc = _HEADING[route_family(start, shape)]
     cells = [start]
     while len(cells) < length:

@@ -1,0 +1,91 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from protocol.codebook import codebook_from_dict, full_resolution, load_codebook
+from protocol.errors import CodebookError
+
+
+def _doc(blocks_per_template: list[list[list[list[int]]]], window: int = 3) -> dict:
+    return {
+        "format": "commap-codebook/1",
+        "window": window,
+        "templates": [{"name": f"t{i}", "blocks": b} for i, b in enumerate(blocks_per_template)],
+    }
+
+
+def test_default_codebook_has_ten_templates_over_7x7() -> None:
+    cb = load_codebook()
+    assert cb.window == 7
+    assert len(cb) == 10
+    assert cb.index_bits == 4
+    sizes = sorted(len(t.blocks) for t in cb.templates)
+    assert sizes[0] == 1 and sizes[-1] == 49  # from one value to full resolution
+    # some templates leave cells out (the paper's grey cells)
+    assert any(sum(len(b) for b in t.blocks) < 49 for t in cb.templates)
+
+
+def test_index_bits_follow_codebook_size() -> None:
+    assert full_resolution(7).index_bits == 0
+    cells = [[[0, 0]], [[0, 1]]]
+    assert codebook_from_dict(_doc([cells, cells, cells])).index_bits == 2
+
+
+@pytest.mark.parametrize(
+    "doc, message",
+    [
+        (_doc([[[[0, 0], [0, 1]], [[0, 1]]]]), "overlaps"),
+        (_doc([[[[0, 0]], [[3, 0]]]]), "leaves the 3x3 window"),
+        (_doc([[[[0, 0]]]], window=4), "odd"),
+        (_doc([[]]), "no blocks"),
+        ({"format": "nope"}, "not a codebook"),
+        ({"format": "commap-codebook/1", "window": 3}, "malformed"),
+    ],
+)
+def test_invalid_codebooks_are_rejected(doc: dict, message: str) -> None:
+    with pytest.raises(CodebookError, match=message):
+        codebook_from_dict(doc)
+
+
+def test_duplicate_names_rejected() -> None:
+    doc = _doc([[[[0, 0]]], [[[0, 0]]]])
+    doc["templates"][1]["name"] = "t0"
+    with pytest.raises(CodebookError, match="unique"):
+        codebook_from_dict(doc)
+
+
+def test_missing_file_names_path(tmp_path: Path) -> None:
+    with pytest.raises(CodebookError, match="nothere.json"):
+        load_codebook(tmp_path / "nothere.json")
+
+
+def test_codebook_file_round_trip(tmp_path: Path) -> None:
+    p = tmp_path / "cb.json"
+    p.write_text(json.dumps(_doc([[[[0, 0], [1, 1]], [[2, 2]]]])))
+    cb = load_codebook(p)
+    assert len(cb) == 1 and len(cb.templates[0].blocks) == 2
+
+
+def test_blocks_at_map_border_drop_outside_cells() -> None:
+    cb = load_codebook()
+    full = [i for i, t in enumerate(cb.templates) if t.name == "full"][0]
+    blocks = cb.blocks_at(full, (0, 0), (10, 10))  # window centred on the corner
+    inside = [b for b in blocks if b.size]
+    assert len(inside) == 16  # the 4x4 quarter of the 7x7 window that is on the map
+    assert sorted(int(b[0]) for b in inside) == sorted(r * 10 + c for r in range(4) for c in range(4))
+
+
+def test_sent_blocks_skip_known_blocks() -> None:
+    cb = load_codebook()
+    mean = [i for i, t in enumerate(cb.templates) if t.name == "mean"][0]
+    known = np.zeros(100, dtype=bool)
+    assert len(cb.sent_blocks(mean, (5, 5), (10, 10), known)) == 1
+    window = cb.blocks_at(mean, (5, 5), (10, 10))[0]
+    known[window] = True
+    assert cb.sent_blocks(mean, (5, 5), (10, 10), known) == []
+    known[window[0]] = False
+    assert len(cb.sent_blocks(mean, (5, 5), (10, 10), known)) == 1

@@ -1,0 +1,140 @@
+"""The ``commap`` command line. Only this module prints; everything it calls returns data."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from protocol.errors import ProtocolError
+from world.episode import Episode, run_episode
+from world.errors import WorldError
+from world.scenario import load_scenario
+
+from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
+
+log = logging.getLogger("commap")
+
+
+def _episode_dict(ep: Episode) -> dict[str, Any]:
+    return {
+        "mode": ep.mode, "reached": ep.reached, "steps": ep.steps, "cost": ep.cost,
+        "oracle_cost": ep.oracle_cost, "paper_bits": ep.paper_bits, "payload_bytes": ep.payload_bytes,
+        "path_bits": ep.path_bits, "path_bytes": ep.path_bytes, "messages": ep.messages,
+        "thetas": ep.thetas, "trail": [list(c) for c in ep.trail],
+    }
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    scen = load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    ep = run_episode(scen, args.mode)
+    dt = time.perf_counter() - t0
+    outcome = "reached the goal" if ep.reached else f"stopped at the step cap ({scen.max_steps})"
+    print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
+    print(f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   ratio {ep.cost / ep.oracle_cost:.3f}")
+    print(f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
+          f"{ep.payload_bytes} payload bytes")
+    print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
+    if args.json:
+        Path(args.json).write_text(json.dumps(_episode_dict(ep), indent=1))
+    return 0 if ep.reached else 3
+
+
+def _progress(it: Iterator[SimResult], total: int) -> Iterator[SimResult]:
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return it
+    return iter(tqdm(it, total=total, unit="sim", file=sys.stderr, disable=not sys.stderr.isatty()))
+
+
+def format_table(tb: dict[str, Any]) -> str:
+    """The paper's Table I/II layout, plus our extra rows."""
+    fw = tb["frameworks"]
+    head = f"{'':>14}" + "".join(f"{n:>16}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed"))
+    lines = [head]
+
+    def row(label: str, key: str, fmt: str) -> None:
+        cells = []
+        for f in FRAMEWORKS:
+            v = fw[f].get(key)
+            cells.append(f"{'-':>16}" if v is None else f"{v:>16{fmt}}")
+        lines.append(f"{label:>14}" + "".join(cells))
+
+    row("failures", "failures", "d")
+    row("neutral", "neutral", "d")
+    row("r_time", "r_time", ".3f")
+    row("r_bits", "r_bits", ".3f")
+    row("r_oracle", "r_oracle", ".3f")
+    row("reached", "reached", "d")
+    row("mean steps", "mean_steps", ".1f")
+    row("paper bits", "paper_bits", "d")
+    row("payload bytes", "payload_bytes", "d")
+    return "\n".join(lines)
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    scen = load_scenario(args.scenario)
+    jobs = args.jobs or default_jobs()
+    t0 = time.perf_counter()
+    results = run_experiment(scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress)
+    dt = time.perf_counter() - t0
+    tb = tables(results)
+    tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
+    print(f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
+          f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)")
+    print(format_table(tb))
+    print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(tb, indent=1))
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["sim", "oracle"] + [f"{f}_{k}" for f in FRAMEWORKS for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")])
+            for r in results:
+                w.writerow([r.index, r.oracle] + [r.runs[f][k] for f in FRAMEWORKS for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")])
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="commap", description=__doc__)
+    p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="one episode in one process")
+    r.add_argument("--scenario", default="realistic", help="realistic | maze | a scenario TOML file")
+    r.add_argument("--mode", choices=("as", "fi", "u"), default="as")
+    r.add_argument("--json", help="write the episode to this JSON file")
+    r.set_defaults(func=cmd_run)
+    e = sub.add_parser("experiment", help="the paper's experiment: FI, AS and U over many simulations")
+    e.add_argument("--scenario", default="realistic")
+    e.add_argument("--sims", type=int, default=500)
+    e.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json")
+    e.add_argument("--csv")
+    e.set_defaults(func=cmd_experiment)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args))
+    except (WorldError, ProtocolError) as exn:
+        print(f"commap: error: {exn}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("commap: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
