@@ -102,7 +102,9 @@ def _validate(window: int, templates: tuple[Template, ...]) -> None:
     if not (1 <= window <= MAX_WINDOW and window % 2 == 1):
         raise CodebookError(f"window must be odd and in [1, {MAX_WINDOW}], got {window}")
     if not 1 <= len(templates) <= MAX_TEMPLATES:
-        raise CodebookError(f"a codebook holds 1 to {MAX_TEMPLATES} templates, got {len(templates)}")
+        raise CodebookError(
+            f"a codebook holds 1 to {MAX_TEMPLATES} templates, got {len(templates)}"
+        )
     names = [t.name for t in templates]
     if len(set(names)) != len(names):
         raise CodebookError(f"template names must be unique, got {names}")
@@ -112,7 +114,9 @@ def _validate(window: int, templates: tuple[Template, ...]) -> None:
         seen = np.zeros((window, window), dtype=bool)
         for j, b in enumerate(t.blocks):
             if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] == 0:
-                raise CodebookError(f"template {t.name!r} block {j}: need a non-empty [[r, c], ...]")
+                raise CodebookError(
+                    f"template {t.name!r} block {j}: need a non-empty [[r, c], ...]"
+                )
             if b.min() < 0 or b.max() >= window:
                 raise CodebookError(
                     f"template {t.name!r} block {j} leaves the {window}x{window} window: "
@@ -128,7 +132,7 @@ def _validate(window: int, templates: tuple[Template, ...]) -> None:
 def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
     """Build a validated codebook from its JSON document."""
     if not isinstance(doc, dict) or doc.get("format") != CODEBOOK_FORMAT:
-        raise CodebookError(f"{source}: not a codebook, expected \"format\": \"{CODEBOOK_FORMAT}\"")
+        raise CodebookError(f'{source}: not a codebook, expected "format": "{CODEBOOK_FORMAT}"')
     try:
         window = int(doc["window"])
         templates = tuple(
@@ -140,7 +144,9 @@ def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
             for t in doc["templates"]
         )
     except (KeyError, TypeError, ValueError) as exn:
-        raise CodebookError(f"{source}: malformed codebook ({exn!r}); see {CODEBOOK_FORMAT}") from exn
+        raise CodebookError(
+            f"{source}: malformed codebook ({exn!r}); see {CODEBOOK_FORMAT}"
+        ) from exn
     try:
         return Codebook(window=window, templates=templates)
     except CodebookError as exn:

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import clarabel
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
@@ -145,7 +144,9 @@ class Decoder:
         var_ids, col = np.unique(cell, return_inverse=True)
         row_ids, row = np.unique(rid, return_inverse=True)
         lo, hi = lo_all[row_ids], hi_all[row_ids]
-        key = b"".join((var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes()))
+        key = b"".join(
+            (var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes())
+        )
         got = self._cache.get(key)
         if got is not None:
             self._cache.move_to_end(key)
@@ -201,8 +202,12 @@ def solve_box_qp(
     settings.max_iter = 200
     try:
         solver = clarabel.DefaultSolver(
-            sp.diags(w, format="csc"), -PRIOR * w, g, h,
-            [clarabel.NonnegativeConeT(2 * m + 2 * n)], settings,
+            sp.diags(w, format="csc"),
+            -PRIOR * w,
+            g,
+            h,
+            [clarabel.NonnegativeConeT(2 * m + 2 * n)],
+            settings,
         )
         sol = solver.solve()
     except BaseException as exn:  # the Rust extension raises its own (Panic) types

@@ -55,7 +55,9 @@ class Path:
 
     def __post_init__(self) -> None:
         if len(self.moves) > MAX_PATH_MOVES:
-            raise EncodeError(f"path of {len(self.moves)} moves exceeds MAX_PATH_MOVES = {MAX_PATH_MOVES}")
+            raise EncodeError(
+                f"path of {len(self.moves)} moves exceeds MAX_PATH_MOVES = {MAX_PATH_MOVES}"
+            )
         if any(not 0 <= m <= 3 for m in self.moves):
             raise EncodeError(f"path moves must be 0..3, got {self.moves}")
 

@@ -29,13 +29,21 @@ class SeekerAgent:
     def _replan(self) -> Plan:
         self.estimate = self.decoder.decode(self.knowledge).x
         cost = planning_cost(
-            self.estimate.reshape(self.cfg.shape), self.knowledge.fixed.reshape(self.cfg.shape),
-            self.cfg.a, self.cfg.epsilon,
+            self.estimate.reshape(self.cfg.shape),
+            self.knowledge.fixed.reshape(self.cfg.shape),
+            self.cfg.a,
+            self.cfg.epsilon,
         )
         self.plan = plan(cost, self.position, self.cfg.goal)
         return self.plan
 
-    def on_sense(self, tick: int, position: Cell, cells: npt.NDArray[np.int64], values: npt.NDArray[np.float64]) -> bytes:
+    def on_sense(
+        self,
+        tick: int,
+        position: Cell,
+        cells: npt.NDArray[np.int64],
+        values: npt.NDArray[np.float64],
+    ) -> bytes:
         """Its window at ``tick``: measure, decode, plan; returns the Path payload for the Supporter."""
         self.tick, self.position = tick, position
         self.knowledge.measure(cells, values)

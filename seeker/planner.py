@@ -53,8 +53,10 @@ def _grid_edges(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArra
     """Directed 4-neighbour edges (src, dst) of a rows×cols grid, flat indices."""
     idx = np.arange(rows * cols).reshape(rows, cols)
     pairs = [
-        (idx[1:, :], idx[:-1, :]), (idx[:-1, :], idx[1:, :]),
-        (idx[:, 1:], idx[:, :-1]), (idx[:, :-1], idx[:, 1:]),
+        (idx[1:, :], idx[:-1, :]),
+        (idx[:-1, :], idx[1:, :]),
+        (idx[:, 1:], idx[:, :-1]),
+        (idx[:, :-1], idx[:, 1:]),
     ]
     src = np.concatenate([p[0].ravel() for p in pairs])
     dst = np.concatenate([p[1].ravel() for p in pairs])

@@ -43,7 +43,13 @@ class SupporterAgent:
         self.decoder = Decoder()
         self.position: Cell | None = None
 
-    def on_sense(self, tick: int, position: Cell, cells: npt.NDArray[np.int64], values: npt.NDArray[np.float64]) -> None:
+    def on_sense(
+        self,
+        tick: int,
+        position: Cell,
+        cells: npt.NDArray[np.int64],
+        values: npt.NDArray[np.float64],
+    ) -> None:
         """Its own window at ``tick`` (true values)."""
         self.position = position
         self.sensed[cells] = values
@@ -63,10 +69,18 @@ class SupporterAgent:
             cells.append((cells[-1][0] + dr, cells[-1][1] + dc))
         w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
         choice = choose(
-            self.codebook, self.position, self.mirror, self.decoder, self.sensed, w, self.cfg.active_lambda0
+            self.codebook,
+            self.position,
+            self.mirror,
+            self.decoder,
+            self.sensed,
+            w,
+            self.cfg.active_lambda0,
         )
         self.mirror.add_rows(choice.blocks, choice.levels)
         payload_out, bits = encode_abstraction(
-            Abstraction(choice.theta, tuple(int(q) for q in choice.levels)), self.codebook.index_bits, self.cfg.n_m
+            Abstraction(choice.theta, tuple(int(q) for q in choice.levels)),
+            self.codebook.index_bits,
+            self.cfg.n_m,
         )
         return Sent(payload_out, choice.theta, bits)

@@ -9,7 +9,9 @@ import numpy.typing as npt
 from scipy.ndimage import distance_transform_edt
 
 
-def path_weights(path: Sequence[tuple[int, int]], shape: tuple[int, int], sigma: float) -> npt.NDArray[np.float64]:
+def path_weights(
+    path: Sequence[tuple[int, int]], shape: tuple[int, int], sigma: float
+) -> npt.NDArray[np.float64]:
     """``w(p) = max_{q ∈ π} exp(−||p − q||² / 2σ²)`` for every cell ``p`` (2-D array).
 
     The max over path cells of a decreasing function of distance is that function of the distance

@@ -76,7 +76,9 @@ def test_blocks_at_map_border_drop_outside_cells() -> None:
     blocks = cb.blocks_at(full, (0, 0), (10, 10))  # window centred on the corner
     inside = [b for b in blocks if b.size]
     assert len(inside) == 16  # the 4x4 quarter of the 7x7 window that is on the map
-    assert sorted(int(b[0]) for b in inside) == sorted(r * 10 + c for r in range(4) for c in range(4))
+    assert sorted(int(b[0]) for b in inside) == sorted(
+        r * 10 + c for r in range(4) for c in range(4)
+    )
 
 
 def test_sent_blocks_skip_known_blocks() -> None:

@@ -61,7 +61,11 @@ def brute_force(k: Knowledge) -> np.ndarray:
                 if np.abs(g @ x - h).max() > 1e-9:
                     continue  # inconsistent face
             ax = a_mat @ x if m else np.zeros(0)
-            if (x < -1e-12).any() or (x > 1 + 1e-12).any() or (m and ((ax < np.array(lo) - 1e-12).any() or (ax > np.array(hi) + 1e-12).any())):
+            if (
+                (x < -1e-12).any()
+                or (x > 1 + 1e-12).any()
+                or (m and ((ax < np.array(lo) - 1e-12).any() or (ax > np.array(hi) + 1e-12).any()))
+            ):
                 continue
             d = float(((x - 0.5) ** 2).sum())
             if d < best:
@@ -76,7 +80,9 @@ def brute_force(k: Knowledge) -> np.ndarray:
 def random_knowledge(rng: np.random.Generator, size: int = 9, max_unknown: int = 4) -> Knowledge:
     n_m = int(rng.integers(2, 13))
     k = Knowledge((3, 3), n_m)
-    truth = np.where(rng.random(size) < 0.3, rng.integers(0, 2, size), rng.random(size)).astype(float)
+    truth = np.where(rng.random(size) < 0.3, rng.integers(0, 2, size), rng.random(size)).astype(
+        float
+    )
     fixed = rng.choice(size, size=size - max_unknown, replace=False)
     k.measure(fixed, truth[fixed])
     for _ in range(int(rng.integers(1, 4))):

@@ -27,7 +27,13 @@ codebook = "{codebook}"
 
 
 def write(tmp_path: Path, **kw: str) -> Path:
-    fields = {"map": 'file = "m.npy"', "start": "[1, 1]", "swin": "3", "route": "RRDD", "codebook": "default"}
+    fields = {
+        "map": 'file = "m.npy"',
+        "start": "[1, 1]",
+        "swin": "3",
+        "route": "RRDD",
+        "codebook": "default",
+    }
     fields.update(kw)
     p = tmp_path / "s.toml"
     p.write_text(BASE.format(**fields))
@@ -46,7 +52,12 @@ def npy_map(tmp_path: Path) -> Path:
 
 def test_builtins_carry_the_papers_parameters() -> None:
     r = load_scenario("realistic")
-    assert (r.seeker_start, r.goal, r.seeker_window, r.supporter_window) == ((6, 29), (43, 25), 5, 7)
+    assert (r.seeker_start, r.goal, r.seeker_window, r.supporter_window) == (
+        (6, 29),
+        (43, 25),
+        5,
+        7,
+    )
     assert (r.t_max, r.sigma, r.a, r.epsilon, r.n_m) == (60, 10.0, 0.025, 0.501, 12)
     m = load_scenario("maze")
     assert (m.seeker_window, m.supporter_route[0], m.t_max, m.sigma) == (3, (5, 19), 49, 3.33)

@@ -15,7 +15,9 @@ def test_weights_match_the_formula(seed: int) -> None:
     w = path_weights(path, shape, sigma)
     for r in range(shape[0]):
         for c in range(shape[1]):
-            expected = max(np.exp(-((r - pr) ** 2 + (c - pc) ** 2) / (2 * sigma**2)) for pr, pc in path)
+            expected = max(
+                np.exp(-((r - pr) ** 2 + (c - pc) ** 2) / (2 * sigma**2)) for pr, pc in path
+            )
             assert w[r, c] == pytest.approx(expected, rel=1e-12)
 
 

@@ -24,10 +24,18 @@ log = logging.getLogger("commap")
 
 def _episode_dict(ep: Episode) -> dict[str, Any]:
     return {
-        "mode": ep.mode, "reached": ep.reached, "steps": ep.steps, "cost": ep.cost,
-        "oracle_cost": ep.oracle_cost, "paper_bits": ep.paper_bits, "payload_bytes": ep.payload_bytes,
-        "path_bits": ep.path_bits, "path_bytes": ep.path_bytes, "messages": ep.messages,
-        "thetas": ep.thetas, "trail": [list(c) for c in ep.trail],
+        "mode": ep.mode,
+        "reached": ep.reached,
+        "steps": ep.steps,
+        "cost": ep.cost,
+        "oracle_cost": ep.oracle_cost,
+        "paper_bits": ep.paper_bits,
+        "payload_bytes": ep.payload_bytes,
+        "path_bits": ep.path_bits,
+        "path_bytes": ep.path_bytes,
+        "messages": ep.messages,
+        "thetas": ep.thetas,
+        "trail": [list(c) for c in ep.trail],
     }
 
 
@@ -38,9 +46,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     outcome = "reached the goal" if ep.reached else f"stopped at the step cap ({scen.max_steps})"
     print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
-    print(f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   ratio {ep.cost / ep.oracle_cost:.3f}")
-    print(f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
-          f"{ep.payload_bytes} payload bytes")
+    print(
+        f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   ratio {ep.cost / ep.oracle_cost:.3f}"
+    )
+    print(
+        f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
+        f"{ep.payload_bytes} payload bytes"
+    )
     print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
     if args.json:
         Path(args.json).write_text(json.dumps(_episode_dict(ep), indent=1))
@@ -58,7 +70,9 @@ def _progress(it: Iterator[SimResult], total: int) -> Iterator[SimResult]:
 def format_table(tb: dict[str, Any]) -> str:
     """The paper's Table I/II layout, plus our extra rows."""
     fw = tb["frameworks"]
-    head = f"{'':>14}" + "".join(f"{n:>16}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed"))
+    head = f"{'':>14}" + "".join(
+        f"{n:>16}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
+    )
     lines = [head]
 
     def row(label: str, key: str, fmt: str) -> None:
@@ -88,8 +102,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     tb = tables(results)
     tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
-    print(f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
-          f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)")
+    print(
+        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
+        f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)"
+    )
     print(format_table(tb))
     print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
     if args.json:
@@ -97,9 +113,23 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["sim", "oracle"] + [f"{f}_{k}" for f in FRAMEWORKS for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")])
+            w.writerow(
+                ["sim", "oracle"]
+                + [
+                    f"{f}_{k}"
+                    for f in FRAMEWORKS
+                    for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
+                ]
+            )
             for r in results:
-                w.writerow([r.index, r.oracle] + [r.runs[f][k] for f in FRAMEWORKS for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")])
+                w.writerow(
+                    [r.index, r.oracle]
+                    + [
+                        r.runs[f][k]
+                        for f in FRAMEWORKS
+                        for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
+                    ]
+                )
     return 0
 
 
@@ -108,11 +138,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="one episode in one process")
-    r.add_argument("--scenario", default="realistic", help="realistic | maze | a scenario TOML file")
+    r.add_argument(
+        "--scenario", default="realistic", help="realistic | maze | a scenario TOML file"
+    )
     r.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     r.add_argument("--json", help="write the episode to this JSON file")
     r.set_defaults(func=cmd_run)
-    e = sub.add_parser("experiment", help="the paper's experiment: FI, AS and U over many simulations")
+    e = sub.add_parser(
+        "experiment", help="the paper's experiment: FI, AS and U over many simulations"
+    )
     e.add_argument("--scenario", default="realistic")
     e.add_argument("--sims", type=int, default=500)
     e.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
@@ -125,7 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     try:
         return int(args.func(args))
     except (WorldError, ProtocolError) as exn:

@@ -46,7 +46,8 @@ def variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]
         start = (int(rng.integers(0, shape[0])), int(rng.integers(0, shape[1])))
         route = family_route(start, (shape[0], shape[1]), scen.t_max)
         return scen.replace(supporter_route=tuple(route)), {
-            "supporter_start": list(start), "family": route_family(start, (shape[0], shape[1]))
+            "supporter_start": list(start),
+            "family": route_family(start, (shape[0], shape[1])),
         }
     if scen.vary == "seeker_endpoints":
         free = np.argwhere(truth <= scen.epsilon)
@@ -58,7 +59,10 @@ def variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]
             if abs(start[0] - goal[0]) + abs(start[1] - goal[1]) < MIN_MAZE_DISTANCE:
                 continue
             if plan(cost, start, goal).cost < bound:  # reachable through feasible cells only
-                return scen.replace(seeker_start=start, goal=goal), {"start": list(start), "goal": list(goal)}
+                return scen.replace(seeker_start=start, goal=goal), {
+                    "start": list(start),
+                    "goal": list(goal),
+                }
         raise ScenarioError(f"{scen.source}: found no reachable start/goal pair in 1000 draws")
     return scen, {}
 
@@ -73,8 +77,13 @@ class SimResult:
 
 def _summary(ep: Episode) -> dict[str, Any]:
     return {
-        "cost": ep.cost, "steps": ep.steps, "reached": ep.reached, "paper_bits": ep.paper_bits,
-        "payload_bytes": ep.payload_bytes, "path_bits": ep.path_bits, "messages": ep.messages,
+        "cost": ep.cost,
+        "steps": ep.steps,
+        "reached": ep.reached,
+        "paper_bits": ep.paper_bits,
+        "payload_bytes": ep.payload_bytes,
+        "path_bits": ep.path_bits,
+        "messages": ep.messages,
     }
 
 
@@ -95,7 +104,11 @@ def _worker(args: tuple[Scenario, int, int]) -> SimResult:
 
 
 def run_experiment(
-    scen: Scenario, sims: int, seed: int = 0, jobs: int = 1, progress: Callable[[Iterator[SimResult], int], Iterator[SimResult]] | None = None
+    scen: Scenario,
+    sims: int,
+    seed: int = 0,
+    jobs: int = 1,
+    progress: Callable[[Iterator[SimResult], int], Iterator[SimResult]] | None = None,
 ) -> list[SimResult]:
     """``sims`` simulations in ``jobs`` processes, returned in simulation order."""
     tasks = [(scen, seed, s) for s in range(sims)]
@@ -128,7 +141,9 @@ def tables(results: list[SimResult]) -> dict[str, Any]:
             "payload_bytes": int(sum(r.runs[f]["payload_bytes"] for r in results)),
         }
     ratios = [
-        r.runs["AS"]["paper_bits"] / r.runs["FI"]["paper_bits"] for r in results if r.runs["FI"]["paper_bits"]
+        r.runs["AS"]["paper_bits"] / r.runs["FI"]["paper_bits"]
+        for r in results
+        if r.runs["FI"]["paper_bits"]
     ]
     out["frameworks"]["AS"]["r_bits"] = float(np.mean(ratios)) if ratios else float("nan")
     out["oracle"] = {"mean_cost": float(oracle.mean())}

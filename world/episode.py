@@ -18,8 +18,8 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.codebook import load_codebook
-from protocol.errors import CodebookError
 from protocol.config import RunConfig
+from protocol.errors import CodebookError
 from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
 from seeker.agent import SeekerAgent
@@ -38,8 +38,12 @@ FloatArray = npt.NDArray[np.float64]
 class Robots(Protocol):
     """What the loop needs from the two robots, however they are reached."""
 
-    def seeker_sense(self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray) -> bytes: ...
-    def supporter_step(self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes) -> Sent: ...
+    def seeker_sense(
+        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray
+    ) -> bytes: ...
+    def supporter_step(
+        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes
+    ) -> Sent: ...
     def seeker_abstraction(self, tick: int, payload: bytes) -> None: ...
     def seeker_move(self, tick: int) -> int: ...
 
@@ -87,10 +91,18 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
                 f"epsilon = {scen.epsilon}); move it to a free cell"
             )
     return RunConfig(
-        shape=(int(truth.shape[0]), int(truth.shape[1])), mode=mode,
-        seeker_start=scen.seeker_start, goal=scen.goal, seeker_window=scen.seeker_window,
-        supporter_route=scen.supporter_route, supporter_window=scen.supporter_window,
-        a=scen.a, epsilon=scen.epsilon, sigma=scen.sigma, n_m=scen.n_m, lambda0=scen.lambda0,
+        shape=(int(truth.shape[0]), int(truth.shape[1])),
+        mode=mode,
+        seeker_start=scen.seeker_start,
+        goal=scen.goal,
+        seeker_window=scen.seeker_window,
+        supporter_route=scen.supporter_route,
+        supporter_window=scen.supporter_window,
+        a=scen.a,
+        epsilon=scen.epsilon,
+        sigma=scen.sigma,
+        n_m=scen.n_m,
+        lambda0=scen.lambda0,
         codebook=codebook,
     )
 
@@ -105,7 +117,9 @@ class InProcessRobots:
     def seeker_sense(self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray) -> bytes:
         return self.seeker.on_sense(tick, pos, cells, values)
 
-    def supporter_step(self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes) -> Sent:
+    def supporter_step(
+        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes
+    ) -> Sent:
         assert self.supporter is not None
         self.supporter.on_sense(tick, pos, cells, values)
         return self.supporter.on_path(path)
@@ -120,7 +134,9 @@ class InProcessRobots:
 def oracle_cost(scen: Scenario) -> float:
     """Cost of the optimal path on the true map: the lower bound of every framework."""
     truth = build_map(scen.map)
-    return plan(cell_cost(np.asarray(truth), scen.a, scen.epsilon), scen.seeker_start, scen.goal).cost
+    return plan(
+        cell_cost(np.asarray(truth), scen.a, scen.epsilon), scen.seeker_start, scen.goal
+    ).cost
 
 
 def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:

@@ -47,15 +47,21 @@ def _build(spec: object) -> FloatArray:
         shape = tuple(size) if size is not None else _DEFAULT_SIZE[generator]
         try:
             if generator == "realistic":
-                return realistic(int(getattr(spec, "seed", 0)), (int(shape[0]), int(shape[1])), **options)
+                return realistic(
+                    int(getattr(spec, "seed", 0)), (int(shape[0]), int(shape[1])), **options
+                )
             if shape[0] != shape[1]:
-                raise ScenarioError(f"map.size {list(shape)}: the maze generator makes square mazes")
+                raise ScenarioError(
+                    f"map.size {list(shape)}: the maze generator makes square mazes"
+                )
             return maps.maze(int(getattr(spec, "seed", 0)), int(shape[0]), **options)
         except TypeError as exn:
             raise ScenarioError(f"map: unknown option for generator {generator!r}: {exn}") from exn
     path = Path(str(file))
     if not path.exists():
-        raise ScenarioError(f"map.file {str(path)!r} does not exist; check the path (relative to the scenario file)")
+        raise ScenarioError(
+            f"map.file {str(path)!r} does not exist; check the path (relative to the scenario file)"
+        )
     grid = maps.load_map(path)
     if size is not None:
         grid = maps.resample(grid, (int(size[0]), int(size[1])))

@@ -46,16 +46,31 @@ def realistic(
     x[door] = rng.uniform(0.0, 0.15, size=int(door.sum()))
     # light blur: a mapper smears edges; walls stay above 0.5, free space stays low
     pad = np.pad(x, 1, mode="edge")
-    mean = sum(pad[1 + dr : rows + 1 + dr, 1 + dc : cols + 1 + dc] for dr in (-1, 0, 1) for dc in (-1, 0, 1)) / 9
+    mean = (
+        sum(
+            pad[1 + dr : rows + 1 + dr, 1 + dc : cols + 1 + dc]
+            for dr in (-1, 0, 1)
+            for dc in (-1, 0, 1)
+        )
+        / 9
+    )
     x = 0.75 * x + 0.25 * mean
     x[wall & ~door] = np.maximum(x[wall & ~door], 0.8)
     return np.clip(x, 0.0, 1.0)
 
 
 def _split(
-    rng: np.random.Generator, wall: npt.NDArray[np.bool_], door: npt.NDArray[np.bool_],
-    rooms: list[tuple[int, int, int, int]], r0: int, c0: int, r1: int, c1: int,
-    min_room: int, extra: float, depth: int,
+    rng: np.random.Generator,
+    wall: npt.NDArray[np.bool_],
+    door: npt.NDArray[np.bool_],
+    rooms: list[tuple[int, int, int, int]],
+    r0: int,
+    c0: int,
+    r1: int,
+    c1: int,
+    min_room: int,
+    extra: float,
+    depth: int,
 ) -> None:
     """Split the free box [r0, r1) × [c0, c1) with a wall (or corridor) and a door; recurse."""
     h, w = r1 - r0, c1 - c0
@@ -66,8 +81,11 @@ def _split(
     if span < need:
         rooms.append((r0, c0, r1, c1))
         return
-    at = int(rng.integers(r0 + min_room, r1 - min_room - (3 if corridor else 0))) if horizontal else \
-        int(rng.integers(c0 + min_room, c1 - min_room - (3 if corridor else 0)))
+    at = (
+        int(rng.integers(r0 + min_room, r1 - min_room - (3 if corridor else 0)))
+        if horizontal
+        else int(rng.integers(c0 + min_room, c1 - min_room - (3 if corridor else 0)))
+    )
     lines = [at, at + 3] if corridor else [at]
     for line in lines:
         if horizontal:
@@ -85,7 +103,12 @@ def _split(
         _split(rng, wall, door, rooms, r0, second_start, r1, c1, min_room, extra, depth + 1)
 
 
-def _doors(rng: np.random.Generator, door: npt.NDArray[np.bool_], cells: list[tuple[int, int]], extra: float) -> None:
+def _doors(
+    rng: np.random.Generator,
+    door: npt.NDArray[np.bool_],
+    cells: list[tuple[int, int]],
+    extra: float,
+) -> None:
     """One door of width 1–2 in a wall, and a second one with probability ``extra``."""
     n = len(cells)
     for _ in range(1 + int(rng.random() < extra)):
@@ -95,7 +118,9 @@ def _doors(rng: np.random.Generator, door: npt.NDArray[np.bool_], cells: list[tu
             door[r, c] = True
 
 
-def _furnish(rng: np.random.Generator, x: FloatArray, r0: int, c0: int, r1: int, c1: int, clutter: float) -> None:
+def _furnish(
+    rng: np.random.Generator, x: FloatArray, r0: int, c0: int, r1: int, c1: int, clutter: float
+) -> None:
     """Furniture and uncertain patches inside a room, kept off the room's edges (doors)."""
     area = (r1 - r0) * (c1 - c0)
     for _ in range(int(rng.poisson(clutter * area / 25))):

@@ -75,7 +75,9 @@ def _cell(doc: dict[str, Any], key: str, where: str) -> Cell:
     return (v[0], v[1])
 
 
-def _get(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, default: Any = ...) -> Any:
+def _get(
+    doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, default: Any = ...
+) -> Any:
     if key not in doc:
         if default is ...:
             raise ScenarioError(f"{where}.{key} is missing; add it to the scenario")
@@ -86,7 +88,9 @@ def _get(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: st
     return v
 
 
-def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>", base: Path | None = None) -> Scenario:
+def scenario_from_dict(
+    doc: dict[str, Any], source: str = "<dict>", base: Path | None = None
+) -> Scenario:
     """Build and validate a scenario from its TOML document (paths relative to ``base``)."""
     try:
         m = doc.get("map", {})
@@ -104,9 +108,11 @@ def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>", base: Path |
             file = str(base / file)
         options = {k: v for k, v in m.items() if k not in ("generator", "file", "size", "seed")}
         mapspec = MapSpec(
-            generator=m.get("generator"), file=file,
-            size=tuple(size) if size is not None else None,  # type: ignore[arg-type]
-            seed=_get(m, "seed", int, "map", doc.get("seed", 0)), options=options,
+            generator=m.get("generator"),
+            file=file,
+            size=tuple(size) if size is not None else None,
+            seed=_get(m, "seed", int, "map", doc.get("seed", 0)),
+            options=options,
         )
         start_b = _cell(sp, "start", "supporter")
         t_max = _get(sp, "t_max", int, "supporter", None)
@@ -132,7 +138,11 @@ def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>", base: Path |
         )
     except ScenarioError as exn:
         raise ScenarioError(f"{source}: {exn}") from None
-    if scen.codebook != DEFAULT_CODEBOOK and base is not None and not Path(scen.codebook).is_absolute():
+    if (
+        scen.codebook != DEFAULT_CODEBOOK
+        and base is not None
+        and not Path(scen.codebook).is_absolute()
+    ):
         scen = scen.replace(codebook=str(base / scen.codebook))
     return _with_route(scen, route_spec, t_max)
 
@@ -141,10 +151,10 @@ def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
     """Expand ``supporter.route`` ("family" or a move string) into cells."""
     start = scen.supporter_route[0]
     if not isinstance(route_spec, str):
-        raise ScenarioError(f"{scen.source}: supporter.route must be \"family\" or a U/D/L/R string")
+        raise ScenarioError(f'{scen.source}: supporter.route must be "family" or a U/D/L/R string')
     if route_spec == "family":
         if t_max is None:
-            raise ScenarioError(f"{scen.source}: supporter.t_max is required with route = \"family\"")
+            raise ScenarioError(f'{scen.source}: supporter.t_max is required with route = "family"')
         from .mapsource import map_shape  # the family route needs the map's size
 
         route = family_route(start, map_shape(scen.map), t_max)
@@ -175,18 +185,26 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
     inside(scen.goal, "seeker.goal")
     for i, c in enumerate(scen.supporter_route):
         inside(c, f"supporter route cell {i}")
-        if i and abs(c[0] - scen.supporter_route[i - 1][0]) + abs(c[1] - scen.supporter_route[i - 1][1]) != 1:
+        if (
+            i
+            and abs(c[0] - scen.supporter_route[i - 1][0])
+            + abs(c[1] - scen.supporter_route[i - 1][1])
+            != 1
+        ):
             raise ScenarioError(
                 f"{src}: supporter route step {i} goes from {list(scen.supporter_route[i - 1])} to "
                 f"{list(c)}, which is not a neighbouring cell; the Supporter moves one cell per tick"
             )
-    for key, w in (("seeker.window", scen.seeker_window), ("supporter.window", scen.supporter_window)):
+    for key, w in (
+        ("seeker.window", scen.seeker_window),
+        ("supporter.window", scen.supporter_window),
+    ):
         if w < 3 or w % 2 == 0 or w > min(shape):
             raise ScenarioError(
                 f"{src}: {key} = {w}; a window must be odd, at least 3 (the Seeker must see its "
                 f"neighbours) and at most the map's side {min(shape)}"
             )
-    if not 0.0 < scen.a:
+    if not scen.a > 0.0:
         raise ScenarioError(f"{src}: planner.a = {scen.a} must be > 0 (a move always costs time)")
     if not 0.0 <= scen.epsilon <= 1.0:
         raise ScenarioError(f"{src}: planner.epsilon = {scen.epsilon} must be in [0, 1]")
@@ -197,7 +215,9 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
     if scen.lambda0 < 0:
         raise ScenarioError(f"{src}: encoder.lambda0 = {scen.lambda0} must be >= 0")
     if not 1 <= scen.max_steps <= MAX_STEPS_LIMIT:
-        raise ScenarioError(f"{src}: max_steps = {scen.max_steps} must be in [1, {MAX_STEPS_LIMIT}]")
+        raise ScenarioError(
+            f"{src}: max_steps = {scen.max_steps} must be in [1, {MAX_STEPS_LIMIT}]"
+        )
     if scen.vary not in VARY_CHOICES:
         raise ScenarioError(f"{src}: vary = {scen.vary!r}; choose one of {', '.join(VARY_CHOICES)}")
     if not scen.supporter_route:

@@ -1,0 +1,47 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tools.experiment import SimResult, run_experiment, tables, variant
+from world.scenario import load_scenario
+
+
+def _sim(i: int, fi: float, as_: float, u: float, bits: tuple[int, int] = (100, 40)) -> SimResult:
+    runs = {
+        "FI": {"cost": fi, "steps": 1, "reached": True, "paper_bits": bits[0], "payload_bytes": 1},
+        "AS": {"cost": as_, "steps": 1, "reached": True, "paper_bits": bits[1], "payload_bytes": 1},
+        "U": {"cost": u, "steps": 1, "reached": False, "paper_bits": 0, "payload_bytes": 0},
+    }
+    return SimResult(i, {}, 1.0, runs)
+
+
+def test_table_metrics_by_hand() -> None:
+    tb = tables([_sim(0, 1.0, 2.0, 4.0), _sim(1, 3.0, 3.0, 3.0), _sim(2, 2.0, 2.0, 1.0, (100, 60))])
+    fw = tb["frameworks"]
+    assert [fw[f]["neutral"] for f in ("FI", "AS", "U")] == [1, 1, 1]
+    assert (fw["FI"]["failures"], fw["AS"]["failures"], fw["U"]["failures"]) == (1, 1, 1)
+    assert fw["U"]["r_time"] == pytest.approx((4.0 + 1.0 + 1.0) / 3)
+    assert fw["AS"]["r_time"] == pytest.approx((2.0 + 1.0 + 2.0) / 3)
+    assert fw["AS"]["r_bits"] == pytest.approx((0.4 + 0.4 + 0.6) / 3)
+    assert fw["U"]["reached"] == 0 and fw["FI"]["r_oracle"] == pytest.approx(2.0)
+
+
+def test_variants_are_drawn_per_simulation_and_valid() -> None:
+    maze = load_scenario("maze")
+    a, da = variant(maze, 0, 3)
+    b, db = variant(maze, 0, 3)
+    c, dc = variant(maze, 0, 4)
+    assert da == db and da != dc and a.seeker_start == b.seeker_start
+    real = load_scenario("realistic")
+    v, d = variant(real, 1, 0)
+    assert len(v.supporter_route) == 60 and list(v.supporter_route[0]) == d["supporter_start"]
+
+
+@pytest.mark.slow
+def test_experiment_is_deterministic_and_independent_of_jobs() -> None:
+    maze = load_scenario("maze").replace(max_steps=150)
+    one = tables(run_experiment(maze, 2, seed=7, jobs=1))
+    two = tables(run_experiment(maze, 2, seed=7, jobs=2))
+    assert one["rows"] == two["rows"]
+    assert np.isfinite(one["frameworks"]["AS"]["r_bits"])
