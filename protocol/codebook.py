@@ -38,13 +38,23 @@ DEFAULT_CODEBOOK = "default"
 IndexArray = npt.NDArray[np.int64]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class Template:
     """One abstraction θ: its name and its blocks as arrays of ``(row, col)`` window offsets."""
 
     name: str
     blocks: tuple[IndexArray, ...]
     description: str = ""
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, Template)
+            and (self.name, self.description, len(self.blocks)) == (other.name, other.description, len(other.blocks))
+            and all(np.array_equal(a, b) for a, b in zip(self.blocks, other.blocks, strict=True))
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.name, tuple(b.tobytes() for b in self.blocks)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +161,18 @@ def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
         return Codebook(window=window, templates=templates)
     except CodebookError as exn:
         raise CodebookError(f"{source}: {exn}") from None
+
+
+def codebook_to_dict(cb: Codebook) -> dict[str, Any]:
+    """The JSON document of a codebook (inverse of :func:`codebook_from_dict`)."""
+    return {
+        "format": CODEBOOK_FORMAT,
+        "window": cb.window,
+        "templates": [
+            {"name": t.name, "description": t.description, "blocks": [b.tolist() for b in t.blocks]}
+            for t in cb.templates
+        ],
+    }
 
 
 def load_codebook(source: str | Path = DEFAULT_CODEBOOK) -> Codebook:

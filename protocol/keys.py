@@ -1,0 +1,77 @@
+"""Zenoh key expressions (plain strings; DESIGN.md §2). Every key lives under ``commap/<run-id>``.
+
+=====================================  ==============  ===================  ========================
+key                                    from → to       encoding             payload
+=====================================  ==============  ===================  ========================
+commap/<run>/hello/<role>              queryable       x-commap-sim/1       Hello (reply to world)
+commap/<run>/alive/<role>              liveliness      —                    token while running
+commap/<run>/alive/world               liveliness      —                    token while running
+commap/<run>/sense/<role>              world → robot   x-commap-sim/1       Sense
+commap/<run>/path                      seeker → sup.   x-commap-bits/1      Path
+commap/<run>/abstraction               sup. → seeker   x-commap-bits/1      Abstraction / Cells
+commap/<run>/move                      seeker → world  x-commap-sim/1       Move
+commap/<run>/end                       world → robots  x-commap-sim/1       End
+commap/<run>/abort                     any → all       x-commap-sim/1       Abort
+commap/<run>/report/<role>             robot → world   x-commap-sim/1       Report
+=====================================  ==============  ===================  ========================
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "commap"
+BITS_ENCODING = "x-commap-bits/1"  # MCAP message_encoding of the bit-packed channels
+SIM_ENCODING = "x-commap-sim/1"  # MCAP message_encoding of the msgpack channels (msgpack maps)
+_RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def check_run_id(run_id: str) -> str:
+    """A run id is 1–64 characters of ``A-Z a-z 0-9 _ . -`` (no key-expression wildcards)."""
+    if not _RUN_ID.match(run_id):
+        raise ValueError(f"run id {run_id!r} must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'")
+    return run_id
+
+
+def hello(run: str, role: str) -> str:
+    return f"{ROOT}/{run}/hello/{role}"
+
+
+def alive(run: str, role: str) -> str:
+    return f"{ROOT}/{run}/alive/{role}"
+
+
+def sense(run: str, role: str) -> str:
+    return f"{ROOT}/{run}/sense/{role}"
+
+
+def path(run: str) -> str:
+    return f"{ROOT}/{run}/path"
+
+
+def abstraction(run: str) -> str:
+    return f"{ROOT}/{run}/abstraction"
+
+
+def move(run: str) -> str:
+    return f"{ROOT}/{run}/move"
+
+
+def end(run: str) -> str:
+    return f"{ROOT}/{run}/end"
+
+
+def abort(run: str) -> str:
+    return f"{ROOT}/{run}/abort"
+
+
+def report(run: str, role: str) -> str:
+    return f"{ROOT}/{run}/report/{role}"
+
+
+BIT_PACKED_TOPICS = ("path", "abstraction")
+
+
+def encoding_of(key: str) -> str:
+    """The MCAP ``message_encoding`` of the channel recording ``key``."""
+    return BITS_ENCODING if key.rsplit("/", 1)[-1] in BIT_PACKED_TOPICS else SIM_ENCODING
