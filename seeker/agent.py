@@ -8,7 +8,8 @@ import numpy.typing as npt
 from protocol.config import RunConfig
 from protocol.decoder import Decoder
 from protocol.knowledge import Knowledge
-from protocol.messages import Path, decode_abstraction, encode_path
+from protocol.link import SeekerModel
+from protocol.messages import Path, encode_path
 
 from .planner import Plan, move_of, plan, planning_cost
 
@@ -18,50 +19,40 @@ Cell = tuple[int, int]
 class SeekerAgent:
     def __init__(self, cfg: RunConfig) -> None:
         self.cfg = cfg
-        self.codebook = cfg.active_codebook
-        self.knowledge = Knowledge(cfg.shape, cfg.n_m)
+        self.model = SeekerModel(cfg)
         self.decoder = Decoder()
         self.position: Cell = cfg.seeker_start
         self.tick = -1
-        self.estimate = np.full(self.knowledge.size, 0.5)
+        self.estimate = np.full(cfg.shape[0] * cfg.shape[1], 0.5)
         self.plan: Plan | None = None
 
+    @property
+    def knowledge(self) -> Knowledge:
+        return self.model.knowledge
+
     def _replan(self) -> Plan:
-        self.estimate = self.decoder.decode(self.knowledge).x
+        k = self.model.knowledge
+        self.estimate = self.decoder.decode(k).x
         cost = planning_cost(
-            self.estimate.reshape(self.cfg.shape),
-            self.knowledge.fixed.reshape(self.cfg.shape),
-            self.cfg.a,
-            self.cfg.epsilon,
+            self.estimate.reshape(self.cfg.shape), k.fixed.reshape(self.cfg.shape), self.cfg.a, self.cfg.epsilon
         )
         self.plan = plan(cost, self.position, self.cfg.goal)
         return self.plan
 
-    def on_sense(
-        self,
-        tick: int,
-        position: Cell,
-        cells: npt.NDArray[np.int64],
-        values: npt.NDArray[np.float64],
-    ) -> bytes:
-        """Its window at ``tick``: measure, decode, plan; returns the Path payload for the Supporter."""
+    def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> bytes:
+        """Its window at ``tick`` (true values, row-major): measure, decode, plan.
+
+        Returns the Path payload for the Supporter.
+        """
         self.tick, self.position = tick, position
-        self.knowledge.measure(cells, values)
+        self.model.seeker_at(position, values)
         p = self._replan()
         moves = tuple(move_of(a, b) for a, b in zip(p.path, p.path[1:], strict=False))
         return encode_path(Path(position, moves), self.cfg.shape)[0]
 
     def on_abstraction(self, payload: bytes) -> None:
         """The Supporter's (θ, o) for this tick: add its rows, decode, replan."""
-        center = self.cfg.supporter_route[self.tick]
-        cb = self.codebook
-
-        def k_of(theta: int) -> int:
-            return len(cb.sent_blocks(theta, center, self.cfg.shape, self.knowledge.known))
-
-        msg = decode_abstraction(payload, cb.index_bits, self.cfg.n_m, len(cb), k_of)
-        blocks = cb.sent_blocks(msg.theta, center, self.cfg.shape, self.knowledge.known)
-        self.knowledge.add_rows(blocks, msg.levels)
+        self.model.abstraction(self.tick, payload)
         self._replan()
 
     def next_move(self) -> int:

@@ -43,14 +43,9 @@ class SupporterAgent:
         self.decoder = Decoder()
         self.position: Cell | None = None
 
-    def on_sense(
-        self,
-        tick: int,
-        position: Cell,
-        cells: npt.NDArray[np.int64],
-        values: npt.NDArray[np.float64],
-    ) -> None:
-        """Its own window at ``tick`` (true values)."""
+    def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> None:
+        """Its own window at ``tick`` (true values, row-major over the in-map cells)."""
+        cells = window_cells(position, self.cfg.supporter_window, self.cfg.shape)
         self.position = position
         self.sensed[cells] = values
         self.mirror.fill_values(self.sensed)

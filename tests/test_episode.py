@@ -30,14 +30,15 @@ def _bits_per_message(scen, mode) -> list[int]:
     cfg = run_config(scen, mode)
     robots = InProcessRobots(cfg)
     bits: list[int] = []
-    original = robots.supporter_step
+    assert robots.supporter is not None
+    original = robots.supporter.on_path
 
-    def spy(*args):
-        sent = original(*args)
-        bits.append(sent.bits)
+    def spy(payload: bytes):
+        sent = original(payload)
+        bits.append(sent.bits)  # what the Supporter says it sent
         return sent
 
-    robots.supporter_step = spy  # type: ignore[method-assign]
+    robots.supporter.on_path = spy  # type: ignore[method-assign]
     ep = lockstep(scen, cfg, robots)
     assert sum(bits) == ep.paper_bits
     return bits

@@ -19,12 +19,13 @@ import numpy.typing as npt
 
 from protocol.codebook import load_codebook
 from protocol.config import RunConfig
-from protocol.errors import CodebookError
+from protocol.errors import CodebookError, DecodeError
+from protocol.link import SeekerModel
 from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
 from seeker.agent import SeekerAgent
 from seeker.planner import MOVES, cell_cost, plan
-from supporter.agent import Sent, SupporterAgent
+from supporter.agent import SupporterAgent
 
 from .errors import ScenarioError
 from .mapsource import build_map
@@ -35,17 +36,31 @@ IndexArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
 
 
+@dataclass(frozen=True, slots=True)
+class Window:
+    """A robot's sensed window at one tick: where it is and the true values, row-major."""
+
+    pos: Cell
+    values: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class Exchange:
+    """The bytes of one tick: the Seeker's path and the Supporter's abstraction (if any), and
+    the Seeker's move."""
+
+    path: bytes | None
+    abstraction: bytes | None
+    move: int
+
+
 class Robots(Protocol):
     """What the loop needs from the two robots, however they are reached."""
 
-    def seeker_sense(
-        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray
-    ) -> bytes: ...
-    def supporter_step(
-        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes
-    ) -> Sent: ...
-    def seeker_abstraction(self, tick: int, payload: bytes) -> None: ...
-    def seeker_move(self, tick: int) -> int: ...
+    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+        """Hand both robots their windows (``supporter`` is None once its route has ended or in
+        U mode) and return what they exchanged and the Seeker's move."""
+        ...
 
 
 @dataclass
@@ -114,21 +129,14 @@ class InProcessRobots:
         self.seeker = SeekerAgent(cfg)
         self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
 
-    def seeker_sense(self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray) -> bytes:
-        return self.seeker.on_sense(tick, pos, cells, values)
-
-    def supporter_step(
-        self, tick: int, pos: Cell, cells: IndexArray, values: FloatArray, path: bytes
-    ) -> Sent:
-        assert self.supporter is not None
-        self.supporter.on_sense(tick, pos, cells, values)
-        return self.supporter.on_path(path)
-
-    def seeker_abstraction(self, tick: int, payload: bytes) -> None:
-        self.seeker.on_abstraction(payload)
-
-    def seeker_move(self, tick: int) -> int:
-        return self.seeker.next_move()
+    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+        path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
+        payload = None
+        if supporter is not None and self.supporter is not None:
+            self.supporter.on_sense(tick, supporter.pos, supporter.values)
+            payload = self.supporter.on_path(path).payload
+            self.seeker.on_abstraction(payload)
+        return Exchange(path if supporter is not None else None, payload, self.seeker.next_move())
 
 
 def oracle_cost(scen: Scenario) -> float:
@@ -140,30 +148,45 @@ def oracle_cost(scen: Scenario) -> float:
 
 
 def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
-    """Run one episode tick by tick (DESIGN.md §3)."""
+    """Run one episode tick by tick (DESIGN.md §3).
+
+    Every figure is recomputed here from the bytes the robots exchanged: θ and ``n_θ`` by the
+    normative decoding side (:class:`protocol.link.SeekerModel`), path bits from the Path.
+    """
     truth = np.asarray(build_map(scen.map))
     flat = truth.ravel()
     true_cost = cell_cost(truth, scen.a, scen.epsilon)
     ep = Episode(mode=cfg.mode, trail=[scen.seeker_start])
+    model = SeekerModel(cfg)
     pos = scen.seeker_start
-    helped = cfg.mode != "u"
     for tick in range(scen.max_steps):
         cells = window_cells(pos, scen.seeker_window, cfg.shape)
-        path = robots.seeker_sense(tick, pos, cells, flat[cells])
-        if helped and tick < cfg.t_max:
-            ep.path_bits += path_bits(decode_path(path, cfg.shape), cfg.shape)
-            ep.path_bytes += len(path)
+        bwin = None
+        if cfg.mode != "u" and tick < cfg.t_max:
             bpos = cfg.supporter_route[tick]
-            bcells = window_cells(bpos, scen.supporter_window, cfg.shape)
-            sent = robots.supporter_step(tick, bpos, bcells, flat[bcells], path)
-            robots.seeker_abstraction(tick, sent.payload)
-            ep.paper_bits += sent.bits
-            ep.payload_bytes += len(sent.payload)
+            bwin = Window(bpos, flat[window_cells(bpos, scen.supporter_window, cfg.shape)])
+        ex = robots.step(tick, Window(pos, flat[cells]), bwin)
+        model.seeker_at(pos)
+        if bwin is not None:
+            if ex.path is None or ex.abstraction is None:
+                raise RuntimeError(f"tick {tick}: the robots exchanged no path or no abstraction")
+            path = decode_path(ex.path, cfg.shape)
+            if path.start != pos:
+                raise DecodeError(f"tick {tick}: the Seeker's path starts at {path.start}, not at {pos}")
+            ep.path_bits += path_bits(path, cfg.shape)
+            ep.path_bytes += len(ex.path)
+            got = model.abstraction(tick, ex.abstraction)
+            ep.paper_bits += got.bits
+            ep.payload_bytes += len(ex.abstraction)
             ep.messages += 1
-            ep.thetas.append(sent.theta)
-            ep.payloads.append(sent.payload)
-        dr, dc = MOVES[robots.seeker_move(tick)]
+            ep.thetas.append(got.theta)
+            ep.payloads.append(ex.abstraction)
+        if not 0 <= ex.move < len(MOVES):
+            raise DecodeError(f"tick {tick}: move {ex.move} is not one of 0..3")
+        dr, dc = MOVES[ex.move]
         pos = (pos[0] + dr, pos[1] + dc)
+        if not (0 <= pos[0] < cfg.shape[0] and 0 <= pos[1] < cfg.shape[1]):
+            raise DecodeError(f"tick {tick}: the Seeker's move leaves the map at {pos}")
         ep.trail.append(pos)
         ep.cost += float(true_cost[pos])
         ep.steps = tick + 1
