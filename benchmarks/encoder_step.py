@@ -21,7 +21,7 @@ from protocol.decoder import Estimate, decode_reference
 from protocol.knowledge import Knowledge, Rows
 from supporter.encoder import choose
 from tools.experiment import run_experiment
-from world.episode import run_episode
+from tools.inprocess import run_episode
 from world.scenario import load_scenario
 
 

@@ -34,7 +34,10 @@ class SeekerAgent:
         k = self.model.knowledge
         self.estimate = self.decoder.decode(k).x
         cost = planning_cost(
-            self.estimate.reshape(self.cfg.shape), k.fixed.reshape(self.cfg.shape), self.cfg.a, self.cfg.epsilon
+            self.estimate.reshape(self.cfg.shape),
+            k.fixed.reshape(self.cfg.shape),
+            self.cfg.a,
+            self.cfg.epsilon,
         )
         self.plan = plan(cost, self.position, self.cfg.goal)
         return self.plan

@@ -20,18 +20,23 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from protocol.grid import MOVES, cell_cost
+
+__all__ = [
+    "MOVES",
+    "Plan",
+    "cell_cost",
+    "cost_to_go",
+    "move_of",
+    "path_cost",
+    "plan",
+    "planning_cost",
+]
+
 Cell = tuple[int, int]
 FloatArray = npt.NDArray[np.float64]
 
-# (d_row, d_col) of UP, DOWN, LEFT, RIGHT: also the 2-bit move codes 0..3 on the wire
-MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
-MOVE_NAMES = ("UP", "DOWN", "LEFT", "RIGHT")
 TIE_TOL = 1e-9
-
-
-def cell_cost(x: FloatArray, a: float, eps: float) -> FloatArray:
-    """Eq. ``cell_cost``: ``x + a`` on feasible cells (``x ≤ ε``), ``N (ε + a)`` elsewhere."""
-    return np.where(x <= eps, x + a, x.size * (eps + a))
 
 
 def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float) -> FloatArray:

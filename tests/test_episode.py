@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from protocol.window import window_cells
-from world.episode import InProcessRobots, lockstep, run_config, run_episode
+from tools.inprocess import InProcessRobots, run_episode
+from world.episode import lockstep, run_config
 from world.scenario import load_scenario
 
 

@@ -28,3 +28,8 @@ def test_robots_do_not_import_each_other() -> None:
     assert not any(m.startswith("supporter") for m in seeker)
     assert not any(m.startswith("seeker") for m in supporter)
     assert "zenoh" not in seeker | supporter
+
+
+def test_world_does_not_import_the_robots() -> None:
+    mods = _modules_after("import world.episode, world.scenario, world.mapsource, world.recorder")
+    assert not any(m.split(".")[0] in ("seeker", "supporter", "tools") for m in mods)

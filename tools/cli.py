@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from protocol.errors import ProtocolError
-from world.episode import Episode, run_episode
+from tools.inprocess import run_episode
+from world.episode import Episode
 from world.errors import WorldError
 from world.scenario import load_scenario
 

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from seeker.planner import cell_cost, plan
-from world.episode import Episode, run_episode
+from tools.inprocess import run_episode
+from world.episode import Episode
 from world.errors import ScenarioError
 from world.mapsource import build_map
 from world.routes import family_route, route_family

@@ -5,8 +5,8 @@ the Supporter (while ``t < T_B,max``) updates its mirror, picks θ and sends it;
 replans and moves; the world moves the Seeker, adds the true cost of the entered cell (eq.
 ``acc_cost``) and ends the episode at the goal or at ``max_steps`` (a capped run is reported).
 
-The loop talks to the robots through :class:`Robots`; :class:`InProcessRobots` calls the sans-IO
-agents directly, the distributed runner moves the same bytes over Zenoh.
+The loop talks to the robots through :class:`Robots`: ``tools.inprocess.InProcessRobots`` calls
+the sans-IO agents directly, ``world.node.ZenohRobots`` moves the same bytes over Zenoh.
 """
 
 from __future__ import annotations
@@ -20,12 +20,10 @@ import numpy.typing as npt
 from protocol.codebook import load_codebook
 from protocol.config import RunConfig
 from protocol.errors import CodebookError, DecodeError
+from protocol.grid import MOVES, cell_cost
 from protocol.link import SeekerModel
 from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
-from seeker.agent import SeekerAgent
-from seeker.planner import MOVES, cell_cost, plan
-from supporter.agent import SupporterAgent
 
 from .errors import ScenarioError
 from .mapsource import build_map
@@ -71,7 +69,7 @@ class Episode:
     reached: bool = False
     steps: int = 0
     cost: float = 0.0
-    oracle_cost: float = 0.0
+    oracle_cost: float = 0.0  # filled in by whoever can plan on the truth (tools)
     paper_bits: int = 0  # Σ n_θ
     payload_bytes: int = 0  # Σ ceil(n_θ / 8), the abstraction payloads as produced
     path_bits: int = 0
@@ -122,31 +120,6 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
     )
 
 
-class InProcessRobots:
-    """Both agents in this process, exchanging the encoded bytes directly."""
-
-    def __init__(self, cfg: RunConfig) -> None:
-        self.seeker = SeekerAgent(cfg)
-        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
-
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
-        path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
-        payload = None
-        if supporter is not None and self.supporter is not None:
-            self.supporter.on_sense(tick, supporter.pos, supporter.values)
-            payload = self.supporter.on_path(path).payload
-            self.seeker.on_abstraction(payload)
-        return Exchange(path if supporter is not None else None, payload, self.seeker.next_move())
-
-
-def oracle_cost(scen: Scenario) -> float:
-    """Cost of the optimal path on the true map: the lower bound of every framework."""
-    truth = build_map(scen.map)
-    return plan(
-        cell_cost(np.asarray(truth), scen.a, scen.epsilon), scen.seeker_start, scen.goal
-    ).cost
-
-
 def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     """Run one episode tick by tick (DESIGN.md §3).
 
@@ -172,7 +145,9 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
                 raise RuntimeError(f"tick {tick}: the robots exchanged no path or no abstraction")
             path = decode_path(ex.path, cfg.shape)
             if path.start != pos:
-                raise DecodeError(f"tick {tick}: the Seeker's path starts at {path.start}, not at {pos}")
+                raise DecodeError(
+                    f"tick {tick}: the Seeker's path starts at {path.start}, not at {pos}"
+                )
             ep.path_bits += path_bits(path, cfg.shape)
             ep.path_bytes += len(ex.path)
             got = model.abstraction(tick, ex.abstraction)
@@ -193,11 +168,4 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
         if pos == scen.goal:
             ep.reached = True
             break
-    ep.oracle_cost = oracle_cost(scen)
     return ep
-
-
-def run_episode(scen: Scenario, mode: str = "as") -> Episode:
-    """One episode in this process."""
-    cfg = run_config(scen, mode)
-    return lockstep(scen, cfg, InProcessRobots(cfg))

@@ -1,0 +1,91 @@
+"""The MCAP recorder (DESIGN.md §6): every message the world routes, with the exact bytes.
+
+One file per run. Topic = the Zenoh key; payload = the bytes that travelled; bit-packed channels
+declare ``x-commap-bits/1`` and msgpack channels ``x-commap-sim/1`` (schema id 0, no schema).
+The scenario and versions go in a metadata record, the true map in an attachment (``.npy``).
+
+Records are written unchunked and the file is flushed at least once a second from a background
+thread, so a writer killed with SIGKILL loses at most the last second; ``finish`` writes the
+summary and index. ``commap recover`` streams what a killed writer left into an indexed file.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from mcap.writer import CompressionType, Writer
+
+from protocol.keys import encoding_of
+
+FLUSH_PERIOD_S = 0.5
+PROFILE = "commap"
+
+
+class Recorder:
+    """Append-only MCAP recording of one run; thread-safe."""
+
+    def __init__(
+        self, path: str | Path, metadata: dict[str, str], truth: npt.NDArray[np.float64]
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
+        self._writer = Writer(self._fh, use_chunking=False, compression=CompressionType.NONE)
+        self._lock = threading.Lock()
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.messages = 0
+        self._closed = False
+        self._writer.start(profile=PROFILE, library="commap")
+        now = time.time_ns()
+        self._writer.add_metadata("commap", metadata)
+        buf = io.BytesIO()
+        np.save(buf, np.asarray(truth, dtype=np.float64))
+        self._writer.add_attachment(now, now, "truth.npy", "application/x-npy", buf.getvalue())
+        self._fh.flush()
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, name="mcap-flush", daemon=True)
+        self._flusher.start()
+
+    def record(self, key: str, payload: bytes, log_time_ns: int | None = None) -> None:
+        """Record one message on ``key`` (its channel is created on first use)."""
+        t = time.time_ns() if log_time_ns is None else log_time_ns
+        with self._lock:
+            if self._closed:
+                return
+            ch = self._channels.get(key)
+            if ch is None:
+                ch = self._writer.register_channel(key, encoding_of(key), 0)
+                self._channels[key] = ch
+                self._seq[key] = 0
+            self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
+            self._seq[key] += 1
+            self.messages += 1
+
+    def add_metadata(self, name: str, data: dict[str, Any]) -> None:
+        with self._lock:
+            if not self._closed:
+                self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(FLUSH_PERIOD_S):
+            with self._lock:
+                if self._closed:
+                    return
+                self._fh.flush()
+
+    def finish(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        self._stop.set()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._writer.finish()
+            self._fh.close()
