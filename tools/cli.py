@@ -6,21 +6,29 @@ import argparse
 import csv
 import json
 import logging
+import signal
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from protocol.config import RunConfig
 from protocol.errors import ProtocolError
+from protocol.keys import check_run_id
 from tools.inprocess import run_episode
 from world.episode import Episode
-from world.errors import WorldError
+from world.errors import PeerLost, WorldError
+from world.node import WorldResult, serve_world
 from world.scenario import load_scenario
 
+from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
+from .net import add_network_args, zenoh_config
+from .robot import Node, run_robot
 
 log = logging.getLogger("commap")
+ZENOH_FRAMING_BYTES = 16  # measured on loopback per unbatched small message (DESIGN.md §5)
 
 
 def _episode_dict(ep: Episode) -> dict[str, Any]:
@@ -134,6 +142,94 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def format_summary(res: WorldResult) -> list[str]:
+    ep = res.episode
+    outcome = "reached the goal" if ep.reached else "stopped at the step cap"
+    lines = [
+        f"{outcome} in {ep.steps} steps; accumulated cost {ep.cost:.3f}",
+        f"supporter → seeker: {ep.messages} abstractions, {ep.paper_bits} paper bits (Σ n_θ), "
+        f"{ep.payload_bytes} payload bytes",
+        f"seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes",
+    ]
+    if res.fi_bits:
+        lines.append(
+            f"r_bits {ep.paper_bits / res.fi_bits:.3f} (FI would have sent {res.fi_bits} bits on this run)"
+        )
+    # link crossings: sense + move per tick; per abstraction tick the Supporter's sense, and the
+    # path and the abstraction twice each (robot -> router -> robot)
+    n_msgs = 2 * ep.steps + 5 * ep.messages
+    lines.append(
+        f"zenoh framing estimate: ~{ZENOH_FRAMING_BYTES} B x {n_msgs} messages = {ZENOH_FRAMING_BYTES * n_msgs} B"
+    )
+    for role, tcp in sorted(res.reports.items()):
+        if tcp:
+            lines.append(
+                f"measured TCP ({role}, from ss): sent {tcp.get('bytes_sent', 0)} B, "
+                f"received {tcp.get('bytes_received', 0)} B over {tcp.get('connections', 0)} connection(s)"
+            )
+    if res.record:
+        lines.append(f"recording: {res.record}")
+    return lines
+
+
+def cmd_world(args: argparse.Namespace) -> int:
+    scen = load_scenario(args.scenario)
+    run_id = check_run_id(args.run_id or time.strftime("run-%Y%m%d-%H%M%S"))
+    record = args.record if args.record is not None else f"runs/{run_id}.mcap"
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        res = serve_world(
+            scen,
+            args.mode,
+            zenoh_config(args, router=True),
+            run_id,
+            record or None,
+            args.pace,
+            args.join_timeout,
+        )
+    except PeerLost as exn:
+        print(f"commap world: peer lost: {exn}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"commap world: interrupted; recording finished at {record}", file=sys.stderr)
+        return 2
+    print(f"run {run_id}: " + "\n  ".join(format_summary(res)), flush=True)
+    if args.summary:
+        ep = res.episode
+        Path(args.summary).write_text(
+            json.dumps(
+                {
+                    "run_id": run_id,
+                    "fi_bits": res.fi_bits,
+                    "reports": res.reports,
+                    "record": res.record,
+                    **_episode_dict(ep),
+                    "payloads": [p.hex() for p in ep.payloads],
+                },
+                indent=1,
+            )
+        )
+    return 0
+
+
+def cmd_robot(args: argparse.Namespace) -> int:
+    from seeker.node import SeekerNode
+    from supporter.node import SupporterNode
+
+    make: Callable[[RunConfig], Node] = SeekerNode if args.command == "seeker" else SupporterNode
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return run_robot(
+            args.command, make, zenoh_config(args, router=False), args.run_id, args.join_timeout
+        )
+    except KeyboardInterrupt:
+        return 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="commap", description=__doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
@@ -155,6 +251,34 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json")
     e.add_argument("--csv")
     e.set_defaults(func=cmd_experiment)
+
+    w = sub.add_parser("world", help="the world: truth, clock, sensing, Zenoh router and recorder")
+    w.add_argument("--scenario", default="realistic")
+    w.add_argument("--mode", choices=("as", "fi", "u"), default="as")
+    w.add_argument("--record", help="MCAP file (default runs/<run-id>.mcap; '' to disable)")
+    w.add_argument(
+        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
+    )
+    w.add_argument(
+        "--join-timeout", type=float, default=30.0, help="seconds to wait for the robots"
+    )
+    w.add_argument("--summary", help="write the run's summary to this JSON file")
+    add_network_args(w, router=True)
+    w.set_defaults(func=cmd_world)
+    for role in ("seeker", "supporter"):
+        r = sub.add_parser(role, help=f"the {role} robot (needs only the world's endpoint)")
+        r.add_argument(
+            "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
+        )
+        add_network_args(r, router=False)
+        r.set_defaults(func=cmd_robot)
+    d = sub.add_parser(
+        "demo", help="world, seeker and supporter as three processes on this machine"
+    )
+    d.add_argument("--scenario", default="realistic")
+    d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
+    d.add_argument("--timeout", type=float, default=600.0)
+    d.set_defaults(func=cmd_demo)
     return p
 
 

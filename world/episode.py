@@ -169,3 +169,17 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
             ep.reached = True
             break
     return ep
+
+
+def fi_equivalent_bits(cfg: RunConfig, trail: list[Cell], ticks: int) -> int:
+    """Bits FI would have sent along this trail: ``n_m`` per cell of the Supporter's windows
+    that the Seeker had neither measured nor been sent, over the first ``ticks`` ticks."""
+    known = np.zeros(cfg.shape[0] * cfg.shape[1], dtype=bool)
+    total = 0
+    for tick in range(min(ticks, cfg.t_max, len(trail))):
+        known[window_cells(trail[tick], cfg.seeker_window, cfg.shape)] = True
+        window = window_cells(cfg.supporter_route[tick], cfg.supporter_window, cfg.shape)
+        new = window[~known[window]]
+        total += new.size
+        known[new] = True
+    return total * cfg.n_m

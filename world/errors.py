@@ -13,3 +13,11 @@ class ScenarioError(WorldError):
 
 class MapError(ScenarioError):
     """A map file cannot be read or a map generator got invalid parameters."""
+
+
+class PeerLost(WorldError):
+    """A robot (or the world) disappeared or aborted the run; processes exit with code 2."""
+
+
+class JoinTimeout(WorldError):
+    """A robot did not join within the start-up bound; the message names it and the fix."""

@@ -1,0 +1,58 @@
+"""The Supporter's node logic, sans-IO: which keys it listens to and what it answers.
+
+Per tick it needs its own Sense (from the world) and the Seeker's Path (from the Seeker, via the
+router); they may arrive in either order, so both are queued and the abstraction is computed when
+both of the same tick are there. Paths carry no tick: the k-th path is tick k (the Seeker sends
+one per tick while the route lasts).
+"""
+
+from __future__ import annotations
+
+from protocol import sim
+from protocol.config import RunConfig
+from protocol.errors import DecodeError
+
+from .agent import SupporterAgent
+
+Output = list[tuple[str, bytes]]
+MAX_PENDING = 4  # lockstep: at most one tick ahead; more is a broken peer
+
+
+class SupporterNode:
+    role = "supporter"
+    inputs = ("sense/supporter", "path")
+
+    def __init__(self, cfg: RunConfig) -> None:
+        self.cfg = cfg
+        self.agent = SupporterAgent(cfg)
+        self.senses: list[sim.Sense] = []
+        self.paths: list[bytes] = []
+        self.tick = 0
+
+    def on_message(self, topic: str, payload: bytes) -> Output:
+        if topic == "sense/supporter":
+            m = sim.decode(payload)
+            if not isinstance(m, sim.Sense) or m.tick != self.tick + len(self.senses):
+                raise DecodeError(
+                    f"expected the Sense of tick {self.tick + len(self.senses)} on {topic}, got {m}"
+                )
+            self.senses.append(m)
+        elif topic == "path":
+            self.paths.append(payload)
+        else:
+            raise DecodeError(f"the Supporter does not listen to {topic}")
+        if len(self.senses) > MAX_PENDING or len(self.paths) > MAX_PENDING:
+            raise DecodeError(
+                f"tick {self.tick}: more than {MAX_PENDING} messages ahead of the lockstep"
+            )
+        out: Output = []
+        while self.senses and self.paths:
+            s, p = self.senses.pop(0), self.paths.pop(0)
+            if s.tick >= self.cfg.t_max:
+                raise DecodeError(
+                    f"tick {s.tick}: a Sense arrived after the route ended (T_B,max = {self.cfg.t_max})"
+                )
+            self.agent.on_sense(s.tick, s.pos, s.values)
+            out.append(("abstraction", self.agent.on_path(p).payload))
+            self.tick = s.tick + 1
+        return out

@@ -1,0 +1,83 @@
+"""``commap demo``: the world, the Seeker and the Supporter as three processes on loopback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .net import free_port
+
+
+def launch(role: str, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", role, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def run_demo(
+    scenario: str, mode: str, timeout_s: float, run_id: str | None = None
+) -> tuple[int, str, dict]:
+    """Start the three processes, wait for them (bounded), return (exit code, output, summary)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run_id = run_id or time.strftime("demo-%Y%m%d-%H%M%S")
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = Path(tmp) / "summary.json"
+        procs = {
+            "world": launch(
+                "world",
+                "--scenario",
+                scenario,
+                "--mode",
+                mode,
+                "--listen",
+                endpoint,
+                "--run-id",
+                run_id,
+                "--record",
+                f"runs/{run_id}.mcap",
+                "--summary",
+                str(summary),
+            ),
+            "seeker": launch("seeker", "--connect", endpoint, "--run-id", run_id),
+        }
+        if mode != "u":
+            procs["supporter"] = launch("supporter", "--connect", endpoint, "--run-id", run_id)
+        deadline = time.monotonic() + timeout_s
+        outputs: dict[str, str] = {}
+        try:
+            for role, p in procs.items():
+                out, _ = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
+                outputs[role] = out
+        except subprocess.TimeoutExpired:
+            for p in procs.values():
+                p.kill()
+            return 1, f"demo: timed out after {timeout_s:.0f} s", {}
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        codes = {role: p.returncode for role, p in procs.items()}
+        text = outputs["world"].strip()
+        if any(codes.values()):
+            text += "\n" + "\n".join(
+                f"{r} exited {c}: {outputs[r].strip()[-400:]}" for r, c in codes.items() if c
+            )
+            return 1, text, {}
+        return 0, text, json.loads(summary.read_text())
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    code, text, _ = run_demo(args.scenario, args.mode, args.timeout)
+    print(text)
+    print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
+    return code

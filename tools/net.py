@@ -1,0 +1,62 @@
+"""The network flags shared by every process, defined once, and the Zenoh config they build.
+
+DESIGN.md §5: the world is a router that listens; robots are clients that connect (with a
+connect timeout, so start order does not matter); multicast scouting and gossip are off and
+endpoints always explicit; timestamping is off (it adds 26 B per message through a router).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+CONNECT_TIMEOUT_MS = 10_000
+
+
+def add_network_args(p: argparse.ArgumentParser, *, router: bool) -> None:
+    if router:
+        p.add_argument(
+            "--listen",
+            default=DEFAULT_ENDPOINT,
+            help=f"endpoint to listen on (default {DEFAULT_ENDPOINT}; "
+            "tcp/0.0.0.0:7447 across machines)",
+        )
+    else:
+        p.add_argument(
+            "--connect",
+            default=DEFAULT_ENDPOINT,
+            help=f"the world's endpoint (default {DEFAULT_ENDPOINT})",
+        )
+    p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
+    p.add_argument(
+        "--run-id",
+        default=None if not router else None,
+        help="run id (keys live under commap/<run-id>/)",
+    )
+
+
+def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
+    conf = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
+    conf.insert_json5("mode", json.dumps("router" if router else "client"))
+    if router:
+        conf.insert_json5("listen/endpoints", json.dumps([args.listen]))
+    else:
+        conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+        conf.insert_json5("connect/timeout_ms", json.dumps(CONNECT_TIMEOUT_MS))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5(
+        "timestamping/enabled", json.dumps({"router": False, "peer": False, "client": False})
+    )
+    return conf
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (for the demo and the tests)."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
