@@ -18,8 +18,8 @@ Output = list[tuple[str, bytes]]
 
 
 class SeekerNode:
-    role = "seeker"
-    inputs = ("sense/seeker", "abstraction")
+    role: str = "seeker"
+    inputs: tuple[str, ...] = ("sense/seeker", "abstraction")
 
     def __init__(self, cfg: RunConfig) -> None:
         self.cfg = cfg

@@ -19,8 +19,8 @@ MAX_PENDING = 4  # lockstep: at most one tick ahead; more is a broken peer
 
 
 class SupporterNode:
-    role = "supporter"
-    inputs = ("sense/supporter", "path")
+    role: str = "supporter"
+    inputs: tuple[str, ...] = ("sense/supporter", "path")
 
     def __init__(self, cfg: RunConfig) -> None:
         self.cfg = cfg

@@ -1,0 +1,189 @@
+"""The three real processes over Zenoh on loopback: results, start order, faults, recording."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from tools.inprocess import run_episode
+from tools.net import free_port
+from world.scenario import load_scenario
+
+pytestmark = pytest.mark.integration
+
+SCENARIO = """
+name = "small-maze"
+max_steps = 300
+[map]
+generator = "maze"
+size = 21
+seed = 3
+[seeker]
+start = [1, 1]
+goal = [19, 19]
+window = 3
+[supporter]
+start = [5, 10]
+route = "DDDDDDDDRRRRRRRR"
+window = 7
+[encoder]
+sigma = 3.33
+lambda0 = 0.001
+"""
+
+
+@pytest.fixture
+def scenario(tmp_path: Path) -> Path:
+    p = tmp_path / "small.toml"
+    p.write_text(SCENARIO)
+    return p
+
+
+class Procs:
+    """Processes started by a test; all killed by PID at the end, whatever happens."""
+
+    def __init__(self, cwd: Path) -> None:
+        self.cwd = cwd
+        self.procs: dict[str, subprocess.Popen[str]] = {}
+
+    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
+        p = subprocess.Popen(
+            [sys.executable, "-m", "tools.cli", *args], cwd=self.cwd, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True,
+        )
+        self.procs[name] = p
+        return p
+
+    def wait(self, name: str, timeout: float = 120) -> tuple[int, str]:
+        out, _ = self.procs[name].communicate(timeout=timeout)
+        return self.procs[name].returncode, out
+
+    def kill_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Procs]:
+    ps = Procs(tmp_path)
+    try:
+        yield ps
+    finally:
+        ps.kill_all()
+
+
+def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
+    procs.start("world", "world", "--scenario", str(scenario), "--listen", endpoint, "--run-id", "t1",
+                "--record", str(tmp / "run.mcap"), "--summary", str(tmp / "summary.json"), *extra)
+
+
+def _robots(procs: Procs, endpoint: str) -> None:
+    procs.start("seeker", "seeker", "--connect", endpoint)
+    procs.start("supporter", "supporter", "--connect", endpoint)
+
+
+def test_distributed_equals_in_process(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _robots(procs, endpoint)  # robots first: start order does not matter
+    time.sleep(0.5)
+    _world(procs, scenario, endpoint, tmp_path)
+    for name in ("world", "seeker", "supporter"):
+        code, out = procs.wait(name)
+        assert code == 0, f"{name}: {out}"
+    got = json.loads((tmp_path / "summary.json").read_text())
+    ref = run_episode(load_scenario(scenario), "as")
+    assert got["thetas"] == ref.thetas
+    assert got["payloads"] == [p.hex() for p in ref.payloads]
+    assert [tuple(c) for c in got["trail"]] == ref.trail
+    assert got["cost"] == ref.cost and got["payload_bytes"] == ref.payload_bytes
+    assert set(got["reports"]) == {"seeker", "supporter"}
+    assert got["reports"]["seeker"]["bytes_sent"] > ref.path_bytes  # real bytes include framing
+    with open(tmp_path / "run.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        topics = [c.topic for _, c, _ in reader.iter_messages()]
+        assert topics.count("commap/t1/abstraction") == len(ref.payloads)
+        assert topics.count("commap/t1/move") == ref.steps
+        encodings = {c.topic: c.message_encoding for c in reader.get_summary().channels.values()}
+    assert encodings["commap/t1/path"] == "x-commap-bits/1"
+    assert encodings["commap/t1/move"] == "x-commap-sim/1"
+
+
+def test_missing_robot_is_named(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--join-timeout", "2")
+    procs.start("seeker", "seeker", "--connect", endpoint)
+    code, out = procs.wait("world", 60)
+    assert code == 1
+    assert "supporter did not join" in out and "commap supporter --connect" in out
+
+
+def _messages(path: Path) -> list[str]:
+    with open(path, "rb") as fh:
+        return [c.topic for _, c, _ in make_reader(fh).iter_messages()]
+
+
+def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _robots(procs, endpoint)
+    time.sleep(3.0)  # well into the run
+    assert procs.procs["supporter"].poll() is None
+    os.kill(procs.procs["supporter"].pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    world_code, world_out = procs.wait("world", 30)
+    seeker_code, seeker_out = procs.wait("seeker", 30)
+    assert time.monotonic() - t0 < 5.0
+    assert world_code == 2, world_out
+    assert seeker_code == 2, seeker_out
+    topics = _messages(tmp_path / "run.mcap")  # finished by the world: indexed, readable
+    assert topics.count("commap/t1/move") >= 10
+
+
+def test_sigterm_on_the_world(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _robots(procs, endpoint)
+    time.sleep(3.0)
+    os.kill(procs.procs["world"].pid, signal.SIGTERM)
+    assert procs.wait("world", 30)[0] == 2
+    assert procs.wait("seeker", 30)[0] == 2
+    assert procs.wait("supporter", 30)[0] == 2
+    with open(tmp_path / "run.mcap", "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics.message_count > 10
+
+
+def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    import zenoh
+
+    from tools.net import zenoh_config
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _robots(procs, endpoint)
+    time.sleep(3.0)
+
+    class Args:
+        config = None
+        connect = endpoint
+
+    with zenoh.open(zenoh_config(Args(), router=False)) as s:  # type: ignore[arg-type]
+        s.put("commap/t1/move", b"\xc1garbage")
+        time.sleep(0.5)
+    code, out = procs.wait("world", 30)
+    assert code == 1, out
+    assert "commap/t1/move" in out and "tick" in out and "Traceback" not in out
+    assert procs.wait("seeker", 30)[0] in (1, 2)
+    assert procs.wait("supporter", 30)[0] in (1, 2)
+    assert _messages(tmp_path / "run.mcap").count("commap/t1/move") >= 1
