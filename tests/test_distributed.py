@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -108,7 +109,8 @@ def test_distributed_equals_in_process(procs: Procs, scenario: Path, tmp_path: P
     assert [tuple(c) for c in got["trail"]] == ref.trail
     assert got["cost"] == ref.cost and got["payload_bytes"] == ref.payload_bytes
     assert set(got["reports"]) == {"seeker", "supporter"}
-    assert got["reports"]["seeker"]["bytes_sent"] > ref.path_bytes  # real bytes include framing
+    if shutil.which("ss"):  # iproute2; .ci/deps installs it
+        assert got["reports"]["seeker"]["bytes_sent"] > ref.path_bytes  # real bytes include framing
     with open(tmp_path / "run.mcap", "rb") as fh:
         reader = make_reader(fh)
         topics = [c.topic for _, c, _ in reader.iter_messages()]

@@ -209,6 +209,7 @@ def cmd_world(args: argparse.Namespace) -> int:
                     "record": res.record,
                     **_episode_dict(ep),
                     "payloads": [p.hex() for p in ep.payloads],
+                    "tick_seconds": ep.tick_seconds,
                 },
                 indent=1,
             )

@@ -11,6 +11,7 @@ the sans-IO agents directly, ``world.node.ZenohRobots`` moves the same bytes ove
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -78,6 +79,7 @@ class Episode:
     trail: list[Cell] = field(default_factory=list)
     thetas: list[int] = field(default_factory=list)
     payloads: list[bytes] = field(default_factory=list)
+    tick_seconds: list[float] = field(default_factory=list)  # wall time of each robots.step
 
     @property
     def hit_cap(self) -> bool:
@@ -138,7 +140,9 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
         if cfg.mode != "u" and tick < cfg.t_max:
             bpos = cfg.supporter_route[tick]
             bwin = Window(bpos, flat[window_cells(bpos, scen.supporter_window, cfg.shape)])
+        t0 = time.perf_counter()
         ex = robots.step(tick, Window(pos, flat[cells]), bwin)
+        ep.tick_seconds.append(time.perf_counter() - t0)
         model.seeker_at(pos)
         if bwin is not None:
             if ex.path is None or ex.abstraction is None:
