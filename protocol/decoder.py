@@ -170,19 +170,21 @@ def solve_component(
     """
     order = np.lexsort((row, col))
     col_s, row_s = col[order], row[order]
-    cuts = np.flatnonzero(np.diff(col_s)) + 1
-    classes: dict[bytes, int] = {}
-    cls = np.empty(n_vars, dtype=np.int64)
-    members: list[IndexArray] = []
-    for j, rows_of_j in zip(col_s[np.r_[0, cuts]], np.split(row_s, cuts), strict=True):
-        k = classes.setdefault(rows_of_j.tobytes(), len(classes))
-        if k == len(members):
-            members.append(rows_of_j)
-        cls[j] = k
-    size = np.bincount(cls, minlength=len(classes)).astype(np.float64)
-    r_idx = np.concatenate(members)
-    c_idx = np.repeat(np.arange(len(members)), [m.size for m in members])
-    a = sp.csc_matrix((size[c_idx], (r_idx, c_idx)), shape=(n_rows, len(members)))
+    # each variable's sorted rows as a padded line; identical lines = one class (exact grouping)
+    degree = np.bincount(col_s, minlength=n_vars)
+    start = np.concatenate(([0], np.cumsum(degree)[:-1]))
+    lines = np.full((n_vars, int(degree.max())), -1, dtype=np.int64)
+    lines[col_s, np.arange(col_s.size) - start[col_s]] = row_s
+    _, first, inverse = np.unique(lines, axis=0, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)  # classes in order of appearance
+    cls = rank[inverse.ravel()]
+    size = np.bincount(cls, minlength=first.size).astype(np.float64)
+    rep = np.sort(first)  # the first variable of each class, in class order
+    r_idx = lines[rep].ravel()
+    c_idx = np.repeat(np.arange(rep.size), lines.shape[1])
+    keep = r_idx >= 0
+    a = sp.csc_matrix((size[c_idx[keep]], (r_idx[keep], c_idx[keep])), shape=(n_rows, rep.size))
     return solve_box_qp(a, lo, hi, size)[cls]
 
 
@@ -192,8 +194,7 @@ def solve_box_qp(
     """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel)."""
     m, n = a.shape
     w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
-    eye = sp.identity(n, format="csc")
-    g = sp.vstack((a, -a, eye, -eye), format="csc")
+    g = _stack_constraints(sp.csc_matrix(a))
     h = np.concatenate((hi, -lo, np.ones(n), np.zeros(n)))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
@@ -202,7 +203,7 @@ def solve_box_qp(
     settings.max_iter = 200
     try:
         solver = clarabel.DefaultSolver(
-            sp.diags(w, format="csc"),
+            sp.csc_matrix((w, np.arange(n), np.arange(n + 1)), shape=(n, n)),
             -PRIOR * w,
             g,
             h,
@@ -220,6 +221,23 @@ def solve_box_qp(
         )
     x = np.clip(np.asarray(sol.x, dtype=np.float64), 0.0, 1.0)
     return x
+
+
+def _stack_constraints(a: sp.csc_matrix) -> sp.csc_matrix:
+    """``[A; −A; I; −I]`` in CSC, built column by column without scipy's generic stacking."""
+    m, n = a.shape
+    a.sort_indices()
+    nnz = np.diff(a.indptr)
+    indptr = np.concatenate(([0], np.cumsum(2 * nnz + 2)))
+    col = np.repeat(np.arange(n), nnz)
+    pos = indptr[col] + (np.arange(a.indices.size) - a.indptr[col])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1])
+    indices[pos], data[pos] = a.indices, a.data
+    indices[pos + nnz[col]], data[pos + nnz[col]] = a.indices + m, -a.data
+    indices[indptr[1:] - 2], data[indptr[1:] - 2] = 2 * m + np.arange(n), 1.0
+    indices[indptr[1:] - 1], data[indptr[1:] - 1] = 2 * m + n + np.arange(n), -1.0
+    return sp.csc_matrix((data, indices, indptr), shape=(2 * m + 2 * n, n))
 
 
 def decode_reference(k: Knowledge, extra: Rows | None = None) -> FloatArray:
