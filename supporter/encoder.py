@@ -57,14 +57,19 @@ def choose(
     n_i = codebook.index_bits
     best: Choice | None = None
     costs = []
+    distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
     for theta in range(len(codebook)):
         blocks, lv = candidate(codebook, theta, center, mirror, sensed)
         bits = len(blocks) * mirror.n_m + n_i
         if len(codebook) == 1:  # nothing to choose: skip the decode
             return Choice(theta, blocks, lv, bits, (0.0,))
-        x = decoder.decode(mirror, Rows.from_blocks(blocks, lv)).x
-        err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
-        j = float(np.dot(w2, err * err)) + lambda0 * bits
+        rows = Rows.from_blocks(blocks, lv)
+        key = rows.ptr.tobytes() + rows.cells.tobytes() + rows.levels.tobytes()
+        if key not in distortion:
+            x = decoder.decode(mirror, rows).x
+            err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
+            distortion[key] = float(np.dot(w2, err * err))
+        j = distortion[key] + lambda0 * bits
         costs.append(j)
         if best is None or j < min(costs[:-1]):
             best = Choice(theta, blocks, lv, bits, ())
