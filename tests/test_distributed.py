@@ -58,8 +58,11 @@ class Procs:
 
     def start(self, name: str, *args: str) -> subprocess.Popen[str]:
         p = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", *args], cwd=self.cwd, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, text=True,
+            [sys.executable, "-m", "tools.cli", *args],
+            cwd=self.cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
         )
         self.procs[name] = p
         return p
@@ -85,8 +88,21 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
-    procs.start("world", "world", "--scenario", str(scenario), "--listen", endpoint, "--run-id", "t1",
-                "--record", str(tmp / "run.mcap"), "--summary", str(tmp / "summary.json"), *extra)
+    procs.start(
+        "world",
+        "world",
+        "--scenario",
+        str(scenario),
+        "--listen",
+        endpoint,
+        "--run-id",
+        "t1",
+        "--record",
+        str(tmp / "run.mcap"),
+        "--summary",
+        str(tmp / "summary.json"),
+        *extra,
+    )
 
 
 def _robots(procs: Procs, endpoint: str) -> None:
@@ -189,3 +205,39 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
     assert procs.wait("seeker", 30)[0] in (1, 2)
     assert procs.wait("supporter", 30)[0] in (1, 2)
     assert _messages(tmp_path / "run.mcap").count("commap/t1/move") >= 1
+
+
+def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    """World B joins world A's router; both runs' robots connect to A; run ids keep them apart.
+
+    A's run is paced to be the longer one: the router the robots use must outlive their run."""
+    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    for run, listen, extra in (("ra", a, ("--pace", "0.03")), ("rb", b, ("--connect", a))):
+        procs.start(
+            f"world-{run}",
+            "world",
+            "--scenario",
+            str(scenario),
+            "--listen",
+            listen,
+            "--run-id",
+            run,
+            "--record",
+            str(tmp_path / f"{run}.mcap"),
+            "--summary",
+            str(tmp_path / f"{run}.json"),
+            *extra,
+        )
+        procs.start(f"seeker-{run}", "seeker", "--connect", a, "--run-id", run)
+        procs.start(f"supporter-{run}", "supporter", "--connect", a, "--run-id", run)
+    for name in list(procs.procs):
+        code, out = procs.wait(name)
+        assert code == 0, f"{name}: {out}"
+    ra, rb = (json.loads((tmp_path / f"{r}.json").read_text()) for r in ("ra", "rb"))
+    assert ra["payloads"] == rb["payloads"] and ra["run_id"] != rb["run_id"]
+    assert {c.topic.split("/")[1] for c in _channels(tmp_path / "rb.mcap")} == {"rb"}
+
+
+def _channels(path: Path) -> list:
+    with open(path, "rb") as fh:
+        return list(make_reader(fh).get_summary().channels.values())

@@ -20,6 +20,12 @@ CONNECT_TIMEOUT_MS = 10_000
 def add_network_args(p: argparse.ArgumentParser, *, router: bool) -> None:
     if router:
         p.add_argument(
+            "--connect",
+            action="append",
+            default=[],
+            help="another Zenoh router to join (repeatable): several runs can share one network",
+        )
+        p.add_argument(
             "--listen",
             default=DEFAULT_ENDPOINT,
             help=f"endpoint to listen on (default {DEFAULT_ENDPOINT}; "
@@ -44,6 +50,8 @@ def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
     conf.insert_json5("mode", json.dumps("router" if router else "client"))
     if router:
         conf.insert_json5("listen/endpoints", json.dumps([args.listen]))
+        if args.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(args.connect)))
     else:
         conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
         conf.insert_json5("connect/timeout_ms", json.dumps(CONNECT_TIMEOUT_MS))
