@@ -49,7 +49,8 @@ class Template:
     def __eq__(self, other: object) -> bool:
         return (
             isinstance(other, Template)
-            and (self.name, self.description, len(self.blocks)) == (other.name, other.description, len(other.blocks))
+            and (self.name, self.description, len(self.blocks))
+            == (other.name, other.description, len(other.blocks))
             and all(np.array_equal(a, b) for a, b in zip(self.blocks, other.blocks, strict=True))
         )
 

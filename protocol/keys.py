@@ -3,16 +3,16 @@
 =====================================  ==============  ===================  ========================
 key                                    from → to       encoding             payload
 =====================================  ==============  ===================  ========================
-commap/<run>/hello/<role>              queryable       x-commap-sim/1       Hello (reply to world)
+commap/<run>/hello/<role>              queryable       msgpack              Hello (reply to world)
 commap/<run>/alive/<role>              liveliness      —                    token while running
 commap/<run>/alive/world               liveliness      —                    token while running
-commap/<run>/sense/<role>              world → robot   x-commap-sim/1       Sense
+commap/<run>/sense/<role>              world → robot   msgpack              Sense
 commap/<run>/path                      seeker → sup.   x-commap-bits/1      Path
 commap/<run>/abstraction               sup. → seeker   x-commap-bits/1      Abstraction / Cells
-commap/<run>/move                      seeker → world  x-commap-sim/1       Move
-commap/<run>/end                       world → robots  x-commap-sim/1       End
-commap/<run>/abort                     any → all       x-commap-sim/1       Abort
-commap/<run>/report/<role>             robot → world   x-commap-sim/1       Report
+commap/<run>/move                      seeker → world  msgpack              Move
+commap/<run>/end                       world → robots  msgpack              End
+commap/<run>/abort                     any → all       msgpack              Abort
+commap/<run>/report/<role>             robot → world   msgpack              Report
 =====================================  ==============  ===================  ========================
 """
 
@@ -22,14 +22,16 @@ import re
 
 ROOT = "commap"
 BITS_ENCODING = "x-commap-bits/1"  # MCAP message_encoding of the bit-packed channels
-SIM_ENCODING = "x-commap-sim/1"  # MCAP message_encoding of the msgpack channels (msgpack maps)
+SIM_ENCODING = "msgpack"  # MCAP message_encoding of the msgpack channels (DESIGN.md §6)
 _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
 def check_run_id(run_id: str) -> str:
     """A run id is 1–64 characters of ``A-Z a-z 0-9 _ . -`` (no key-expression wildcards)."""
-    if not _RUN_ID.match(run_id):
-        raise ValueError(f"run id {run_id!r} must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'")
+    if not _RUN_ID.fullmatch(run_id):
+        raise ValueError(
+            f"run id {run_id!r} must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'"
+        )
     return run_id
 
 

@@ -134,7 +134,7 @@ def test_distributed_equals_in_process(procs: Procs, scenario: Path, tmp_path: P
         assert topics.count("commap/t1/move") == ref.steps
         encodings = {c.topic: c.message_encoding for c in reader.get_summary().channels.values()}
     assert encodings["commap/t1/path"] == "x-commap-bits/1"
-    assert encodings["commap/t1/move"] == "x-commap-sim/1"
+    assert encodings["commap/t1/move"] == "msgpack"
 
 
 def test_missing_robot_is_named(procs: Procs, scenario: Path, tmp_path: Path) -> None:
