@@ -146,6 +146,33 @@ def test_missing_robot_is_named(procs: Procs, scenario: Path, tmp_path: Path) ->
     assert "supporter did not join" in out and "commap supporter --connect" in out
 
 
+def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> None:
+    """Block until ``n`` Move messages of ``run`` have been seen on the network (bounded)."""
+    import threading
+
+    import zenoh
+
+    from tools.net import zenoh_config
+
+    class Args:
+        config = None
+        connect = endpoint
+
+    seen = [0]
+    done = threading.Event()
+
+    def on_move(_: zenoh.Sample) -> None:
+        seen[0] += 1
+        if seen[0] >= n:
+            done.set()
+
+    with zenoh.open(zenoh_config(Args(), router=False)) as s:  # type: ignore[arg-type]
+        sub = s.declare_subscriber(f"commap/{run}/move", on_move)
+        ok = done.wait(timeout)
+        sub.undeclare()
+    assert ok, f"only {seen[0]} moves of run {run} within {timeout} s"
+
+
 def _messages(path: Path) -> list[str]:
     with open(path, "rb") as fh:
         return [c.topic for _, c, _ in make_reader(fh).iter_messages()]
@@ -153,9 +180,9 @@ def _messages(path: Path) -> list[str]:
 
 def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
     _robots(procs, endpoint)
-    time.sleep(3.0)  # well into the run
+    wait_for_moves(endpoint, "t1", 10)  # well into the run
     assert procs.procs["supporter"].poll() is None
     os.kill(procs.procs["supporter"].pid, signal.SIGKILL)
     t0 = time.monotonic()
@@ -170,9 +197,9 @@ def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> N
 
 def test_sigterm_on_the_world(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
     _robots(procs, endpoint)
-    time.sleep(3.0)
+    wait_for_moves(endpoint, "t1", 10)
     os.kill(procs.procs["world"].pid, signal.SIGTERM)
     assert procs.wait("world", 30)[0] == 2
     assert procs.wait("seeker", 30)[0] == 2
@@ -188,9 +215,9 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
     from tools.net import zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05")
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
     _robots(procs, endpoint)
-    time.sleep(3.0)
+    wait_for_moves(endpoint, "t1", 3)
 
     class Args:
         config = None
