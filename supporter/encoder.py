@@ -8,6 +8,7 @@ the Seeker's knowledge) and ``n_θ = k_θ·n_m + n_i``. Ties go to the lowest te
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,8 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True, slots=True)
 class Choice:
-    """The selected abstraction θ*, its blocks and levels, its bits and the costs of every θ."""
+    """The selected abstraction θ*, its blocks and levels, its bits and the cost J of every θ
+    (``inf`` for a template pruned because its bandwidth term alone exceeds the best J)."""
 
     theta: int
     blocks: list[IndexArray]
@@ -51,27 +53,32 @@ def choose(
     lambda0: float,
 ) -> Choice:
     """Lines 4–11 of Algorithm 1: try every θ with the mirrored decoder, keep the cheapest."""
+    n_i = codebook.index_bits
+    candidates = [
+        candidate(codebook, theta, center, mirror, sensed) for theta in range(len(codebook))
+    ]
+    bits = [len(blocks) * mirror.n_m + n_i for blocks, _ in candidates]
+    if len(codebook) == 1:  # nothing to choose: skip the decode
+        return Choice(0, candidates[0][0], candidates[0][1], bits[0], (0.0,))
     seen = np.isfinite(sensed)
     w2 = np.where(seen, weights.ravel() ** 2, 0.0)
     truth = np.where(seen, sensed, 0.0)
-    n_i = codebook.index_bits
-    best: Choice | None = None
-    costs = []
+    costs = [math.inf] * len(codebook)
+    best = (math.inf, len(codebook))  # (J, θ): lowest J, then lowest θ
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
-    for theta in range(len(codebook)):
-        blocks, lv = candidate(codebook, theta, center, mirror, sensed)
-        bits = len(blocks) * mirror.n_m + n_i
-        if len(codebook) == 1:  # nothing to choose: skip the decode
-            return Choice(theta, blocks, lv, bits, (0.0,))
+    # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
+    # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
+    for theta in sorted(range(len(codebook)), key=lambda t: (bits[t], t)):
+        if lambda0 * bits[theta] > best[0]:
+            continue
+        blocks, lv = candidates[theta]
         rows = Rows.from_blocks(blocks, lv)
         key = rows.ptr.tobytes() + rows.cells.tobytes() + rows.levels.tobytes()
         if key not in distortion:
             x = decoder.decode(mirror, rows).x
             err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
             distortion[key] = float(np.dot(w2, err * err))
-        j = distortion[key] + lambda0 * bits
-        costs.append(j)
-        if best is None or j < min(costs[:-1]):
-            best = Choice(theta, blocks, lv, bits, ())
-    assert best is not None
-    return Choice(best.theta, best.blocks, best.levels, best.bits, tuple(costs))
+        costs[theta] = distortion[key] + lambda0 * bits[theta]
+        best = min(best, (costs[theta], theta))
+    theta = best[1]
+    return Choice(theta, candidates[theta][0], candidates[theta][1], bits[theta], tuple(costs))
