@@ -30,13 +30,17 @@ def main() -> None:
     demo_s = time.perf_counter() - t0
     if code:
         raise SystemExit(f"demo failed:\n{text}")
-    assert summary["payloads"] == [b.hex() for b in ep.payloads], "distributed run differs from in-process"
+    assert summary["payloads"] == [b.hex() for b in ep.payloads], (
+        "distributed run differs from in-process"
+    )
     local = statistics.median(ep.tick_seconds)
     remote = statistics.median(summary["tick_seconds"])
     print(f"{args.scenario} / {args.mode}: {ep.steps} ticks, same bytes both ways")
     print(f"  median tick in-process:  {local * 1e3:8.2f} ms")
     print(f"  median tick distributed: {remote * 1e3:8.2f} ms")
-    print(f"  added per tick:          {(remote - local) * 1e3:8.2f} ms  (ratio {remote / local:.2f})")
+    print(
+        f"  added per tick:          {(remote - local) * 1e3:8.2f} ms  (ratio {remote / local:.2f})"
+    )
     print(f"  commap demo wall time, start-up included: {demo_s:.1f} s")
 
 

@@ -45,3 +45,19 @@ def test_experiment_is_deterministic_and_independent_of_jobs() -> None:
     two = tables(run_experiment(maze, 2, seed=7, jobs=2))
     assert one["rows"] == two["rows"]
     assert np.isfinite(one["frameworks"]["AS"]["r_bits"])
+
+
+@pytest.mark.slow
+def test_sweep_trades_bits_for_time_and_plots(tmp_path) -> None:
+    from tools.plots import plot_experiment, plot_sweep
+    from tools.sweep import run_sweep
+
+    maze = load_scenario("maze").replace(max_steps=80)
+    maze = maze.replace(supporter_route=maze.supporter_route[:12])
+    sw = run_sweep(maze, [0.0, 0.05], sims=2, seed=1, jobs=1)
+    free, costly = sw["points"]
+    assert free["r_bits"] > costly["r_bits"]  # a higher λ₀ sends fewer bits
+    assert 0 < costly["r_bits"] < 1 and free["r_oracle"] >= 1 and sw["U"]["r_oracle"] >= 1
+    assert plot_sweep(sw, tmp_path, "maze").stat().st_size > 10_000
+    tb = tables(run_experiment(maze, 2, seed=1, jobs=1))
+    assert all(p.stat().st_size > 10_000 for p in plot_experiment(tb, tmp_path, "maze"))

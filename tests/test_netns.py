@@ -39,8 +39,10 @@ def three_hosts() -> Iterator[dict[str, tuple[str, str]]]:
         pytest.skip("needs root and iproute2 to create network namespaces")
     tag = f"{os.getpid() % 10000}"
     bridge = f"cmbr{tag}"
-    hosts = {role: (f"cm{role[:2]}{tag}", f"{SUBNET.format(os.getpid() % 200)}.{i + 1}")
-             for i, role in enumerate(("world", "seeker", "supporter"))}
+    hosts = {
+        role: (f"cm{role[:2]}{tag}", f"{SUBNET.format(os.getpid() % 200)}.{i + 1}")
+        for i, role in enumerate(("world", "seeker", "supporter"))
+    }
     made: list[str] = []
     try:
         _ip("link", "add", bridge, "type", "bridge")
@@ -71,15 +73,32 @@ def test_three_namespaces(three_hosts: dict[str, tuple[str, str]], tmp_path: Pat
     cli = [sys.executable, "-m", "tools.cli"]
     procs: list[subprocess.Popen[str]] = []
     try:
+
         def start(role: str, *args: str) -> subprocess.Popen[str]:
             ns = three_hosts[role][0]
-            p = subprocess.Popen(["ip", "netns", "exec", ns, *cli, role, *args], cwd=tmp_path,
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            p = subprocess.Popen(
+                ["ip", "netns", "exec", ns, *cli, role, *args],
+                cwd=tmp_path,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
             procs.append(p)
             return p
 
-        world = start("world", "--scenario", str(scenario), "--listen", endpoint, "--run-id", "ns",
-                      "--record", str(tmp_path / "ns.mcap"), "--summary", str(tmp_path / "s.json"))
+        world = start(
+            "world",
+            "--scenario",
+            str(scenario),
+            "--listen",
+            endpoint,
+            "--run-id",
+            "ns",
+            "--record",
+            str(tmp_path / "ns.mcap"),
+            "--summary",
+            str(tmp_path / "s.json"),
+        )
         seeker = start("seeker", "--connect", endpoint)
         supporter = start("supporter", "--connect", endpoint)
         outs = [p.communicate(timeout=180)[0] for p in (world, seeker, supporter)]

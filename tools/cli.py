@@ -25,10 +25,11 @@ from world.scenario import load_scenario
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
 from .net import add_network_args, zenoh_config
+from .recording_cli import register_recording_commands
 from .robot import Node, run_robot
+from .summary import summary_lines
 
 log = logging.getLogger("commap")
-ZENOH_FRAMING_BYTES = 16  # measured on loopback per unbatched small message (DESIGN.md §5)
 
 
 def _episode_dict(ep: Episode) -> dict[str, Any]:
@@ -80,7 +81,7 @@ def format_table(tb: dict[str, Any]) -> str:
     """The paper's Table I/II layout, plus our extra rows."""
     fw = tb["frameworks"]
     head = f"{'':>14}" + "".join(
-        f"{n:>16}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
+        f"{n:>18}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
     )
     lines = [head]
 
@@ -88,7 +89,7 @@ def format_table(tb: dict[str, Any]) -> str:
         cells = []
         for f in FRAMEWORKS:
             v = fw[f].get(key)
-            cells.append(f"{'-':>16}" if v is None else f"{v:>16{fmt}}")
+            cells.append(f"{'-':>18}" if v is None else f"{v:>18{fmt}}")
         lines.append(f"{label:>14}" + "".join(cells))
 
     row("failures", "failures", "d")
@@ -119,6 +120,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
     if args.json:
         Path(args.json).write_text(json.dumps(tb, indent=1))
+    if args.plot:
+        from .plots import plot_experiment  # matplotlib only when asked for
+
+        for path in plot_experiment(tb, Path(args.plot), scen.name):
+            print(f"figure: {path}")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -149,28 +155,18 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def format_summary(res: WorldResult) -> list[str]:
     ep = res.episode
     outcome = "reached the goal" if ep.reached else "stopped at the step cap"
-    lines = [
-        f"{outcome} in {ep.steps} steps; accumulated cost {ep.cost:.3f}",
-        f"supporter → seeker: {ep.messages} abstractions, {ep.paper_bits} paper bits (Σ n_θ), "
-        f"{ep.payload_bytes} payload bytes",
-        f"seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes",
-    ]
-    if res.fi_bits:
-        lines.append(
-            f"r_bits {ep.paper_bits / res.fi_bits:.3f} (FI would have sent {res.fi_bits} bits on this run)"
-        )
-    # link crossings: sense + move per tick; per abstraction tick the Supporter's sense, and the
-    # path and the abstraction twice each (robot -> router -> robot)
-    n_msgs = 2 * ep.steps + 5 * ep.messages
-    lines.append(
-        f"zenoh framing estimate: ~{ZENOH_FRAMING_BYTES} B x {n_msgs} messages = {ZENOH_FRAMING_BYTES * n_msgs} B"
+    lines = summary_lines(
+        f"{outcome} in {ep.steps} steps",
+        ep.cost,
+        ep.messages,
+        ep.paper_bits,
+        ep.payload_bytes,
+        ep.path_bits,
+        ep.path_bytes,
+        res.fi_bits,
+        ep.steps,
+        res.reports,
     )
-    for role, tcp in sorted(res.reports.items()):
-        if tcp:
-            lines.append(
-                f"measured TCP ({role}, from ss): sent {tcp.get('bytes_sent', 0)} B, "
-                f"received {tcp.get('bytes_received', 0)} B over {tcp.get('connections', 0)} connection(s)"
-            )
     if res.record:
         lines.append(f"recording: {res.record}")
     return lines
@@ -231,6 +227,39 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return 2
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+
+    scen = load_scenario(args.scenario)
+    try:
+        lambdas = [float(x) for x in args.lambdas.split(",") if x.strip()]
+    except ValueError:
+        print(
+            f"commap sweep: error: --lambdas {args.lambdas!r} must be comma-separated numbers, e.g. 0,0.002,0.01"
+        )
+        return 1
+    if not lambdas or min(lambdas) < 0:
+        print("commap sweep: error: give at least one λ₀ >= 0 with --lambdas")
+        return 1
+    t0 = time.perf_counter()
+    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=args.jobs or default_jobs())
+    print(
+        f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
+    )
+    print(f"{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
+    for p in sw["points"]:
+        print(f"{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
+    print(f"{'FI':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
+    print(f"{'U':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(sw, indent=1))
+    if args.plot:
+        from .plots import plot_sweep
+
+        print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="commap", description=__doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
@@ -251,7 +280,23 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json")
     e.add_argument("--csv")
+    e.add_argument(
+        "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
+    )
     e.set_defaults(func=cmd_experiment)
+    sw = sub.add_parser(
+        "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
+    )
+    sw.add_argument("--scenario", default="realistic")
+    sw.add_argument(
+        "--lambdas", required=True, help="comma-separated λ₀ values, e.g. 0,0.001,0.004,0.02"
+    )
+    sw.add_argument("--sims", type=int, default=50)
+    sw.add_argument("--jobs", type=int, default=0)
+    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--json")
+    sw.add_argument("--plot", metavar="DIR")
+    sw.set_defaults(func=cmd_sweep)
 
     w = sub.add_parser("world", help="the world: truth, clock, sensing, Zenoh router and recorder")
     w.add_argument("--scenario", default="realistic")
@@ -280,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     d.add_argument("--timeout", type=float, default=600.0)
     d.set_defaults(func=cmd_demo)
+    register_recording_commands(sub)
     return p
 
 

@@ -1,0 +1,166 @@
+"""Recordings for the tests of the offline tools, made in this process (no Zenoh), and edits.
+
+:func:`make_recording` runs the lockstep loop with both agents in-process and records, with the
+world's own :class:`world.recorder.Recorder`, the keys and bytes a distributed run records
+(``world/node.py``): the Hellos, then per tick the two Senses, the Path, the Abstraction and the
+Move, then the End and the Reports, and the summary metadata. The integration tests check the
+same tools on recordings of the real three processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from protocol import keys, sim
+from tools.inprocess import InProcessRobots
+from world.episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from world.mapsource import build_map
+from world.node import summary_metadata
+from world.recorder import Recorder
+from world.scenario import Scenario, load_scenario
+
+RUN = "t1"
+SMALL = """
+name = "small-maze"
+max_steps = 300
+[map]
+generator = "maze"
+size = 21
+seed = 3
+[seeker]
+start = [1, 1]
+goal = [19, 19]
+window = 3
+[supporter]
+start = [5, 10]
+route = "DDDDDDDDRRRRRRRR"
+window = 7
+[encoder]
+sigma = 3.33
+lambda0 = 0.001
+"""
+REPORTS = {
+    "seeker": {"bytes_sent": 4321, "bytes_received": 9876, "connections": 1},
+    "supporter": {"bytes_sent": 1234, "bytes_received": 5678, "connections": 1},
+}
+
+
+def small_scenario(tmp: Path) -> Scenario:
+    p = tmp / "small.toml"
+    p.write_text(SMALL)
+    return load_scenario(p)
+
+
+class _Recording:
+    def __init__(self, robots: InProcessRobots, rec: Recorder) -> None:
+        self.robots, self.rec = robots, rec
+
+    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+        r = self.rec
+        r.record(
+            keys.sense(RUN, "seeker"), sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
+        )
+        if supporter is not None:
+            sense = sim.Sense(tick, supporter.pos, tuple(supporter.values))
+            r.record(keys.sense(RUN, "supporter"), sim.encode(sense))
+        ex = self.robots.step(tick, seeker, supporter)
+        if ex.path is not None and ex.abstraction is not None:
+            r.record(keys.path(RUN), ex.path)
+            r.record(keys.abstraction(RUN), ex.abstraction)
+        r.record(keys.move(RUN), sim.encode(sim.Move(tick, ex.move)))
+        return ex
+
+
+def make_recording(path: Path, scen: Scenario, mode: str = "as") -> tuple[Episode, int]:
+    """Record one in-process episode to ``path``; returns it and FI's bits on its trail."""
+    cfg = run_config(scen, mode)
+    meta = {
+        "run_id": RUN,
+        "mode": mode,
+        "protocol_version": str(sim.PROTOCOL_VERSION),
+        "scenario": json.dumps(dataclasses.asdict(scen)),
+        "commap": "test",
+    }
+    rec = Recorder(path, meta, np.asarray(build_map(scen.map)))
+    roles = ("seeker",) if mode == "u" else ("supporter", "seeker")
+    for role in roles:
+        rec.record(keys.hello(RUN, role), sim.encode(sim.Hello(RUN, role, cfg)))
+    ep = lockstep(scen, cfg, _Recording(InProcessRobots(cfg), rec))
+    rec.record(keys.end(RUN), sim.encode(sim.End(ep.steps - 1, ep.reached, ep.steps, ep.cost)))
+    reports = {r: REPORTS[r] for r in roles}
+    for role in roles:
+        rec.record(keys.report(RUN, role), sim.encode(sim.Report(role, reports[role])))
+    fi = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+    rec.add_metadata("summary", {**summary_metadata(ep, reports), "fi_equivalent_bits": fi})
+    rec.finish()
+    return ep, fi
+
+
+Edit = Callable[[int, str, bytes], bytes | None]  # (index, topic, data) -> new data, None = drop
+
+
+def rewrite(
+    src: Path,
+    dst: Path,
+    edit: Edit = lambda i, topic, data: data,
+    metadata: Callable[[str, dict[str, str]], dict[str, str]] = lambda name, d: d,
+) -> None:
+    """Copy a recording with the standard reader and writer, editing messages or metadata."""
+    with open(src, "rb") as fh, open(dst, "wb") as out:
+        reader = make_reader(fh)
+        header = reader.get_header()
+        w = Writer(out, use_chunking=False, compression=CompressionType.NONE)
+        w.start(profile=header.profile, library=header.library)
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, metadata(m.name, dict(m.metadata)))
+        for a in reader.iter_attachments():
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        channels: dict[str, int] = {}
+        for i, (_, ch, msg) in enumerate(reader.iter_messages(log_time_order=False)):
+            data = edit(i, ch.topic, msg.data)
+            if data is None:
+                continue
+            if ch.topic not in channels:
+                channels[ch.topic] = w.register_channel(ch.topic, ch.message_encoding, 0)
+            w.add_message(channels[ch.topic], msg.log_time, data, msg.publish_time, msg.sequence)
+        w.finish()
+
+
+class Procs:
+    """``commap`` processes started by a test; every one killed by PID at the end."""
+
+    def __init__(self, cwd: Path) -> None:
+        self.cwd = cwd
+        self.procs: dict[str, subprocess.Popen[str]] = {}
+
+    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
+        p = subprocess.Popen(
+            [sys.executable, "-m", "tools.cli", *args],
+            cwd=self.cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.procs[name] = p
+        return p
+
+    def wait(self, name: str, timeout: float = 120) -> tuple[int, str]:
+        out, _ = self.procs[name].communicate(timeout=timeout)
+        return self.procs[name].returncode, out
+
+    def kill_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)

@@ -1,0 +1,271 @@
+"""``commap info``: what a recording holds and its bit accounting, recomputed from the bytes.
+
+Nothing is copied from the writer's ``summary`` metadata or the End message: the trail comes from
+the recorded Moves, the cost from the recorded true map (eq. ``acc_cost``), θ and ``n_θ`` from the
+recorded Abstractions decoded by the normative side (:class:`protocol.link.SeekerModel`), path
+bits from the recorded Paths, FI's bits from the trail (:func:`world.episode.fi_equivalent_bits`),
+TCP bytes from the robots' recorded Reports. The figures are those ``commap demo`` prints; the
+summary metadata is only compared with them (``summary_agrees``).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from protocol.errors import DecodeError
+from protocol.grid import MOVE_NAMES, MOVES, cell_cost
+from protocol.link import Received, SeekerModel
+from protocol.messages import Path, decode_path, path_bits
+from world.episode import fi_equivalent_bits
+
+from .recording import RE_RECORD, Recording, RecordingError, Run, Tick, ticks
+from .summary import ZENOH_FRAMING_BYTES, framing_messages
+
+Cell = tuple[int, int]
+SENDS = {  # which topics each process publishes
+    "world": ("hello/", "sense/", "end"),
+    "seeker": ("path", "move", "report/seeker"),
+    "supporter": ("abstraction", "report/supporter"),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class LinkTick:
+    """One tick decoded: where the Seeker was, its Path, the Abstraction (θ, n_θ, blocks)."""
+
+    tick: int
+    pos: Cell
+    path: Path | None
+    path_bits: int
+    received: Received | None
+
+
+@dataclass
+class Decoded:
+    """The run replayed at the world's level: trail, cost and every link message decoded."""
+
+    trail: list[Cell]
+    cost: float
+    reached: bool
+    steps: int
+    link: list[LinkTick]
+
+
+def decode_run(rec: Recording, run: Run) -> Decoded:
+    """Walk the recorded ticks as the world's lockstep loop does, decoding every link message."""
+    cfg = rec.config
+    true_cost = cell_cost(rec.truth, cfg.a, cfg.epsilon)
+    model = SeekerModel(cfg)
+    pos, trail, cost, link, steps = cfg.seeker_start, [cfg.seeker_start], 0.0, [], 0
+    for t in run.ticks:
+        if t.seeker.pos != pos:
+            raise RecordingError(
+                f"{rec.where(t.seeker_msg, t.tick)}: the Seeker is sensed at {list(t.seeker.pos)} "
+                f"but its Moves put it at {list(pos)}; {RE_RECORD}"
+            )
+        model.seeker_at(pos)
+        path, pbits, got = None, 0, None
+        if t.path is not None:
+            try:
+                path = decode_path(t.path.data, cfg.shape)
+            except DecodeError as exn:
+                raise rec.bad_bytes(t.path, exn, t.tick) from None
+            pbits = path_bits(path, cfg.shape)
+        if t.abstraction is not None:
+            try:
+                got = model.abstraction(t.tick, t.abstraction.data)
+            except DecodeError as exn:
+                raise rec.bad_bytes(t.abstraction, exn, t.tick) from None
+        link.append(LinkTick(t.tick, pos, path, pbits, got))
+        if t.move is None:
+            break  # a truncated last tick
+        dr, dc = MOVES[t.move.move]
+        pos = (pos[0] + dr, pos[1] + dc)
+        if not (0 <= pos[0] < cfg.shape[0] and 0 <= pos[1] < cfg.shape[1]):
+            raise RecordingError(
+                f"{rec.where(t.move_msg or t.seeker_msg, t.tick)}: the move "
+                f"{MOVE_NAMES[t.move.move]} leaves the map; {RE_RECORD}"
+            )
+        trail.append(pos)
+        cost += float(true_cost[pos])
+        steps = t.tick + 1
+        if pos == cfg.goal:
+            break
+    return Decoded(trail, cost, trail[-1] == cfg.goal, steps, link)
+
+
+@dataclass
+class TopicStats:
+    topic: str
+    messages: int
+    bytes: int
+    encoding: str
+
+
+@dataclass
+class Info:
+    """Everything ``commap info`` shows (``to_dict`` is its ``--json``)."""
+
+    file: str
+    file_bytes: int
+    complete: bool
+    stop: str | None
+    run_id: str
+    scenario: str
+    mode: str
+    protocol_version: str
+    versions: dict[str, str]
+    duration_s: float
+    ticks: int
+    outcome: str
+    reached: bool
+    steps: int
+    cost: float
+    topics: list[TopicStats]
+    abstractions: int
+    paper_bits: int  # Σ n_θ
+    payload_bytes: int
+    padding_bits: int
+    theta_histogram: dict[str, int]  # "θ name" -> count
+    fi_bits: int  # FI's bits on the ticks the Supporter flew (0 in U), as the world reports it
+    fi_route_messages: int  # the ticks of the Supporter's route on this trail (also in U)
+    fi_route_bits: int  # what FI would have sent on them
+    fi_route_bytes: int
+    r_bits: float | None
+    paths: int
+    path_bits: int
+    path_bytes: int
+    zenoh_messages: int
+    zenoh_framing_bytes: int
+    tcp: dict[str, dict[str, int]]
+    robots: dict[str, dict[str, int]]
+    per_tick: list[dict[str, Any]] = field(default_factory=list)
+    summary_agrees: bool | None = None  # the writer's summary metadata vs these figures
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
+    max_steps = int(rec.scenario.get("max_steps", 0) or 0)
+    if dec.reached:
+        return "reached the goal"
+    if run.abort is not None:
+        return f"aborted at tick {len(run.ticks) - 1}: {run.abort.reason}"
+    if max_steps and dec.steps >= max_steps:
+        return "stopped at the step cap"
+    if not rec.complete or run.end is None:
+        return f"recording ends at tick {len(run.ticks) - 1} (the writer did not finish)"
+    return "stopped at the step cap"
+
+
+def _fi_per_tick(rec: Recording, dec: Decoded, n: int) -> list[int]:
+    """FI's bits tick by tick: differences of the cumulative :func:`fi_equivalent_bits`."""
+    cum = [fi_equivalent_bits(rec.config, dec.trail, t) for t in range(n + 1)]
+    return [b - a for a, b in zip(cum, cum[1:], strict=False)]
+
+
+def _robots(rec: Recording) -> dict[str, dict[str, int]]:
+    out = {}
+    for robot, prefixes in SENDS.items():
+        mine = [m for m in rec.messages if m.suffix.startswith(prefixes)]
+        out[robot] = {"messages": len(mine), "bytes": sum(len(m.data) for m in mine)}
+    return out
+
+
+def _agrees(rec: Recording, info: Info) -> bool | None:
+    s = rec.summary
+    if s is None:
+        return None
+    ours = {
+        "reached": str(info.reached),
+        "steps": str(info.steps),
+        "paper_bits": str(info.paper_bits),
+        "payload_bytes": str(info.payload_bytes),
+        "path_bits": str(info.path_bits),
+        "path_bytes": str(info.path_bytes),
+        "messages": str(info.abstractions),
+        "fi_equivalent_bits": str(info.fi_bits),
+    }
+    same = all(s.get(k) == v for k, v in ours.items())
+    return same and abs(float(s.get("cost", "nan")) - info.cost) <= 1e-9 * max(1.0, info.cost)
+
+
+def info(rec: Recording) -> Info:
+    """The accounting of ``rec``, every figure recomputed from the recorded bytes."""
+    run = ticks(rec)
+    dec = decode_run(rec, run)
+    link = [lt for lt in dec.link if lt.received is not None]
+    n_msgs = len(link)
+    topics: dict[str, TopicStats] = {}
+    for m in rec.messages:
+        ts = topics.setdefault(m.topic, TopicStats(m.topic, 0, 0, m.encoding))
+        ts.messages += 1
+        ts.bytes += len(m.data)
+    by_theta = Counter(lt.received.theta for lt in link if lt.received)
+    names = [t.name for t in rec.config.active_codebook.templates]
+    flown = n_msgs if rec.config.mode != "u" else min(dec.steps, rec.config.t_max)
+    fi = _fi_per_tick(rec, dec, flown)
+    paper_bits = sum(lt.received.bits for lt in link if lt.received)
+    payload_bytes = sum(len(t.abstraction.data) for t in run.ticks if t.abstraction is not None)
+    path_msgs = [t.path for t in run.ticks if t.path is not None]
+    times = [m.log_time for m in rec.messages]
+    per_tick = [_tick_row(t, lt, fi, names) for t, lt in zip(run.ticks, dec.link, strict=False)]
+    out = Info(
+        file=str(rec.path),
+        file_bytes=rec.scan.size,
+        complete=rec.complete,
+        stop=rec.scan.stop,
+        run_id=rec.run_id,
+        scenario=str(rec.scenario.get("name", "?")),
+        mode=rec.config.mode,
+        protocol_version=rec.meta.get("protocol_version", "?"),
+        versions={k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
+        duration_s=(max(times) - min(times)) / 1e9 if times else 0.0,
+        ticks=len(run.ticks),
+        outcome=_outcome(rec, run, dec),
+        reached=dec.reached,
+        steps=dec.steps,
+        cost=dec.cost,
+        topics=list(topics.values()),
+        abstractions=n_msgs,
+        paper_bits=paper_bits,
+        payload_bytes=payload_bytes,
+        padding_bits=8 * payload_bytes - paper_bits,
+        theta_histogram={f"{th} {names[th]}": by_theta[th] for th in sorted(by_theta)},
+        fi_bits=sum(fi) if rec.config.mode != "u" else 0,
+        fi_route_messages=flown,
+        fi_route_bits=sum(fi),
+        fi_route_bytes=sum((b + 7) // 8 for b in fi),
+        r_bits=paper_bits / sum(fi) if sum(fi) else None,
+        paths=len(path_msgs),
+        path_bits=sum(lt.path_bits for lt in dec.link),
+        path_bytes=sum(len(m.data) for m in path_msgs),
+        zenoh_messages=framing_messages(dec.steps, n_msgs),
+        zenoh_framing_bytes=ZENOH_FRAMING_BYTES * framing_messages(dec.steps, n_msgs),
+        tcp={role: dict(r.tcp) for role, r in sorted(run.reports.items())},
+        robots=_robots(rec),
+        per_tick=per_tick,
+    )
+    out.summary_agrees = _agrees(rec, out)
+    return out
+
+
+def _tick_row(t: Tick, lt: LinkTick, fi: list[int], names: list[str]) -> dict[str, Any]:
+    row: dict[str, Any] = {"tick": t.tick, "pos": list(lt.pos)}
+    if t.move is not None:
+        row["move"] = MOVE_NAMES[t.move.move]
+    if lt.received is not None and t.abstraction is not None:
+        row.update(
+            theta=lt.received.theta,
+            template=names[lt.received.theta],
+            k=len(lt.received.blocks),
+            bits=lt.received.bits,
+            payload_bytes=len(t.abstraction.data),
+            fi_bits=fi[t.tick] if t.tick < len(fi) else None,
+        )
+    if lt.path is not None:
+        row.update(path_moves=len(lt.path.moves), path_bits=lt.path_bits)
+    return row
