@@ -108,15 +108,20 @@ class Decoder:
         red = _reduce(k, rows)
         n_rows = len(rows)
         active = red.u > 0
-        # bipartite graph cells (0..N-1) — rows (N..N+R-1); components of rows give the QPs
         n = k.size
-        g = sp.coo_matrix(
-            (np.ones(red.cell.size), (red.cell, n + red.rid)), shape=(n + n_rows, n + n_rows)
-        )
-        _, label = connected_components(g, directed=False)
-        row_label = label[n:]
-        rows_per_label = np.bincount(row_label[active], minlength=label.max() + 1)
-        single = active & (rows_per_label[row_label] == 1)
+        if red.cell.size == 0 or np.bincount(red.cell).max() <= 1:
+            # no unknown cell is in two rows (e.g. FI): every active row is its own component
+            row_label = np.arange(n_rows)
+            single = active
+        else:
+            # bipartite graph cells (0..N-1) — rows (N..N+R-1); components of rows give the QPs
+            g = sp.coo_matrix(
+                (np.ones(red.cell.size), (red.cell, n + red.rid)), shape=(n + n_rows, n + n_rows)
+            )
+            _, label = connected_components(g, directed=False)
+            row_label = label[n:]
+            rows_per_label = np.bincount(row_label[active], minlength=label.max() + 1)
+            single = active & (rows_per_label[row_label] == 1)
         # closed form for one-row components
         u = np.maximum(red.u, 1)
         s = np.clip(red.u / 2.0, np.maximum(red.lo, 0.0), np.minimum(red.hi, red.u))

@@ -54,8 +54,11 @@ def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: fl
 
 
 @lru_cache(maxsize=16)
-def _grid_edges(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """Directed 4-neighbour edges (src, dst) of a rows×cols grid, flat indices."""
+def _reversed_grid(
+    rows: int, cols: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """CSR structure (indptr, indices, degree) of the 4-neighbour grid: row ``d`` lists the
+    neighbours of cell ``d``, in increasing order."""
     idx = np.arange(rows * cols).reshape(rows, cols)
     pairs = [
         (idx[1:, :], idx[:-1, :]),
@@ -63,18 +66,22 @@ def _grid_edges(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArra
         (idx[:, 1:], idx[:, :-1]),
         (idx[:, :-1], idx[:, 1:]),
     ]
-    src = np.concatenate([p[0].ravel() for p in pairs])
-    dst = np.concatenate([p[1].ravel() for p in pairs])
-    return src, dst
+    frm = np.concatenate([p[0].ravel() for p in pairs])
+    to = np.concatenate([p[1].ravel() for p in pairs])
+    order = np.lexsort((to, frm))
+    degree = np.bincount(frm, minlength=rows * cols)
+    indptr = np.concatenate(([0], np.cumsum(degree))).astype(np.int64)
+    return indptr, to[order].astype(np.int64), degree
 
 
 def cost_to_go(cost: FloatArray, goal: Cell) -> FloatArray:
     """For every cell, the least cost of the cells entered on a path from it to ``goal``."""
     rows, cols = cost.shape
-    src, dst = _grid_edges(rows, cols)
+    indptr, indices, degree = _reversed_grid(rows, cols)
     flat = cost.ravel()
-    # reversed graph: an edge dst -> src weighted by the cost of entering dst in the forward graph
-    g = sp.csr_matrix((flat[dst], (dst, src)), shape=(flat.size, flat.size))
+    # reversed graph: an edge d -> n for each neighbour n, weighted by the cost of entering d
+    # (the forward edge n -> d), so every entry of row d is cost[d]
+    g = sp.csr_matrix((np.repeat(flat, degree), indices, indptr), shape=(flat.size, flat.size))
     dist = dijkstra(g, directed=True, indices=goal[0] * cols + goal[1])
     return np.asarray(dist, dtype=np.float64).reshape(rows, cols)
 

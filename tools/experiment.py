@@ -88,13 +88,29 @@ def _summary(ep: Episode) -> dict[str, Any]:
     }
 
 
+_uninformed: dict[str, Episode] = {}  # per process: U does not depend on the Supporter
+
+
+def _run(v: Scenario, fw: str) -> Episode:
+    if fw != "U":
+        return run_episode(v, _MODE[fw])
+    # U never sees the route or the encoder parameters, so the realistic experiment (which varies
+    # only the route) needs one U episode, not one per simulation; the memo is exact
+    key = repr(
+        v.replace(supporter_route=v.supporter_route[:1], sigma=0.0, lambda0=0.0, codebook="")
+    )
+    if key not in _uninformed:
+        _uninformed[key] = run_episode(v, "u")
+    return _uninformed[key]
+
+
 def simulate(scen: Scenario, seed: int, s: int) -> SimResult:
     """One simulation: the same drawn episode under FI, AS and U."""
     v, drawn = variant(scen, seed, s)
     runs = {}
     oracle = 0.0
     for fw in FRAMEWORKS:
-        ep = run_episode(v, _MODE[fw])
+        ep = _run(v, fw)
         runs[fw] = _summary(ep)
         oracle = ep.oracle_cost
     return SimResult(s, drawn, oracle, runs)
