@@ -11,10 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import signal
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -135,32 +131,3 @@ def rewrite(
                 channels[ch.topic] = w.register_channel(ch.topic, ch.message_encoding, 0)
             w.add_message(channels[ch.topic], msg.log_time, data, msg.publish_time, msg.sequence)
         w.finish()
-
-
-class Procs:
-    """``commap`` processes started by a test; every one killed by PID at the end."""
-
-    def __init__(self, cwd: Path) -> None:
-        self.cwd = cwd
-        self.procs: dict[str, subprocess.Popen[str]] = {}
-
-    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
-        p = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", *args],
-            cwd=self.cwd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        self.procs[name] = p
-        return p
-
-    def wait(self, name: str, timeout: float = 120) -> tuple[int, str]:
-        out, _ = self.procs[name].communicate(timeout=timeout)
-        return self.procs[name].returncode, out
-
-    def kill_all(self) -> None:
-        for p in self.procs.values():
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)

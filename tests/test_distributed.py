@@ -6,8 +6,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +16,8 @@ from mcap.reader import make_reader
 from tools.inprocess import run_episode
 from tools.net import free_port
 from world.scenario import load_scenario
+
+from .procs import Procs
 
 pytestmark = pytest.mark.integration
 
@@ -47,35 +47,6 @@ def scenario(tmp_path: Path) -> Path:
     p = tmp_path / "small.toml"
     p.write_text(SCENARIO)
     return p
-
-
-class Procs:
-    """Processes started by a test; all killed by PID at the end, whatever happens."""
-
-    def __init__(self, cwd: Path) -> None:
-        self.cwd = cwd
-        self.procs: dict[str, subprocess.Popen[str]] = {}
-
-    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
-        p = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", *args],
-            cwd=self.cwd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        self.procs[name] = p
-        return p
-
-    def wait(self, name: str, timeout: float = 120) -> tuple[int, str]:
-        out, _ = self.procs[name].communicate(timeout=timeout)
-        return self.procs[name].returncode, out
-
-    def kill_all(self) -> None:
-        for p in self.procs.values():
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
 
 
 @pytest.fixture

@@ -23,7 +23,8 @@ from tools.net import free_port
 from tools.recording import open_recording
 from tools.recording_cli import summary_lines
 
-from .recording_helpers import SMALL, Procs
+from .procs import Procs
+from .recording_helpers import SMALL
 from .test_recording_files import stream_count
 from .test_recording_tools import commap
 

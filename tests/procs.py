@@ -1,0 +1,38 @@
+"""Processes started by the integration tests, killed by PID whatever happens."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+
+class Procs:
+    """Processes started by a test; all killed by PID at the end, whatever happens."""
+
+    def __init__(self, cwd: Path) -> None:
+        self.cwd = cwd
+        self.procs: dict[str, subprocess.Popen[str]] = {}
+
+    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
+        p = subprocess.Popen(
+            [sys.executable, "-m", "tools.cli", *args],
+            cwd=self.cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.procs[name] = p
+        return p
+
+    def wait(self, name: str, timeout: float = 120) -> tuple[int, str]:
+        out, _ = self.procs[name].communicate(timeout=timeout)
+        return self.procs[name].returncode, out
+
+    def kill_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
