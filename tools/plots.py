@@ -66,12 +66,12 @@ def plot_sweep(sweep: dict[str, Any], out: Path, title: str) -> Path:
         color=COLOURS["AS"],
         label="AS, one point per λ₀",
     )
-    for p in pts:
+    for i, p in enumerate(pts):  # alternate sides so that close points stay readable
         ax.annotate(
             f"λ₀={p['lambda0']:g}",
             (p["r_bits"], p["r_oracle"]),
             textcoords="offset points",
-            xytext=(5, 5),
+            xytext=(6, 6 if i % 2 else -12),
             fontsize=8,
         )
     ax.plot(
