@@ -1,7 +1,8 @@
 """Per-tick cost of running distributed: the same episode in-process and over Zenoh on loopback.
 
 Prints the median tick time of both (the time of one lockstep exchange, measured by the world's
-loop in both cases), the added overhead per tick, and the wall time of ``commap demo`` (three
+loop in both cases; the best of ``--repeat`` runs of each), the added overhead per tick, and the
+wall time of ``commap demo`` (three
 process start-up included) on the same scenario.
 
     python benchmarks/distributed_overhead.py [--scenario maze] [--mode as]
@@ -22,6 +23,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--scenario", default="maze")
     p.add_argument("--mode", default="as", choices=("as", "fi", "u"))
+    p.add_argument("--repeat", type=int, default=3, help="runs of each; the best median is kept")
     args = p.parse_args()
 
     ep = run_episode(load_scenario(args.scenario), args.mode)
