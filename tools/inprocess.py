@@ -20,6 +20,10 @@ class InProcessRobots:
     def __init__(self, cfg: RunConfig) -> None:
         self.seeker = SeekerAgent(cfg)
         self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
+        if self.supporter is not None:
+            # one content-keyed cache for both decoders: the Seeker's decode after θ* is the
+            # Supporter's decode of that candidate, so it is a cache hit (same results, less time)
+            self.supporter.decoder = self.seeker.decoder
 
     def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
         path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
