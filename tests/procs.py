@@ -8,6 +8,27 @@ import subprocess
 import sys
 from pathlib import Path
 
+# a small maze run (81 ticks, 16 of them with the Supporter) that the integration tests share
+SMALL_SCENARIO = """
+name = "small-maze"
+max_steps = 300
+[map]
+generator = "maze"
+size = 21
+seed = 3
+[seeker]
+start = [1, 1]
+goal = [19, 19]
+window = 3
+[supporter]
+start = [5, 10]
+route = "DDDDDDDDRRRRRRRR"
+window = 7
+[encoder]
+sigma = 3.33
+lambda0 = 0.001
+"""
+
 
 class Procs:
     """Processes started by a test; all killed by PID at the end, whatever happens."""

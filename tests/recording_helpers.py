@@ -26,26 +26,10 @@ from world.node import summary_metadata
 from world.recorder import Recorder
 from world.scenario import Scenario, load_scenario
 
+from .procs import SMALL_SCENARIO
+
 RUN = "t1"
-SMALL = """
-name = "small-maze"
-max_steps = 300
-[map]
-generator = "maze"
-size = 21
-seed = 3
-[seeker]
-start = [1, 1]
-goal = [19, 19]
-window = 3
-[supporter]
-start = [5, 10]
-route = "DDDDDDDDRRRRRRRR"
-window = 7
-[encoder]
-sigma = 3.33
-lambda0 = 0.001
-"""
+SMALL = SMALL_SCENARIO
 REPORTS = {
     "seeker": {"bytes_sent": 4321, "bytes_received": 9876, "connections": 1},
     "supporter": {"bytes_sent": 1234, "bytes_received": 5678, "connections": 1},

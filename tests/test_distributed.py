@@ -17,29 +17,10 @@ from tools.inprocess import run_episode
 from tools.net import free_port
 from world.scenario import load_scenario
 
+from .procs import SMALL_SCENARIO as SCENARIO
 from .procs import Procs
 
 pytestmark = pytest.mark.integration
-
-SCENARIO = """
-name = "small-maze"
-max_steps = 300
-[map]
-generator = "maze"
-size = 21
-seed = 3
-[seeker]
-start = [1, 1]
-goal = [19, 19]
-window = 3
-[supporter]
-start = [5, 10]
-route = "DDDDDDDDRRRRRRRR"
-window = 7
-[encoder]
-sigma = 3.33
-lambda0 = 0.001
-"""
 
 
 @pytest.fixture

@@ -22,7 +22,7 @@ import pytest
 from tools.inprocess import run_episode
 from world.scenario import load_scenario
 
-from .test_distributed import SCENARIO
+from .procs import SMALL_SCENARIO as SCENARIO
 
 pytestmark = pytest.mark.integration
 
