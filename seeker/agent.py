@@ -39,7 +39,10 @@ class SeekerAgent:
             self.cfg.a,
             self.cfg.epsilon,
         )
-        self.plan = plan(cost, self.position, self.cfg.goal)
+        via = None
+        if self.plan is not None and self.position in self.plan.path:  # the rest of the last plan
+            via = self.plan.path[self.plan.path.index(self.position) :]
+        self.plan = plan(cost, self.position, self.cfg.goal, via)
         return self.plan
 
     def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> bytes:

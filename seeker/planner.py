@@ -74,15 +74,16 @@ def _reversed_grid(
     return indptr, to[order].astype(np.int64), degree
 
 
-def cost_to_go(cost: FloatArray, goal: Cell) -> FloatArray:
-    """For every cell, the least cost of the cells entered on a path from it to ``goal``."""
+def cost_to_go(cost: FloatArray, goal: Cell, limit: float = np.inf) -> FloatArray:
+    """For every cell, the least cost of the cells entered on a path from it to ``goal``
+    (``inf`` where that exceeds ``limit``: Dijkstra stops there)."""
     rows, cols = cost.shape
     indptr, indices, degree = _reversed_grid(rows, cols)
     flat = cost.ravel()
     # reversed graph: an edge d -> n for each neighbour n, weighted by the cost of entering d
     # (the forward edge n -> d), so every entry of row d is cost[d]
     g = sp.csr_matrix((np.repeat(flat, degree), indices, indptr), shape=(flat.size, flat.size))
-    dist = dijkstra(g, directed=True, indices=goal[0] * cols + goal[1])
+    dist = dijkstra(g, directed=True, indices=goal[0] * cols + goal[1], limit=limit)
     return np.asarray(dist, dtype=np.float64).reshape(rows, cols)
 
 
@@ -94,9 +95,18 @@ class Plan:
     cost: float
 
 
-def plan(cost: FloatArray, start: Cell, goal: Cell) -> Plan:
-    """Eq. ``path``: the least-cost 4-connected path from ``start`` to ``goal``."""
-    dist = cost_to_go(cost, goal)
+def plan(cost: FloatArray, start: Cell, goal: Cell, via: tuple[Cell, ...] | None = None) -> Plan:
+    """Eq. ``path``: the least-cost 4-connected path from ``start`` to ``goal``.
+
+    ``via`` may give any path from ``start`` to ``goal`` (e.g. the rest of the previous plan):
+    its cost bounds ``dist(start)``, so Dijkstra can stop there. Every cell the walk below can
+    choose is within that bound (by at most the tie tolerance, which the margin covers), so the
+    result is the same as without it, only faster.
+    """
+    limit = np.inf
+    if via is not None and via[0] == start and via[-1] == goal:
+        limit = path_cost(cost, via) * (1 + 1e-6) + 1e-6
+    dist = cost_to_go(cost, goal, limit)
     rows, cols = cost.shape
     if not np.isfinite(dist[start]):
         raise ValueError(f"goal {goal} is unreachable from {start}")
