@@ -70,3 +70,16 @@ def test_ties_break_in_move_order() -> None:
     p = plan(cost, (0, 0), (3, 3))
     assert p.path == ((0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2), (3, 3))
     assert plan(cost, (0, 0), (3, 3)) == p
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_bounding_path_changes_nothing(seed: int) -> None:
+    """``via`` only lets Dijkstra stop early: the plan is the same, to the cell."""
+    rng = np.random.default_rng(100 + seed)
+    shape = (int(rng.integers(4, 20)), int(rng.integers(4, 20)))
+    x = np.where(rng.random(shape) < 0.3, 1.0, rng.random(shape) * 0.5)
+    cost = cell_cost(x, 0.025, 0.501)
+    start, goal = (0, 0), (shape[0] - 1, shape[1] - 1)
+    # any path works as a bound: here the plan on a perturbed map
+    via = plan(cell_cost(np.clip(x + rng.random(shape) * 0.3, 0, 1), 0.025, 0.501), start, goal).path
+    assert plan(cost, start, goal, via) == plan(cost, start, goal)
