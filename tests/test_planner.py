@@ -81,5 +81,7 @@ def test_bounding_path_changes_nothing(seed: int) -> None:
     cost = cell_cost(x, 0.025, 0.501)
     start, goal = (0, 0), (shape[0] - 1, shape[1] - 1)
     # any path works as a bound: here the plan on a perturbed map
-    via = plan(cell_cost(np.clip(x + rng.random(shape) * 0.3, 0, 1), 0.025, 0.501), start, goal).path
+    via = plan(
+        cell_cost(np.clip(x + rng.random(shape) * 0.3, 0, 1), 0.025, 0.501), start, goal
+    ).path
     assert plan(cost, start, goal, via) == plan(cost, start, goal)
