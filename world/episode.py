@@ -81,10 +81,6 @@ class Episode:
     payloads: list[bytes] = field(default_factory=list)
     tick_seconds: list[float] = field(default_factory=list)  # wall time of each robots.step
 
-    @property
-    def hit_cap(self) -> bool:
-        return not self.reached
-
 
 def run_config(scen: Scenario, mode: str) -> RunConfig:
     """The shared parameters the robots get for ``scen`` under ``mode`` (validated)."""
