@@ -67,6 +67,39 @@ class BitWriter:
             self._acc &= (1 << keep) - 1
             self._pending = keep
 
+    def write_array(self, values: npt.ArrayLike, width: int) -> None:
+        """Append every value of ``values`` as a ``width``-bit field (``width`` < 63), in order;
+        the same bits as calling :meth:`write` for each, in time linear in the fields."""
+        width = _width(width, EncodeError)
+        if width >= 63:
+            raise EncodeError(f"write_array handles fields narrower than 63 bits, not {width}")
+        v = np.asarray(values)
+        if v.ndim != 1 or (v.size and v.dtype.kind not in "iu"):
+            raise EncodeError(f"write_array takes a flat sequence of integers, got {v.dtype}")
+        if v.size == 0 or width == 0:
+            if v.size and v.any():
+                raise EncodeError("a 0-bit field holds only 0")
+            return
+        v = v.astype(np.int64)
+        bad = np.flatnonzero((v < 0) | (v >= (1 << width)))
+        if bad.size:
+            raise EncodeError(
+                f"value {int(v[bad[0]])} (field {int(bad[0])}) does not fit in {width} bits: "
+                f"it must be in [0, {(1 << width) - 1}]"
+            )
+        bits = ((v[:, None] >> np.arange(width - 1, -1, -1)) & 1).astype(np.uint8).ravel()
+        n = bits.size
+        self._acc = (self._acc << n) | (
+            int.from_bytes(np.packbits(bits).tobytes(), "big") >> (-n % 8)
+        )
+        self._pending += n
+        self._n += n
+        whole = self._pending // 8
+        keep = self._pending - 8 * whole
+        self._out += (self._acc >> keep).to_bytes(whole, "big")
+        self._acc &= (1 << keep) - 1
+        self._pending = keep
+
     @property
     def bits(self) -> int:
         """Bits written so far (before padding)."""

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,9 @@ class Codebook:
 
     window: int
     templates: tuple[Template, ...]
+    _offset_memo: dict[tuple[int, int], list[IndexArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         _validate(self.window, self.templates)
@@ -85,6 +88,11 @@ class Codebook:
         """
         half = self.window // 2
         rows, cols = shape
+        r0, c0 = center[0] - half, center[1] - half
+        if r0 >= 0 and c0 >= 0 and r0 + self.window <= rows and c0 + self.window <= cols:
+            # the whole window is inside the map (the common case): constant offsets per block
+            shift = r0 * cols + c0
+            return [off + shift for off in self._offsets(theta, cols)]
         out = []
         for block in self.templates[theta].blocks:
             r = block[:, 0] + (center[0] - half)
@@ -92,6 +100,18 @@ class Codebook:
             inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
             out.append((r[inside] * cols + c[inside]).astype(np.int64))
         return out
+
+    def _offsets(self, theta: int, cols: int) -> list[IndexArray]:
+        """Each block's flat indices relative to the window's top-left cell, in a map ``cols``
+        wide (memoized: the encoder asks for every template at every tick)."""
+        key = (theta, cols)
+        got = self._offset_memo.get(key)
+        if got is None:
+            got = [
+                (b[:, 0] * cols + b[:, 1]).astype(np.int64) for b in self.templates[theta].blocks
+            ]
+            self._offset_memo[key] = got
+        return got
 
     def sent_blocks(
         self,

@@ -99,29 +99,25 @@ class Decoder:
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         """The estimate of eq. ``decod_paper`` for ``k`` plus the rows ``extra``."""
+        return self.complete(self.prepare(k, extra))
+
+    def prepare(self, k: Knowledge, extra: Rows | None = None) -> Partial:
+        """Everything of :meth:`decode` but the QPs of components not in the cache.
+
+        The result holds the exact value of every cell outside :meth:`Partial.pending_cells`, so a
+        caller can bound a cost before paying for the QPs (the encoder's exact pruning).
+        """
         t0 = time.perf_counter()
         rows = k.rows if extra is None else _concat(k.rows, extra)
         x = np.full(k.size, PRIOR)
         x[k.fixed] = k.values[k.fixed]
         if not len(rows):
-            return Estimate(x, 0, 0, 0, time.perf_counter() - t0)
+            return Partial(x, [], 0, 0, t0)
         red = _reduce(k, rows)
-        n_rows = len(rows)
+        row_label = _row_labels(red, len(rows), k.size)
         active = red.u > 0
-        n = k.size
-        if red.cell.size == 0 or np.bincount(red.cell).max() <= 1:
-            # no unknown cell is in two rows (e.g. FI): every active row is its own component
-            row_label = np.arange(n_rows)
-            single = active
-        else:
-            # bipartite graph cells (0..N-1) — rows (N..N+R-1); components of rows give the QPs
-            g = sp.coo_matrix(
-                (np.ones(red.cell.size), (red.cell, n + red.rid)), shape=(n + n_rows, n + n_rows)
-            )
-            _, label = connected_components(g, directed=False)
-            row_label = label[n:]
-            rows_per_label = np.bincount(row_label[active], minlength=label.max() + 1)
-            single = active & (rows_per_label[row_label] == 1)
+        per_label = np.bincount(row_label[active], minlength=len(rows))
+        single = active & (per_label[row_label] == 1)
         # closed form for one-row components
         u = np.maximum(red.u, 1)
         s = np.clip(red.u / 2.0, np.maximum(red.lo, 0.0), np.minimum(red.hi, red.u))
@@ -129,7 +125,8 @@ class Decoder:
         x[red.cell[entry_single]] = (s / u)[red.rid[entry_single]]
         # one QP per multi-row component, entries grouped by label in a deterministic order
         multi = ~entry_single
-        solved = cached = 0
+        pending: list[_Component] = []
+        cached = 0
         if multi.any():
             e_rid, e_cell = red.rid[multi], red.cell[multi]
             e_lab = row_label[e_rid]
@@ -137,30 +134,233 @@ class Decoder:
             e_rid, e_cell, e_lab = e_rid[order], e_cell[order], e_lab[order]
             cuts = np.flatnonzero(np.diff(e_lab)) + 1
             for r_part, c_part in zip(np.split(e_rid, cuts), np.split(e_cell, cuts), strict=True):
-                values, hit = self._component(r_part, c_part, red.lo, red.hi)
-                x[np.unique(c_part)] = values
-                cached += hit
-                solved += not hit
-        return Estimate(x, solved, cached, int(single.sum()), time.perf_counter() - t0)
+                comp = _Component.of(r_part, c_part, red.lo, red.hi)
+                got = self._lookup(comp)
+                if got is None:
+                    pending.append(comp)
+                    continue
+                x[comp.var_ids] = got
+                cached += 1
+        return Partial(x, pending, cached, int(single.sum()), t0)
 
-    def _component(
-        self, rid: IndexArray, cell: IndexArray, lo_all: FloatArray, hi_all: FloatArray
-    ) -> tuple[FloatArray, bool]:
+    def complete(self, part: Partial) -> Estimate:
+        """Solve the pending components of ``part`` (caching them) and return the estimate."""
+        for comp in part.pending:
+            values = solve_component(
+                comp.row, comp.col, comp.lo.size, comp.var_ids.size, comp.lo, comp.hi
+            )
+            self._cache[comp.key] = values
+            if len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+            part.x[comp.var_ids] = values
+        return Estimate(
+            part.x, len(part.pending), part.cached, part.closed_form, time.perf_counter() - part.t0
+        )
+
+    def base(self, k: Knowledge) -> Base:
+        """``k`` decomposed once, to :meth:`Base.with_rows` many candidate row sets cheaply."""
+        return Base(self, k)
+
+    def _lookup(self, comp: _Component) -> FloatArray | None:
+        got = self._cache.get(comp.key)
+        if got is not None:
+            self._cache.move_to_end(comp.key)
+        return got
+
+
+@dataclass(frozen=True, slots=True)
+class _Component:
+    """One multi-row component: its variables, rows and bounds, and its cache key."""
+
+    var_ids: IndexArray  # the unknown cells, sorted
+    row: IndexArray  # local row of each entry
+    col: IndexArray  # local variable of each entry
+    lo: FloatArray
+    hi: FloatArray
+    key: bytes
+
+    @staticmethod
+    def of(rid: IndexArray, cell: IndexArray, lo_all: FloatArray, hi_all: FloatArray) -> _Component:
         var_ids, col = np.unique(cell, return_inverse=True)
         row_ids, row = np.unique(rid, return_inverse=True)
         lo, hi = lo_all[row_ids], hi_all[row_ids]
         key = b"".join(
             (var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes())
         )
-        got = self._cache.get(key)
-        if got is not None:
-            self._cache.move_to_end(key)
-            return got, True
-        values = solve_component(row, col, row_ids.size, var_ids.size, lo, hi)
-        self._cache[key] = values
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
-        return values, False
+        return _Component(var_ids, row, col, lo, hi, key)
+
+
+@dataclass(slots=True)
+class Partial:
+    """A decode whose uncached multi-row components are not solved yet (:meth:`Decoder.prepare`).
+
+    ``x`` is exact on every cell but :meth:`pending_cells`; :meth:`Decoder.complete` fills those.
+    """
+
+    x: FloatArray
+    pending: list[_Component]
+    cached: int
+    closed_form: int
+    t0: float
+
+    def pending_cells(self) -> IndexArray:
+        if not self.pending:
+            return np.zeros(0, dtype=np.int64)
+        return np.concatenate([c.var_ids for c in self.pending])
+
+
+class Base:
+    """A knowledge's rows split into components once, for many candidate row sets.
+
+    The encoder tries every template on the same mirror; each template's rows touch only the
+    components that share an unknown cell with them. :meth:`with_rows` merges just those with
+    the new rows and reuses the rest, and gives the same :class:`Partial` as
+    ``Decoder.prepare(k, extra)`` (same components, same cache keys, same values).
+    """
+
+    def __init__(self, decoder: Decoder, k: Knowledge) -> None:
+        self.decoder, self.k = decoder, k
+        self.n_rows = len(k.rows)
+        x = np.full(k.size, PRIOR)
+        x[k.fixed] = k.values[k.fixed]
+        self.cell_label = np.full(k.size, -1, dtype=np.int64)  # component of each unknown cell
+        empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+        self.lo, self.hi = empty_f, empty_f
+        self.rid, self.cell, self.start = empty_i, empty_i, np.zeros(1, dtype=np.int64)
+        self.multi: list[_Component] = []  # components with several rows, by label
+        self.multi_label: list[int] = []
+        self.closed_form = 0
+        self.single = np.zeros(0, dtype=bool)
+        if self.n_rows:
+            red = _reduce(k, k.rows)
+            self.lo, self.hi = red.lo, red.hi
+            label = _row_labels(red, self.n_rows, k.size)
+            active = red.u > 0
+            per_label = np.bincount(label[active], minlength=self.n_rows)
+            self.single = active & (per_label[label] == 1)
+            self.closed_form = int(self.single.sum())
+            u = np.maximum(red.u, 1)
+            s = np.clip(red.u / 2.0, np.maximum(red.lo, 0.0), np.minimum(red.hi, red.u))
+            one = self.single[red.rid]
+            x[red.cell[one]] = (s / u)[red.rid[one]]
+            e_lab = label[red.rid]
+            self.cell_label[red.cell] = e_lab
+            order = np.lexsort((red.cell, red.rid, e_lab))
+            self.rid, self.cell, e_lab = red.rid[order], red.cell[order], e_lab[order]
+            # entries of label L are rid/cell[start[L]:start[L+1]], sorted by (row, cell)
+            self.start = np.searchsorted(e_lab, np.arange(self.n_rows + 1))
+            for lab in np.unique(e_lab[~self.single[self.rid]]).tolist():
+                a, b = self.start[lab], self.start[lab + 1]
+                self.multi.append(_Component.of(self.rid[a:b], self.cell[a:b], red.lo, red.hi))
+                self.multi_label.append(lab)
+        self.x = x
+
+    def with_rows(self, extra: Rows) -> Partial:
+        """``Decoder.prepare(k, extra)``, reusing the components ``extra`` does not touch."""
+        t0 = time.perf_counter()
+        x = self.x.copy()
+        red = _reduce(self.k, extra)
+        n_base = self.n_rows
+        if red.cell.size == 0:  # no new row holds an unknown cell: nothing merges
+            return self._untouched(x, set(), [], 0, self.closed_form, t0)
+        touched_lab = self.cell_label[red.cell]
+        # group the new rows with the components they touch: nodes are new rows, then the
+        # touched components and the new unknown cells that no old row holds
+        node = np.where(touched_lab >= 0, touched_lab, n_base + red.cell)
+        keys, inv = np.unique(node, return_inverse=True)
+        n_new = len(extra)
+        group = np.asarray(_union_find(n_new + keys.size, red.rid, n_new + inv.ravel()))
+        active = red.u > 0
+        lo_all, hi_all = np.concatenate((self.lo, red.lo)), np.concatenate((self.hi, red.hi))
+        touched_set: set[int] = set()
+        pending: list[_Component] = []
+        cached, closed_form = 0, self.closed_form
+        u = np.maximum(red.u, 1)
+        s = np.clip(red.u / 2.0, np.maximum(red.lo, 0.0), np.minimum(red.hi, red.u))
+        key_is_label = keys < n_base
+        for g in np.unique(group[:n_new][active]).tolist():
+            new_rows = np.flatnonzero((group[:n_new] == g) & active)
+            labels = keys[key_is_label & (group[n_new:] == g)].tolist()
+            if not labels and new_rows.size == 1:  # a new row alone: closed form
+                r = int(new_rows[0])
+                mine = red.rid == r
+                x[red.cell[mine]] = s[r] / u[r]
+                closed_form += 1
+                continue
+            touched_set.update(labels)
+            closed_form -= int(sum(self.single[self.rid[self.start[lab]]] for lab in labels))
+            mine = np.isin(red.rid, new_rows)
+            rid = np.concatenate(
+                [self.rid[self.start[lab] : self.start[lab + 1]] for lab in labels]
+                + [red.rid[mine] + n_base]
+            )
+            cell = np.concatenate(
+                [self.cell[self.start[lab] : self.start[lab + 1]] for lab in labels]
+                + [red.cell[mine]]
+            )
+            order = np.lexsort((cell, rid))
+            comp = _Component.of(rid[order], cell[order], lo_all, hi_all)
+            got = self.decoder._lookup(comp)
+            if got is None:
+                pending.append(comp)
+            else:
+                x[comp.var_ids] = got
+                cached += 1
+        return self._untouched(x, touched_set, pending, cached, closed_form, t0)
+
+    def _untouched(
+        self,
+        x: FloatArray,
+        touched: set[int],
+        pending: list[_Component],
+        cached: int,
+        closed_form: int,
+        t0: float,
+    ) -> Partial:
+        """Add the old multi-row components the new rows leave alone (cached or pending)."""
+        for lab, comp in zip(self.multi_label, self.multi, strict=True):
+            if lab in touched:
+                continue
+            got = self.decoder._lookup(comp)
+            if got is None:
+                pending.append(comp)
+            else:
+                x[comp.var_ids] = got
+                cached += 1
+        return Partial(x, pending, cached, closed_form, t0)
+
+
+def _union_find(n: int, a: IndexArray, b: IndexArray) -> list[int]:
+    """The component root of each of ``n`` nodes joined by the edges ``a[i] — b[i]``.
+
+    For the few dozen nodes of one candidate, plain Python beats building a scipy graph.
+    """
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in zip(a.tolist(), b.tolist(), strict=True):
+        ri, rj = find(i), find(j)
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    return [find(i) for i in range(n)]
+
+
+def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
+    """The component of every row (rows sharing an unknown cell, transitively)."""
+    if red.cell.size == 0 or np.bincount(red.cell).max() <= 1:
+        return np.arange(n_rows)  # no unknown cell in two rows (e.g. FI): one row per component
+    # bipartite graph cells (0..N-1) — rows (N..N+R-1)
+    g = sp.coo_matrix(
+        (np.ones(red.cell.size), (red.cell, n_cells + red.rid)),
+        shape=(n_cells + n_rows, n_cells + n_rows),
+    )
+    label = connected_components(g, directed=False)[1][n_cells:]
+    return np.unique(label, return_inverse=True)[1].ravel().astype(np.int64)  # 0, 1, ... in order
 
 
 def solve_component(

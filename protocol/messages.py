@@ -104,6 +104,9 @@ class Abstraction:
         object.__setattr__(self, "levels", lv)
 
 
+_MOVE_VALUES = frozenset(range(4))
+
+
 @dataclass(frozen=True, slots=True)
 class Path:
     """The Seeker's planned path: its start cell and the moves from there."""
@@ -124,6 +127,11 @@ class Path:
                 f"path of {len(self.moves)} moves exceeds MAX_PATH_MOVES = {MAX_PATH_MOVES}; "
                 "send a shorter prefix of the plan"
             )
+        moves = tuple(self.moves)
+        if set(map(type, moves)) <= {int} and set(moves) <= _MOVE_VALUES:
+            object.__setattr__(self, "start", start)  # the common case, checked in C loops
+            object.__setattr__(self, "moves", moves)
+            return
         moves = tuple(_int(m, f"path move {j}") for j, m in enumerate(self.moves))
         bad = [j for j, m in enumerate(moves) if not 0 <= m <= 3]
         if bad:
@@ -273,8 +281,7 @@ def encode_path(m: Path, shape: tuple[int, int]) -> tuple[bytes, int]:
     w.write(m.start[0], coord_bits(shape[0]))
     w.write(m.start[1], coord_bits(shape[1]))
     w.write(len(m.moves), PATH_COUNT_BITS)
-    for mv in m.moves:
-        w.write(mv, MOVE_BITS)
+    w.write_array(np.asarray(m.moves, dtype=np.int64), MOVE_BITS)
     return w.to_bytes(), w.bits
 
 
@@ -314,4 +321,4 @@ def _decode_path(data: bytes, shape: tuple[int, int]) -> Path:
         raise DecodeError(
             f"path move {j} ({MOVE_NAMES[int(moves[j])]}) leaves the {shape[0]}x{shape[1]} map"
         )
-    return Path(start, tuple(int(mv) for mv in moves))
+    return Path(start, tuple(moves.tolist()))

@@ -110,24 +110,42 @@ def plan(cost: FloatArray, start: Cell, goal: Cell, via: tuple[Cell, ...] | None
     rows, cols = cost.shape
     if not np.isfinite(dist[start]):
         raise ValueError(f"goal {goal} is unreachable from {start}")
+    nxt = _next_cells(cost, dist).ravel().tolist()
     path = [start]
-    r, c = start
+    i, g = start[0] * cols + start[1], goal[0] * cols + goal[1]
     total = 0.0
-    while (r, c) != goal:
-        best = np.inf
-        options = []
-        for dr, dc in MOVES:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < rows and 0 <= nc < cols:
-                v = cost[nr, nc] + dist[nr, nc]
-                options.append((v, nr, nc))
-                best = min(best, v)
-        _, r, c = next(o for o in options if o[0] <= best + TIE_TOL * max(1.0, best))
-        total += float(cost[r, c])
-        path.append((r, c))
+    flat = cost.ravel()
+    while i != g:
+        i = nxt[i]
+        path.append(divmod(i, cols))
+        total += float(flat[i])
         if len(path) > rows * cols:
             raise RuntimeError("path extraction did not terminate; costs must be positive")
     return Plan(tuple(path), total)
+
+
+def _next_cells(cost: FloatArray, dist: FloatArray) -> npt.NDArray[np.int64]:
+    """For every cell, the flat index of the neighbour the walk takes: the first move, in the
+    order of ``MOVES``, whose ``cost(next) + dist(next)`` is within ``TIE_TOL`` of the best
+    (computed for the whole grid at once; the walk then only follows these pointers)."""
+    rows, cols = cost.shape
+    nb, inside = _neighbours(rows, cols)
+    value = np.append(cost.ravel() + dist.ravel(), np.inf)  # index rows*cols: off the map
+    opts = value[nb]
+    best = opts.min(axis=0)
+    take = np.argmax(inside & (opts <= best + TIE_TOL * np.maximum(1.0, best)), axis=0)
+    return nb[take, np.arange(rows * cols)]
+
+
+@lru_cache(maxsize=16)
+def _neighbours(rows: int, cols: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+    """Flat index of each cell's neighbour in each of ``MOVES`` (``rows*cols`` off the map)."""
+    r, c = np.divmod(np.arange(rows * cols), cols)
+    nb = np.empty((len(MOVES), rows * cols), dtype=np.int64)
+    for k, (dr, dc) in enumerate(MOVES):
+        ok = (r + dr >= 0) & (r + dr < rows) & (c + dc >= 0) & (c + dc < cols)
+        nb[k] = np.where(ok, (r + dr) * cols + (c + dc), rows * cols)
+    return nb, nb < rows * cols
 
 
 def path_cost(cost: FloatArray, path: tuple[Cell, ...] | list[Cell]) -> float:

@@ -15,11 +15,13 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.codebook import Codebook, IndexArray
-from protocol.decoder import Decoder
+from protocol.decoder import Decoder, Partial
 from protocol.knowledge import Knowledge, Rows
 from protocol.quantize import quantize
 
 FloatArray = npt.NDArray[np.float64]
+# relative slack on the pruning test, far above the rounding of two dot products over one map
+BOUND_MARGIN = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +68,7 @@ def choose(
     costs = [math.inf] * len(codebook)
     best = (math.inf, len(codebook))  # (J, θ): lowest J, then lowest θ
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
+    base = decoder.base(mirror)  # the mirror's components, shared by every candidate
     # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
     # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
     for theta in sorted(range(len(codebook)), key=lambda t: (bits[t], t)):
@@ -75,10 +78,26 @@ def choose(
         rows = Rows.from_blocks(blocks, lv)
         key = rows.ptr.tobytes() + rows.cells.tobytes() + rows.levels.tobytes()
         if key not in distortion:
-            x = decoder.decode(mirror, rows).x
+            part = base.with_rows(rows)
+            if part.pending and _bound(part, w2, truth, seen) + lambda0 * bits[theta] > best[0] * (
+                1.0 + BOUND_MARGIN
+            ):
+                continue  # cannot win even if its unsolved cells were reconstructed exactly
+            x = decoder.complete(part).x
             err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
             distortion[key] = float(np.dot(w2, err * err))
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, candidates[theta][0], candidates[theta][1], bits[theta], tuple(costs))
+
+
+def _bound(part: Partial, w2: FloatArray, truth: FloatArray, seen: npt.NDArray[np.bool_]) -> float:
+    """A lower bound of the distortion: the exact terms of every cell whose value is known.
+
+    The cells of unsolved components count 0, the least a squared error can be, so the bound
+    never exceeds the distortion the QPs would give: pruning on it is exact.
+    """
+    err = np.where(seen, truth - np.nan_to_num(part.x, nan=0.0), 0.0)
+    err[part.pending_cells()] = 0.0
+    return float(np.dot(w2, err * err))

@@ -91,3 +91,23 @@ def test_sent_blocks_skip_known_blocks() -> None:
     assert cb.sent_blocks(mean, (5, 5), (10, 10), known) == []
     known[window[0]] = False
     assert len(cb.sent_blocks(mean, (5, 5), (10, 10), known)) == 1
+
+
+@pytest.mark.parametrize("shape", [(12, 12), (7, 7), (9, 20)])
+def test_blocks_at_equals_the_definition_at_every_center(shape: tuple[int, int]) -> None:
+    """Inside, on and beyond the border (the fast interior path and the clipped one)."""
+    cb = load_codebook()
+    rows, cols = shape
+    half = cb.window // 2
+    for theta, t in enumerate(cb.templates):
+        for r in range(-2, rows + 2):
+            for c in range(-2, cols + 2):
+                got = cb.blocks_at(theta, (r, c), shape)
+                assert len(got) == len(t.blocks)
+                for b, cells in zip(t.blocks, got, strict=True):
+                    want = [
+                        (r - half + i) * cols + (c - half + j)
+                        for i, j in b.tolist()
+                        if 0 <= r - half + i < rows and 0 <= c - half + j < cols
+                    ]
+                    assert cells.dtype == np.int64 and cells.tolist() == want

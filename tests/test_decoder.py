@@ -167,3 +167,56 @@ def test_cache_gives_identical_results(seed: int) -> None:
     again = dec.decode(k)
     assert np.array_equal(first, again.x)
     assert again.qp_solved == 0
+
+
+def _mirror_and_candidates(
+    seed: int,
+) -> tuple[Knowledge, list[Rows], np.ndarray]:
+    """A 10x10 knowledge with overlapping history rows and a few candidate row sets."""
+    rng = np.random.default_rng(seed)
+    truth = np.where(rng.random(100) < 0.3, rng.integers(0, 2, 100), rng.random(100))
+    k = Knowledge((10, 10), int(rng.integers(4, 13)))
+    f = rng.choice(100, size=int(rng.integers(0, 30)), replace=False)
+    k.measure(f, truth[f])
+    for _ in range(int(rng.integers(0, 6))):
+        cells = rng.permutation(100)[: int(rng.integers(4, 30))]
+        blocks = np.array_split(cells, int(rng.integers(1, 5)))
+        k.add_rows(blocks, quantize([truth[b].mean() for b in blocks], k.n_m))
+    candidates = []
+    for _ in range(4):
+        cells = rng.permutation(100)[: int(rng.integers(1, 25))]
+        blocks = [b for b in np.array_split(cells, int(rng.integers(1, 6))) if b.size]
+        candidates.append(
+            Rows.from_blocks(blocks, quantize([truth[b].mean() for b in blocks], k.n_m))
+        )
+    candidates.append(Rows.empty())
+    return k, candidates, truth
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_base_with_rows_is_prepare(seed: int) -> None:
+    """The encoder's shortcut gives the very components, keys and values of a full prepare."""
+    k, candidates, _ = _mirror_and_candidates(seed)
+    base = Decoder().base(k)
+    for extra in candidates:
+        full, fast = Decoder().prepare(k, extra), base.with_rows(extra)
+        assert sorted(c.key for c in fast.pending) == sorted(c.key for c in full.pending)
+        assert fast.closed_form == full.closed_form
+        solved_later = np.zeros(k.size, dtype=bool)
+        solved_later[full.pending_cells()] = True
+        assert np.array_equal(fast.x[~solved_later], full.x[~solved_later], equal_nan=True)
+        assert np.array_equal(
+            Decoder().complete(fast).x, Decoder().decode(k, extra).x, equal_nan=True
+        )
+
+
+def test_prepare_leaves_only_uncached_components_pending() -> None:
+    k, candidates, _ = _mirror_and_candidates(10)
+    dec = Decoder()
+    part = dec.prepare(k, candidates[0])
+    assert part.pending, "this instance needs a QP"
+    x = dec.complete(part).x
+    again = dec.prepare(k, candidates[0])
+    assert again.pending == [] and again.cached == len(part.pending)
+    assert np.array_equal(again.x, x, equal_nan=True)

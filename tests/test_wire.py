@@ -90,6 +90,34 @@ def test_read_array_equals_repeated_reads(width: int, seed: list[int], offset: i
     assert r.read_array(width, len(values)).tolist() == values
 
 
+@given(
+    st.integers(0, 62),
+    st.lists(st.integers(0, 2**62), max_size=60),
+    st.integers(0, 70),
+    st.integers(0, 70),
+)
+def test_write_array_equals_repeated_writes(
+    width: int, seed: list[int], before: int, after: int
+) -> None:
+    """Between other fields, at any bit offset: the bytes of one write per value."""
+    values = [v % (1 << width) for v in seed]
+    head, tail = (1 << before) - 1 if before <= 64 else 0, 0
+    w = BitWriter()
+    w.write(head, min(before, 64))
+    w.write_array(np.array(values, dtype=np.int64), width)
+    w.write(tail, min(after, 64))
+    fields = [(head, min(before, 64))] + [(v, width) for v in values] + [(tail, min(after, 64))]
+    assert (w.to_bytes(), w.bits) == reference_pack(fields)
+
+
+@pytest.mark.parametrize(
+    ("values", "width"), [([0, 4], 2), ([-1], 3), ([1], 0), ([1.0], 4), ([True], 1), ([0], 63)]
+)
+def test_write_array_refuses_what_does_not_fit(values: list[Any], width: int) -> None:
+    with pytest.raises(EncodeError):
+        BitWriter().write_array(np.array(values), width)
+
+
 @pytest.mark.parametrize(
     ("value", "width"), [(2, 1), (-1, 4), (16, 4), (1, 65), (0, -1), (True, 4), (1.0, 4)]
 )

@@ -1,0 +1,63 @@
+"""The encoder (Algorithm 1) against an exhaustive evaluation of J for every template."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol.codebook import load_codebook
+from protocol.decoder import Decoder
+from protocol.knowledge import Knowledge, Rows
+from protocol.window import window_cells
+from supporter.encoder import candidate, choose
+from supporter.weights import path_weights
+
+SHAPE = (16, 16)
+
+
+def exhaustive(cb, center, mirror, sensed, weights, lambda0) -> tuple[int, list[float]]:
+    """J(θ) for every θ, each decoded from scratch (fresh decoder, no pruning), and the argmin
+    with ties to the lowest θ."""
+    seen = np.isfinite(sensed)
+    costs = []
+    for theta in range(len(cb)):
+        blocks, lv = candidate(cb, theta, center, mirror, sensed)
+        x = Decoder().decode(mirror, Rows.from_blocks(blocks, lv)).x
+        err = np.where(seen, sensed - np.nan_to_num(x, nan=0.0), 0.0)
+        w2 = np.where(seen, weights.ravel() ** 2, 0.0)
+        costs.append(float(np.dot(w2, err * err)) + lambda0 * (len(blocks) * mirror.n_m + 4))
+    return min(range(len(cb)), key=lambda t: (costs[t], t)), costs
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("lambda0", [0.0, 0.0005, 0.004, 0.05])
+def test_choose_is_the_argmin_of_j_over_an_episode(seed: int, lambda0: float) -> None:
+    """A Supporter flying a diagonal route over a random map, the mirror growing tick by tick."""
+    rng = np.random.default_rng(seed)
+    cb = load_codebook()
+    truth = np.where(rng.random(SHAPE) < 0.4, rng.integers(0, 2, SHAPE), rng.random(SHAPE))
+    truth = truth.ravel().astype(float)
+    mirror = Knowledge(SHAPE, 12)
+    sensed = np.full(truth.size, np.nan)
+    decoder = Decoder()  # one decoder for the whole flight: its cache must not change choices
+    path = [(int(r), int(c)) for r, c in zip(range(2, 14), range(3, 15), strict=True)]
+    route = [(3 + i, 2 + i + i % 3) for i in range(10)]
+    for tick, center in enumerate(route):
+        cells = window_cells(center, 7, SHAPE)
+        sensed[cells] = truth[cells]
+        mirror.fill_values(sensed)
+        seeker = window_cells(path[tick], 3, SHAPE)
+        mirror.measure(seeker, sensed[seeker])
+        w = path_weights(path[tick:], SHAPE, 3.0)
+        got = choose(cb, center, mirror, decoder, sensed, w, lambda0)
+        want, costs = exhaustive(cb, center, mirror, sensed, w, lambda0)
+        assert got.theta == want
+        assert got.costs[want] == pytest.approx(costs[want], rel=1e-9, abs=1e-12)
+        for theta, c in enumerate(got.costs):
+            if math.isinf(c):  # pruned: it could not have won
+                assert costs[theta] > costs[want] or (costs[theta] == costs[want] and theta > want)
+            else:
+                assert c == pytest.approx(costs[theta], rel=1e-9, abs=1e-12)
+        mirror.add_rows(got.blocks, got.levels)
