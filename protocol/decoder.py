@@ -355,8 +355,12 @@ def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
     if red.cell.size == 0 or np.bincount(red.cell).max() <= 1:
         return np.arange(n_rows)  # no unknown cell in two rows (e.g. FI): one row per component
     # bipartite graph cells (0..N-1) — rows (N..N+R-1)
-    g = sp.coo_matrix(
-        (np.ones(red.cell.size), (red.cell, n_cells + red.rid)),
+    # CSR built directly: node c < N lists the rows holding cell c
+    order = np.argsort(red.cell, kind="stable")
+    indptr = np.zeros(n_cells + n_rows + 1, dtype=np.int32)
+    np.cumsum(np.bincount(red.cell, minlength=n_cells + n_rows), out=indptr[1:])
+    g = sp.csr_matrix(
+        (np.ones(red.cell.size), (n_cells + red.rid[order]).astype(np.int32), indptr),
         shape=(n_cells + n_rows, n_cells + n_rows),
     )
     label = connected_components(g, directed=False)[1][n_cells:]
@@ -386,10 +390,13 @@ def solve_component(
     cls = rank[inverse.ravel()]
     size = np.bincount(cls, minlength=first.size).astype(np.float64)
     rep = np.sort(first)  # the first variable of each class, in class order
+    # CSC of the class matrix, built directly: each class's rows are already sorted in ``lines``
     r_idx = lines[rep].ravel()
-    c_idx = np.repeat(np.arange(rep.size), lines.shape[1])
     keep = r_idx >= 0
-    a = sp.csc_matrix((size[c_idx[keep]], (r_idx[keep], c_idx[keep])), shape=(n_rows, rep.size))
+    indptr = np.zeros(rep.size + 1, dtype=np.int32)
+    np.cumsum(degree[rep], out=indptr[1:])
+    data = np.repeat(size, degree[rep])
+    a = sp.csc_matrix((data, r_idx[keep].astype(np.int32), indptr), shape=(n_rows, rep.size))
     return solve_box_qp(a, lo, hi, size)[cls]
 
 
@@ -399,7 +406,7 @@ def solve_box_qp(
     """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel)."""
     m, n = a.shape
     w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
-    g = _stack_constraints(sp.csc_matrix(a))
+    g = _stack_constraints(a if isinstance(a, sp.csc_matrix) else sp.csc_matrix(a))
     h = np.concatenate((hi, -lo, np.ones(n), np.zeros(n)))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
@@ -433,10 +440,11 @@ def _stack_constraints(a: sp.csc_matrix) -> sp.csc_matrix:
     m, n = a.shape
     a.sort_indices()
     nnz = np.diff(a.indptr)
-    indptr = np.concatenate(([0], np.cumsum(2 * nnz + 2)))
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(2 * nnz + 2, out=indptr[1:])
     col = np.repeat(np.arange(n), nnz)
     pos = indptr[col] + (np.arange(a.indices.size) - a.indptr[col])
-    indices = np.empty(indptr[-1], dtype=np.int64)
+    indices = np.empty(indptr[-1], dtype=np.int32)
     data = np.empty(indptr[-1])
     indices[pos], data[pos] = a.indices, a.data
     indices[pos + nnz[col]], data[pos + nnz[col]] = a.indices + m, -a.data

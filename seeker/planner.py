@@ -56,7 +56,7 @@ def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: fl
 @lru_cache(maxsize=16)
 def _reversed_grid(
     rows: int, cols: int
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.int64]]:
     """CSR structure (indptr, indices, degree) of the 4-neighbour grid: row ``d`` lists the
     neighbours of cell ``d``, in increasing order."""
     idx = np.arange(rows * cols).reshape(rows, cols)
@@ -70,8 +70,9 @@ def _reversed_grid(
     to = np.concatenate([p[1].ravel() for p in pairs])
     order = np.lexsort((to, frm))
     degree = np.bincount(frm, minlength=rows * cols)
-    indptr = np.concatenate(([0], np.cumsum(degree))).astype(np.int64)
-    return indptr, to[order].astype(np.int64), degree
+    # int32: the index type scipy's graph routines use, so they take the arrays without a copy
+    indptr = np.concatenate(([0], np.cumsum(degree))).astype(np.int32)
+    return indptr, to[order].astype(np.int32), degree
 
 
 def cost_to_go(cost: FloatArray, goal: Cell, limit: float = np.inf) -> FloatArray:

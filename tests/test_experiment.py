@@ -3,7 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import tools.experiment as experiment
 from tools.experiment import SimResult, run_experiment, tables, variant
+from tools.inprocess import run_episode
 from world.scenario import load_scenario
 
 
@@ -39,6 +41,18 @@ def test_variants_are_drawn_per_simulation_and_valid() -> None:
 
 
 @pytest.mark.slow
+def test_uninformed_runs_once_per_experiment_and_equals_a_fresh_run(monkeypatch) -> None:
+    """U never sees the Supporter: one episode serves every route of the realistic experiment."""
+    monkeypatch.setattr(experiment, "_uninformed", {})
+    real = load_scenario("realistic")
+    for s in range(3):
+        experiment.simulate(real, 0, s)
+    assert len(experiment._uninformed) == 1
+    v, _ = variant(real, 0, 2)  # another route: a fresh U episode is the memo, field by field
+    fresh, memo = run_episode(v, "u"), next(iter(experiment._uninformed.values()))
+    assert (fresh.cost, fresh.steps, fresh.trail) == (memo.cost, memo.steps, memo.trail)
+
+
 def test_experiment_is_deterministic_and_independent_of_jobs() -> None:
     maze = load_scenario("maze").replace(max_steps=150)
     one = tables(run_experiment(maze, 2, seed=7, jobs=1))

@@ -95,10 +95,9 @@ def _run(v: Scenario, fw: str) -> Episode:
     if fw != "U":
         return run_episode(v, _MODE[fw])
     # U never sees the route or the encoder parameters, so the realistic experiment (which varies
-    # only the route) needs one U episode, not one per simulation; the memo is exact
-    key = repr(
-        v.replace(supporter_route=v.supporter_route[:1], sigma=0.0, lambda0=0.0, codebook="")
-    )
+    # only the route) needs one U episode, not one per simulation; the memo is exact. The key
+    # leaves the whole route out (a constant in its place): the route's start differs per run
+    key = repr(v.replace(supporter_route=((0, 0),), sigma=0.0, lambda0=0.0, codebook=""))
     if key not in _uninformed:
         _uninformed[key] = run_episode(v, "u")
     return _uninformed[key]
