@@ -17,7 +17,7 @@ import time
 from typing import Any
 
 import supporter.agent as agent_mod
-from protocol.decoder import Estimate, decode_reference
+from protocol.decoder import Estimate, Partial, decode_reference
 from protocol.knowledge import Knowledge, Rows
 from supporter.encoder import choose
 from tools.experiment import run_experiment
@@ -26,10 +26,24 @@ from world.scenario import load_scenario
 
 
 class NaiveDecoder:
-    """The reference: the whole problem as one QP, no reuse."""
+    """The reference: the whole problem as one QP per candidate, no reuse, no distortion bound
+    (the encoder's interface: ``base(k).with_rows(extra)``, then ``complete``)."""
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         return Estimate(decode_reference(k, extra), 1, 0, 0, 0.0)
+
+    def base(self, k: Knowledge) -> NaiveDecoder._Base:
+        return NaiveDecoder._Base(k)
+
+    def complete(self, part: Partial) -> Estimate:
+        return Estimate(part.x, 1, 0, 0, 0.0)
+
+    class _Base:
+        def __init__(self, k: Knowledge) -> None:
+            self.k = k
+
+        def with_rows(self, extra: Rows) -> Partial:
+            return Partial(decode_reference(self.k, extra), [], 0, 0, 0.0)
 
 
 def main() -> None:

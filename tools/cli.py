@@ -24,6 +24,7 @@ from world.scenario import load_scenario
 
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
+from .latency import LatencyError, add_latency_arg, cpu_latency
 from .net import add_network_args, zenoh_config
 from .recording_cli import register_recording_commands
 from .robot import Node, run_robot
@@ -310,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--summary", help="write the run's summary to this JSON file")
     add_network_args(w, router=True)
+    add_latency_arg(w)
     w.set_defaults(func=cmd_world)
     for role in ("seeker", "supporter"):
         r = sub.add_parser(role, help=f"the {role} robot (needs only the world's endpoint)")
@@ -317,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
             "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
         )
         add_network_args(r, router=False)
+        add_latency_arg(r)
         r.set_defaults(func=cmd_robot)
     d = sub.add_parser(
         "demo", help="world, seeker and supporter as three processes on this machine"
@@ -324,6 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--scenario", default="realistic")
     d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     d.add_argument("--timeout", type=float, default=600.0)
+    add_latency_arg(d)
     d.set_defaults(func=cmd_demo)
     register_recording_commands(sub)
     return p
@@ -336,8 +340,9 @@ def main(argv: list[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     try:
-        return int(args.func(args))
-    except (WorldError, ProtocolError) as exn:
+        with cpu_latency(getattr(args, "cpu_latency", None)):
+            return int(args.func(args))
+    except (WorldError, ProtocolError, LatencyError) as exn:
         print(f"commap: error: {exn}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -8,14 +8,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from .net import free_port
 
 
-def launch(role: str, *args: str) -> subprocess.Popen[str]:
+def launch(role: str, *args: str, prefix: Sequence[str] = ()) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", role, *args],
+        [*prefix, sys.executable, "-m", "tools.cli", role, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -23,9 +24,16 @@ def launch(role: str, *args: str) -> subprocess.Popen[str]:
 
 
 def run_demo(
-    scenario: str, mode: str, timeout_s: float, run_id: str | None = None
+    scenario: str,
+    mode: str,
+    timeout_s: float,
+    run_id: str | None = None,
+    prefix: Mapping[str, Sequence[str]] | None = None,
 ) -> tuple[int, str, dict]:
-    """Start the three processes, wait for them (bounded), return (exit code, output, summary)."""
+    """Start the three processes, wait for them (bounded), return (exit code, output, summary).
+
+    ``prefix`` may put a command before a role's (e.g. ``taskset -c 1`` for the benchmark)."""
+    pre = prefix or {}
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_id = run_id or time.strftime("demo-%Y%m%d-%H%M%S")
     with tempfile.TemporaryDirectory() as tmp:
@@ -45,11 +53,21 @@ def run_demo(
                 f"runs/{run_id}.mcap",
                 "--summary",
                 str(summary),
+                prefix=pre.get("world", ()),
             ),
-            "seeker": launch("seeker", "--connect", endpoint, "--run-id", run_id),
+            "seeker": launch(
+                "seeker", "--connect", endpoint, "--run-id", run_id, prefix=pre.get("seeker", ())
+            ),
         }
         if mode != "u":
-            procs["supporter"] = launch("supporter", "--connect", endpoint, "--run-id", run_id)
+            procs["supporter"] = launch(
+                "supporter",
+                "--connect",
+                endpoint,
+                "--run-id",
+                run_id,
+                prefix=pre.get("supporter", ()),
+            )
         deadline = time.monotonic() + timeout_s
         outputs: dict[str, str] = {}
         try:

@@ -17,12 +17,13 @@ from world.scenario import Scenario
 class InProcessRobots:
     """Both agents in this process, exchanging the encoded bytes directly."""
 
-    def __init__(self, cfg: RunConfig) -> None:
+    def __init__(self, cfg: RunConfig, share_decoder: bool = True) -> None:
         self.seeker = SeekerAgent(cfg)
         self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
-        if self.supporter is not None:
+        if self.supporter is not None and share_decoder:
             # one content-keyed cache for both decoders: the Seeker's decode after θ* is the
-            # Supporter's decode of that candidate, so it is a cache hit (same results, less time)
+            # Supporter's decode of that candidate, so it is a cache hit (same results, less
+            # time). Two processes cannot share it: share_decoder=False is their computation.
             self.supporter.decoder = self.seeker.decoder
 
     def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
@@ -35,10 +36,10 @@ class InProcessRobots:
         return Exchange(path if supporter is not None else None, payload, self.seeker.next_move())
 
 
-def run_episode(scen: Scenario, mode: str = "as") -> Episode:
-    """One episode in this process."""
+def run_episode(scen: Scenario, mode: str = "as", share_decoder: bool = True) -> Episode:
+    """One episode in this process (``share_decoder``: see :class:`InProcessRobots`)."""
     cfg = run_config(scen, mode)
-    ep = lockstep(scen, cfg, InProcessRobots(cfg))
+    ep = lockstep(scen, cfg, InProcessRobots(cfg, share_decoder))
     ep.oracle_cost = oracle_cost(scen)
     return ep
 
