@@ -17,7 +17,7 @@ from protocol.knowledge import Knowledge
 from protocol.messages import Abstraction, decode_path, encode_abstraction
 from protocol.window import window_cells
 
-from .encoder import choose
+from .encoder import choose, prefetch
 from .weights import path_weights
 
 Cell = tuple[int, int]
@@ -49,6 +49,18 @@ class SupporterAgent:
         self.position = position
         self.sensed[cells] = values
         self.mirror.fill_values(self.sensed)
+
+    def prefetch(self) -> None:
+        """Decode, before the Seeker's path is here, the candidate :func:`choose` decodes first.
+
+        The decode goes into the decoder's content-keyed cache. When the Seeker's new
+        measurement (known only from its path) fixes no cell of any row, the components are the
+        same then and :meth:`on_path` finds them there; otherwise nothing is reused. Either way
+        the choice and the bytes are the same as without it.
+        """
+        if self.position is None:
+            raise RuntimeError("prefetch before on_sense: the Supporter has not sensed yet")
+        prefetch(self.codebook, self.position, self.mirror, self.decoder, self.sensed)
 
     def on_path(self, payload: bytes) -> Sent:
         """The Seeker's current path π*_t; returns the abstraction to send (Algorithm 1)."""

@@ -45,6 +45,27 @@ def candidate(
     return blocks, quantize(np.clip(means, 0.0, 1.0), mirror.n_m)
 
 
+def prefetch(
+    codebook: Codebook,
+    center: tuple[int, int],
+    mirror: Knowledge,
+    decoder: Decoder,
+    sensed: FloatArray,
+) -> None:
+    """Decode the candidate :func:`choose` evaluates first (the fewest bits, then the lowest θ;
+    it is never pruned), so that its components are in ``decoder``'s cache."""
+    if len(codebook) == 1:
+        return  # choose() decodes nothing
+    n_i = codebook.index_bits
+    sent = [
+        len(codebook.sent_blocks(t, center, mirror.shape, mirror.known))
+        for t in range(len(codebook))
+    ]
+    first = min(range(len(codebook)), key=lambda t: (sent[t] * mirror.n_m + n_i, t))
+    blocks, lv = candidate(codebook, first, center, mirror, sensed)
+    decoder.decode(mirror, Rows.from_blocks(blocks, lv))
+
+
 def choose(
     codebook: Codebook,
     center: tuple[int, int],

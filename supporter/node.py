@@ -4,6 +4,11 @@ Per tick it needs its own Sense (from the world) and the Seeker's Path (from the
 router); they may arrive in either order, so both are queued and the abstraction is computed when
 both of the same tick are there. Paths carry no tick: the k-th path is tick k (the Seeker sends
 one per tick while the route lasts).
+
+A Sense that arrives before its Path (the usual order: the Seeker plans first) is applied at once
+and the agent prefetches (:meth:`SupporterAgent.prefetch`): it decodes, while the Seeker is still
+planning, the candidate every choice decodes first. That only fills the decoder's content-keyed
+cache, so the bytes sent are the same whether or not it happens (in-process runs skip it).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ class SupporterNode:
         self.senses: list[sim.Sense] = []
         self.paths: list[bytes] = []
         self.tick = 0
+        self.applied = False  # the first queued Sense is already in the agent (and prefetched)
 
     def on_message(self, topic: str, payload: bytes) -> Output:
         if topic == "sense/supporter":
@@ -52,7 +58,15 @@ class SupporterNode:
                 raise DecodeError(
                     f"tick {s.tick}: a Sense arrived after the route ended (T_B,max = {self.cfg.t_max})"
                 )
-            self.agent.on_sense(s.tick, s.pos, s.values)
+            if not self.applied:
+                self.agent.on_sense(s.tick, s.pos, s.values)
+            self.applied = False
             out.append(("abstraction", self.agent.on_path(p).payload))
             self.tick = s.tick + 1
+        if self.senses and not self.paths and not self.applied:
+            s = self.senses[0]
+            if s.tick < self.cfg.t_max:  # past the route the Path's arrival raises, above
+                self.agent.on_sense(s.tick, s.pos, s.values)
+                self.applied = True
+                self.agent.prefetch()
         return out
