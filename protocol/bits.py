@@ -80,13 +80,13 @@ class BitWriter:
             if v.size and v.any():
                 raise EncodeError("a 0-bit field holds only 0")
             return
-        v = v.astype(np.int64)
-        bad = np.flatnonzero((v < 0) | (v >= (1 << width)))
+        bad = np.flatnonzero((v < 0) | (v >= (1 << width)))  # on the input dtype: no wrap-around
         if bad.size:
             raise EncodeError(
                 f"value {int(v[bad[0]])} (field {int(bad[0])}) does not fit in {width} bits: "
                 f"it must be in [0, {(1 << width) - 1}]"
             )
+        v = v.astype(np.int64)
         bits = ((v[:, None] >> np.arange(width - 1, -1, -1)) & 1).astype(np.uint8).ravel()
         n = bits.size
         self._acc = (self._acc << n) | (

@@ -104,6 +104,8 @@ def plan(cost: FloatArray, start: Cell, goal: Cell, via: tuple[Cell, ...] | None
     choose is within that bound (by at most the tie tolerance, which the margin covers), so the
     result is the same as without it, only faster.
     """
+    if np.isnan(cost).any():
+        raise ValueError("the cost map holds NaN; every cell needs a cost (see planning_cost)")
     limit = np.inf
     if via is not None and via[0] == start and via[-1] == goal:
         limit = path_cost(cost, via) * (1 + 1e-6) + 1e-6

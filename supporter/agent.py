@@ -6,6 +6,7 @@ from the same messages the Seeker gets, so its encoder predicts the Seeker's dec
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,7 @@ import numpy.typing as npt
 
 from protocol.config import RunConfig
 from protocol.decoder import Decoder
+from protocol.errors import SolverError
 from protocol.knowledge import Knowledge
 from protocol.messages import Abstraction, decode_path, encode_abstraction
 from protocol.window import window_cells
@@ -22,6 +24,7 @@ from .weights import path_weights
 
 Cell = tuple[int, int]
 _STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +63,10 @@ class SupporterAgent:
         """
         if self.position is None:
             raise RuntimeError("prefetch before on_sense: the Supporter has not sensed yet")
-        prefetch(self.codebook, self.position, self.mirror, self.decoder, self.sensed)
+        try:
+            prefetch(self.codebook, self.position, self.mirror, self.decoder, self.sensed)
+        except SolverError:  # speculative work must never end a run: on_path decides for real
+            log.debug("prefetch: the speculative decode failed", exc_info=True)
 
     def on_path(self, payload: bytes) -> Sent:
         """The Seeker's current path π*_t; returns the abstraction to send (Algorithm 1)."""

@@ -11,6 +11,7 @@ import pytest
 
 from protocol import sim
 from protocol.config import RunConfig
+from protocol.errors import SolverError
 from seeker.node import SeekerNode
 from supporter.node import SupporterNode
 from tools.inprocess import run_episode
@@ -71,3 +72,16 @@ def test_nodes_in_either_order_send_the_in_process_bytes(
     assert got.trail == want.trail and got.cost == want.cost
     # prefetch runs exactly when the Sense comes first, once per tick of the route
     assert robots.prefetches == (cfg.t_max if sense_first else 0)
+
+
+def test_a_failing_prefetch_never_ends_the_run(realistic: Scenario, monkeypatch) -> None:
+    """Prefetching is speculative: a solver failure there is dropped, the real choice decides."""
+    import supporter.agent
+
+    def broken(*_args: object) -> None:
+        raise SolverError("injected")
+
+    monkeypatch.setattr(supporter.agent, "prefetch", broken)
+    cfg = run_config(realistic, "as")
+    got = lockstep(realistic, cfg, NodeRobots(cfg, sense_first=True))
+    assert got.payloads == run_episode(realistic, "as").payloads

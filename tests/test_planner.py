@@ -85,3 +85,10 @@ def test_bounding_path_changes_nothing(seed: int) -> None:
         cell_cost(np.clip(x + rng.random(shape) * 0.3, 0, 1), 0.025, 0.501), start, goal
     ).path
     assert plan(cost, start, goal, via) == plan(cost, start, goal)
+
+
+def test_a_nan_cost_is_refused() -> None:
+    cost = np.ones((3, 3))
+    cost[1, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        plan(cost, (0, 0), (2, 2))

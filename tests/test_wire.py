@@ -430,3 +430,8 @@ def test_sense_checked_against_the_receivers_window() -> None:
         sim.decode(sim.encode(sim.Sense(0, (5, 5), (0.5,) * 4)), shape=(10, 10), window=3)
     with pytest.raises(DecodeError, match="outside the 10x10 map"):
         sim.decode(sim.encode(sim.Sense(0, (10, 0), ())), shape=(10, 10), window=3)
+
+
+def test_write_array_names_a_huge_unsigned_value_as_given() -> None:
+    with pytest.raises(EncodeError, match="value 9223372036854775808 "):
+        BitWriter().write_array(np.array([2**63], dtype=np.uint64), 8)
