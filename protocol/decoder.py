@@ -134,13 +134,7 @@ class Decoder:
             e_rid, e_cell, e_lab = e_rid[order], e_cell[order], e_lab[order]
             cuts = np.flatnonzero(np.diff(e_lab)) + 1
             for r_part, c_part in zip(np.split(e_rid, cuts), np.split(e_cell, cuts), strict=True):
-                comp = _Component.of(r_part, c_part, red.lo, red.hi)
-                got = self._lookup(comp)
-                if got is None:
-                    pending.append(comp)
-                    continue
-                x[comp.var_ids] = got
-                cached += 1
+                cached += self._place(_Component.of(r_part, c_part, red.lo, red.hi), x, pending)
         return Partial(x, pending, cached, int(single.sum()), t0)
 
     def complete(self, part: Partial) -> Estimate:
@@ -161,11 +155,15 @@ class Decoder:
         """``k`` decomposed once, to :meth:`Base.with_rows` many candidate row sets cheaply."""
         return Base(self, k)
 
-    def _lookup(self, comp: _Component) -> FloatArray | None:
+    def _place(self, comp: _Component, x: FloatArray, pending: list[_Component]) -> int:
+        """Fill ``x`` from the cache (returns 1) or queue ``comp`` as pending (returns 0)."""
         got = self._cache.get(comp.key)
-        if got is not None:
-            self._cache.move_to_end(comp.key)
-        return got
+        if got is None:
+            pending.append(comp)
+            return 0
+        self._cache.move_to_end(comp.key)
+        x[comp.var_ids] = got
+        return 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,8 +225,7 @@ class Base:
         empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
         self.lo, self.hi = empty_f, empty_f
         self.rid, self.cell, self.start = empty_i, empty_i, np.zeros(1, dtype=np.int64)
-        self.multi: list[_Component] = []  # components with several rows, by label
-        self.multi_label: list[int] = []
+        self.multi: dict[int, _Component] = {}  # components with several rows, by label
         self.closed_form = 0
         self.single = np.zeros(0, dtype=bool)
         if self.n_rows:
@@ -251,8 +248,7 @@ class Base:
             self.start = np.searchsorted(e_lab, np.arange(self.n_rows + 1))
             for lab in np.unique(e_lab[~self.single[self.rid]]).tolist():
                 a, b = self.start[lab], self.start[lab + 1]
-                self.multi.append(_Component.of(self.rid[a:b], self.cell[a:b], red.lo, red.hi))
-                self.multi_label.append(lab)
+                self.multi[lab] = _Component.of(self.rid[a:b], self.cell[a:b], red.lo, red.hi)
         self.x = x
 
     def with_rows(self, extra: Rows) -> Partial:
@@ -300,12 +296,7 @@ class Base:
             )
             order = np.lexsort((cell, rid))
             comp = _Component.of(rid[order], cell[order], lo_all, hi_all)
-            got = self.decoder._lookup(comp)
-            if got is None:
-                pending.append(comp)
-            else:
-                x[comp.var_ids] = got
-                cached += 1
+            cached += self.decoder._place(comp, x, pending)
         return self._untouched(x, touched_set, pending, cached, closed_form, t0)
 
     def _untouched(
@@ -318,15 +309,9 @@ class Base:
         t0: float,
     ) -> Partial:
         """Add the old multi-row components the new rows leave alone (cached or pending)."""
-        for lab, comp in zip(self.multi_label, self.multi, strict=True):
-            if lab in touched:
-                continue
-            got = self.decoder._lookup(comp)
-            if got is None:
-                pending.append(comp)
-            else:
-                x[comp.var_ids] = got
-                cached += 1
+        for lab, comp in self.multi.items():
+            if lab not in touched:
+                cached += self.decoder._place(comp, x, pending)
         return Partial(x, pending, cached, closed_form, t0)
 
 

@@ -56,12 +56,11 @@ def prefetch(
     it is never pruned), so that its components are in ``decoder``'s cache."""
     if len(codebook) == 1:
         return  # choose() decodes nothing
-    n_i = codebook.index_bits
     sent = [
         len(codebook.sent_blocks(t, center, mirror.shape, mirror.known))
         for t in range(len(codebook))
     ]
-    first = min(range(len(codebook)), key=lambda t: (sent[t] * mirror.n_m + n_i, t))
+    first = _cheapest_first(_bits(codebook, sent, mirror.n_m))[0]
     blocks, lv = candidate(codebook, first, center, mirror, sensed)
     decoder.decode(mirror, Rows.from_blocks(blocks, lv))
 
@@ -76,11 +75,10 @@ def choose(
     lambda0: float,
 ) -> Choice:
     """Lines 4–11 of Algorithm 1: try every θ with the mirrored decoder, keep the cheapest."""
-    n_i = codebook.index_bits
     candidates = [
         candidate(codebook, theta, center, mirror, sensed) for theta in range(len(codebook))
     ]
-    bits = [len(blocks) * mirror.n_m + n_i for blocks, _ in candidates]
+    bits = _bits(codebook, [len(blocks) for blocks, _ in candidates], mirror.n_m)
     if len(codebook) == 1:  # nothing to choose: skip the decode
         return Choice(0, candidates[0][0], candidates[0][1], bits[0], (0.0,))
     seen = np.isfinite(sensed)
@@ -92,7 +90,7 @@ def choose(
     base = decoder.base(mirror)  # the mirror's components, shared by every candidate
     # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
     # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
-    for theta in sorted(range(len(codebook)), key=lambda t: (bits[t], t)):
+    for theta in _cheapest_first(bits):
         if lambda0 * bits[theta] > best[0]:
             continue
         blocks, lv = candidates[theta]
@@ -111,6 +109,16 @@ def choose(
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, candidates[theta][0], candidates[theta][1], bits[theta], tuple(costs))
+
+
+def _bits(codebook: Codebook, blocks_sent: list[int], n_m: int) -> list[int]:
+    """``n_θ = k_θ·n_m + n_i`` for every θ, from the number of blocks each sends."""
+    return [k * n_m + codebook.index_bits for k in blocks_sent]
+
+
+def _cheapest_first(bits: list[int]) -> list[int]:
+    """The order :func:`choose` tries templates in: fewest bits, then lowest θ."""
+    return sorted(range(len(bits)), key=lambda t: (bits[t], t))
 
 
 def _bound(part: Partial, w2: FloatArray, truth: FloatArray, seen: npt.NDArray[np.bool_]) -> float:

@@ -27,7 +27,9 @@ def exhaustive(cb, center, mirror, sensed, weights, lambda0) -> tuple[int, list[
         x = Decoder().decode(mirror, Rows.from_blocks(blocks, lv)).x
         err = np.where(seen, sensed - np.nan_to_num(x, nan=0.0), 0.0)
         w2 = np.where(seen, weights.ravel() ** 2, 0.0)
-        costs.append(float(np.dot(w2, err * err)) + lambda0 * (len(blocks) * mirror.n_m + 4))
+        costs.append(
+            float(np.dot(w2, err * err)) + lambda0 * (len(blocks) * mirror.n_m + cb.index_bits)
+        )
     return min(range(len(cb)), key=lambda t: (costs[t], t)), costs
 
 
