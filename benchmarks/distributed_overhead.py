@@ -6,12 +6,16 @@ each figure is the best median of ``--repeat`` runs. Three baselines, measured i
 - in-process, shared decoder: the experiment runner; the two agents share one decoder cache, so
   the Seeker's decode of θ* is free (the Supporter already decoded that candidate);
 - in-process, one decoder per robot: exactly the computation the three processes do;
-- distributed: ``commap demo`` (three processes on loopback, recording on), and again with a
-  PM QoS CPU latency request (``--cpu-latency 0``) when this process may make it (root), and
-  with that request and the Supporter pinned to its own core (``taskset``).
+- distributed: ``commap demo`` (three processes on loopback, recording on); again with the
+  Supporter's speculation off (``--no-speculate``: the same work as in-process, in the same
+  order, so the difference is the cost of the messages alone); with a PM QoS CPU latency
+  request (``--cpu-latency 0``) when this process may make it (root); and with that request
+  and the Supporter pinned to its own core (``taskset``).
 
-The overhead of distribution is distributed minus the per-robot in-process baseline; the gap to
-the shared-decoder runner is printed too. ``docs/performance.md`` explains the figures.
+The figures are taken in rounds (one run of each per round) so that a slow spell of the machine
+hits every way alike. The overhead of distribution is distributed minus the per-robot in-process
+baseline; the gap to the shared-decoder runner is printed too. ``docs/performance.md`` explains
+the figures.
 
     python benchmarks/distributed_overhead.py [--scenario realistic] [--mode as] [--repeat 3]
 """
@@ -39,25 +43,21 @@ PINNED = {
 }
 
 
-def best_median(repeat: int, run: Callable[[], list[float]]) -> float:
-    return min(statistics.median(run()) for _ in range(repeat))
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--scenario", default="realistic")
     p.add_argument("--mode", default="as", choices=("as", "fi", "u"))
-    p.add_argument("--repeat", type=int, default=3, help="runs of each; the best median is kept")
+    p.add_argument("--repeat", type=int, default=3, help="rounds; each figure is the best median")
     args = p.parse_args()
     scen = load_scenario(args.scenario)
     ref = run_episode(scen, args.mode)
     want = [b.hex() for b in ref.payloads]
     demo_s: list[float] = []
 
-    def distributed(pin: bool = False) -> list[float]:
+    def distributed(pin: bool = False, speculate: bool = True) -> list[float]:
         t0 = time.perf_counter()
         code, text, summary = run_demo(
-            args.scenario, args.mode, 600, prefix=PINNED if pin else None
+            args.scenario, args.mode, 600, prefix=PINNED if pin else None, speculate=speculate
         )
         demo_s.append(time.perf_counter() - t0)
         if code:
@@ -66,39 +66,45 @@ def main() -> None:
             raise SystemExit("the distributed run sent other bytes than the in-process one")
         return list(summary["tick_seconds"])
 
-    shared = best_median(args.repeat, lambda: run_episode(scen, args.mode).tick_seconds)
-    own = best_median(args.repeat, lambda: run_episode(scen, args.mode, False).tick_seconds)
-    remote = best_median(args.repeat, distributed)
-    tuned: float | None = None
-    pinned: float | None = None
-    try:
-        with cpu_latency(0):
-            tuned = best_median(args.repeat, distributed)
-            if shutil.which("taskset") and len(os.sched_getaffinity(0)) >= 2:
-                pinned = best_median(args.repeat, lambda: distributed(pin=True))
-    except LatencyError as exn:
-        print(f"(no tuned run: {exn})")
+    runs: dict[str, Callable[[], list[float]]] = {
+        "shared": lambda: run_episode(scen, args.mode).tick_seconds,
+        "own": lambda: run_episode(scen, args.mode, False).tick_seconds,
+        "distributed": distributed,
+        "no-speculate": lambda: distributed(speculate=False),
+    }
+    tuned: dict[str, Callable[[], list[float]]] = {"tuned": distributed}
+    if shutil.which("taskset") and len(os.sched_getaffinity(0)) >= 2:
+        tuned["pinned"] = lambda: distributed(pin=True)
+    medians: dict[str, list[float]] = {}
+    for _ in range(args.repeat):  # rounds, so that a slow spell of the machine hits every way
+        for name, run in runs.items():
+            medians.setdefault(name, []).append(statistics.median(run()))
+        try:
+            with cpu_latency(0):
+                for name, run in tuned.items():
+                    medians.setdefault(name, []).append(statistics.median(run()))
+        except LatencyError as exn:
+            if not medians.get("tuned"):
+                print(f"(no tuned run: {exn})")
+            tuned = {}
+    best = {name: min(v) for name, v in medians.items()}
+    own, shared = best["own"], best["shared"]
     ms = 1e3
     print(f"{args.scenario} / {args.mode}: {ref.steps} ticks, the same bytes every way")
-    print(f"  median tick, in-process, shared decoder:   {shared * ms:8.2f} ms")
-    print(f"  median tick, in-process, decoder per robot: {own * ms:7.2f} ms")
-    print(f"  median tick, distributed:                   {remote * ms:7.2f} ms")
-    print(
-        f"  added by distribution (vs decoder per robot): {(remote - own) * ms:+.2f} ms"
-        f"   (vs shared decoder: {(remote - shared) * ms:+.2f} ms)"
-    )
-    if tuned is not None:
-        print(f"  median tick, distributed, --cpu-latency 0:   {tuned * ms:7.2f} ms")
-        print(
-            f"  added by distribution, --cpu-latency 0:      {(tuned - own) * ms:+.2f} ms"
-            f"   (vs shared decoder: {(tuned - shared) * ms:+.2f} ms)"
-        )
-    if pinned is not None:
-        print(f"  ... and the Supporter alone on CPU 1:          {pinned * ms:7.2f} ms")
-        print(
-            f"  added by distribution, tuned and pinned:      {(pinned - own) * ms:+.2f} ms"
-            f"   (vs shared decoder: {(pinned - shared) * ms:+.2f} ms)"
-        )
+    print(f"  median tick, in-process, shared decoder:     {shared * ms:7.2f} ms")
+    print(f"  median tick, in-process, decoder per robot:  {own * ms:7.2f} ms")
+    labels = {
+        "distributed": "distributed (default)",
+        "no-speculate": "distributed, --no-speculate",
+        "tuned": "distributed, --cpu-latency 0",
+        "pinned": "... and the Supporter alone on CPU 1",
+    }
+    for name, label in labels.items():
+        if name in best:
+            print(
+                f"  {label + ':':45s}{best[name] * ms:7.2f} ms   added {(best[name] - own) * ms:+.2f} ms"
+                f"   (vs shared decoder {(best[name] - shared) * ms:+.2f} ms)"
+            )
     print(f"  commap demo wall time, start-up included: best {min(demo_s):.1f} s")
 
 

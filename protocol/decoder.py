@@ -140,16 +140,28 @@ class Decoder:
     def complete(self, part: Partial) -> Estimate:
         """Solve the pending components of ``part`` (caching them) and return the estimate."""
         for comp in part.pending:
-            values = solve_component(
-                comp.row, comp.col, comp.lo.size, comp.var_ids.size, comp.lo, comp.hi
-            )
-            self._cache[comp.key] = values
-            if len(self._cache) > self._cache_size:
-                self._cache.popitem(last=False)
-            part.x[comp.var_ids] = values
+            part.x[comp.var_ids] = self.solve(comp)
         return Estimate(
             part.x, len(part.pending), part.cached, part.closed_form, time.perf_counter() - part.t0
         )
+
+    def solve(self, comp: _Component) -> FloatArray:
+        """The QP of one component of a :attr:`Partial.pending`, from the cache or solved into it.
+
+        :meth:`complete` solves each pending component with it; speculative work (the
+        Supporter's, while the Seeker's path is on its way) calls it one component at a time.
+        """
+        got = self._cache.get(comp.key)
+        if got is not None:
+            self._cache.move_to_end(comp.key)
+            return got
+        values = solve_component(
+            comp.row, comp.col, comp.lo.size, comp.var_ids.size, comp.lo, comp.hi
+        )
+        self._cache[comp.key] = values
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return values
 
     def base(self, k: Knowledge) -> Base:
         """``k`` decomposed once, to :meth:`Base.with_rows` many candidate row sets cheaply."""

@@ -32,6 +32,10 @@ class SeekerNode:
     def _move(self) -> Output:
         return [("move", sim.encode(sim.Move(self.tick, self.agent.next_move())))]
 
+    def idle(self) -> bool:
+        """The Seeker has no speculative work: its runtime blocks on the inbox."""
+        return False
+
     def on_message(self, topic: str, payload: bytes) -> Output:
         if topic == "sense/seeker":
             m = sim.decode(payload)

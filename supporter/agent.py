@@ -7,6 +7,7 @@ from the same messages the Seeker gets, so its encoder predicts the Seeker's dec
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from protocol.knowledge import Knowledge
 from protocol.messages import Abstraction, decode_path, encode_abstraction
 from protocol.window import window_cells
 
-from .encoder import choose, prefetch
+from .encoder import Candidates, Choice, candidates, choose_from, choose_steps, decode_all
 from .weights import path_weights
 
 Cell = tuple[int, int]
@@ -36,6 +37,15 @@ class Sent:
     bits: int
 
 
+@dataclass(slots=True)
+class _Speculation:
+    """What :meth:`SupporterAgent.speculate` computed for a guessed path (``cells``)."""
+
+    cells: list[Cell]
+    ready: Candidates
+    choice: Choice | None = None
+
+
 class SupporterAgent:
     def __init__(self, cfg: RunConfig) -> None:
         self.cfg = cfg
@@ -45,51 +55,73 @@ class SupporterAgent:
         self.mirror = Knowledge(cfg.shape, cfg.n_m)
         self.decoder = Decoder()
         self.position: Cell | None = None
+        # the path the Seeker will likely send next: the rest of its last one
+        self.guess: list[Cell] = [cfg.seeker_start]
+        self._ready: _Speculation | None = None
 
     def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> None:
         """Its own window at ``tick`` (true values, row-major over the in-map cells)."""
         cells = window_cells(position, self.cfg.supporter_window, self.cfg.shape)
         self.position = position
+        self._ready = None  # speculation is over the previous window
         self.sensed[cells] = values
         self.mirror.fill_values(self.sensed)
 
-    def prefetch(self) -> None:
-        """Decode, before the Seeker's path is here, the candidate :func:`choose` decodes first.
+    def speculate(self) -> Iterator[None]:
+        """Work for the time the Seeker's path is on its way, one unit per step.
 
-        The decode goes into the decoder's content-keyed cache. When the Seeker's new
-        measurement (known only from its path) fixes no cell of any row, the components are the
-        same then and :meth:`on_path` finds them there; otherwise nothing is reused. Either way
-        the choice and the bytes are the same as without it.
+        The Seeker usually moved along the path it sent last tick, so the Supporter guesses it
+        stands on that path's second cell and will send the rest of it. It applies what the
+        Seeker would have measured there to a copy of the mirror, runs the choice against the
+        guessed path, then decodes every other template (:func:`encoder.decode_all`). When the
+        path comes, :meth:`on_path` takes the copy if the path starts at the guess, and the
+        choice too if it is the guessed path; otherwise it discards them. Either way the choice
+        and the bytes are the same as without speculating; stopping at any step is safe.
         """
         if self.position is None:
-            raise RuntimeError("prefetch before on_sense: the Supporter has not sensed yet")
+            raise RuntimeError("speculate before on_sense: the Supporter has not sensed yet")
+        cells = self.guess
+        mirror = self.mirror.copy()
+        seen = window_cells(cells[0], self.cfg.seeker_window, self.cfg.shape)
+        mirror.measure(seen, self.sensed[seen])
         try:
-            prefetch(self.codebook, self.position, self.mirror, self.decoder, self.sensed)
+            ready = candidates(self.codebook, self.position, mirror, self.decoder, self.sensed)
+            self._ready = _Speculation(cells, ready)
+            yield
+            w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
+            choice = yield from choose_steps(
+                ready, self.decoder, self.sensed, w, self.cfg.active_lambda0
+            )
+            self._ready.choice = choice
+            yield from decode_all(ready, self.decoder)
         except SolverError:  # speculative work must never end a run: on_path decides for real
-            log.debug("prefetch: the speculative decode failed", exc_info=True)
+            log.debug("speculate: a speculative decode failed", exc_info=True)
 
     def on_path(self, payload: bytes) -> Sent:
         """The Seeker's current path π*_t; returns the abstraction to send (Algorithm 1)."""
         if self.position is None:
             raise RuntimeError("on_path before on_sense: the Supporter has not sensed yet")
         path = decode_path(payload, self.cfg.shape)
-        seeker_cells = window_cells(path.start, self.cfg.seeker_window, self.cfg.shape)
-        # lines 1–3: what the Seeker just measured becomes exact in the mirror
-        self.mirror.measure(seeker_cells, self.sensed[seeker_cells])
         cells = [path.start]
         for m in path.moves:
             dr, dc = _STEPS[m]
             cells.append((cells[-1][0] + dr, cells[-1][1] + dc))
-        w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
-        choice = choose(
-            self.codebook,
-            self.position,
-            self.mirror,
-            self.decoder,
-            self.sensed,
-            w,
-            self.cfg.active_lambda0,
-        )
+        spec, self._ready = self._ready, None
+        if spec is not None and spec.cells[0] == path.start:
+            # speculate() measured the same cells on a copy of the mirror: take it
+            self.mirror, ready = spec.ready.mirror, spec.ready
+        else:
+            # lines 1–3: what the Seeker just measured becomes exact in the mirror
+            seeker_cells = window_cells(path.start, self.cfg.seeker_window, self.cfg.shape)
+            self.mirror.measure(seeker_cells, self.sensed[seeker_cells])
+            ready = candidates(self.codebook, self.position, self.mirror, self.decoder, self.sensed)
+            spec = None
+        self.guess = cells[1:] or cells
+        if spec is not None and spec.choice is not None and spec.cells == cells:
+            choice = spec.choice  # the same computation, already done
+        else:
+            w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
+            choice = choose_from(ready, self.decoder, self.sensed, w, self.cfg.active_lambda0)
         self.mirror.add_rows(choice.blocks, choice.levels)
         payload_out, bits = encode_abstraction(
             Abstraction(choice.theta, tuple(int(q) for q in choice.levels)),

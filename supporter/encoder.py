@@ -9,13 +9,14 @@ the Seeker's knowledge) and ``n_θ = k_θ·n_m + n_i``. Ties go to the lowest te
 from __future__ import annotations
 
 import math
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from protocol.codebook import Codebook, IndexArray
-from protocol.decoder import Decoder, Partial
+from protocol.decoder import Base, Decoder, Partial
 from protocol.knowledge import Knowledge, Rows
 from protocol.quantize import quantize
 
@@ -27,7 +28,8 @@ BOUND_MARGIN = 1e-9
 @dataclass(frozen=True, slots=True)
 class Choice:
     """The selected abstraction θ*, its blocks and levels, its bits and the cost J of every θ
-    (``inf`` for a template pruned because its bandwidth term alone exceeds the best J)."""
+    (``inf`` for a template pruned because it cannot win; a template whose decode is in the cache
+    already is evaluated instead, so which ones are ``inf`` may depend on the cache, θ* never)."""
 
     theta: int
     blocks: list[IndexArray]
@@ -45,24 +47,61 @@ def candidate(
     return blocks, quantize(np.clip(means, 0.0, 1.0), mirror.n_m)
 
 
-def prefetch(
+@dataclass(frozen=True, slots=True)
+class Candidates:
+    """Every template at one Supporter position over one mirror: its blocks, quantized levels
+    and ``n_θ``, and the mirror split into components once (``None`` with a single template,
+    which is never decoded). What :func:`choose` needs before it knows the Seeker's path."""
+
+    mirror: Knowledge
+    blocks: list[list[IndexArray]]
+    levels: list[npt.NDArray[np.int64]]
+    bits: list[int]
+    base: Base | None
+
+    def rows(self, theta: int) -> Rows:
+        return Rows.from_blocks(self.blocks[theta], self.levels[theta])
+
+    def order(self) -> list[int]:
+        """The order :func:`choose` tries templates in: fewest bits, then lowest θ."""
+        return sorted(range(len(self.bits)), key=lambda t: (self.bits[t], t))
+
+
+def candidates(
     codebook: Codebook,
     center: tuple[int, int],
     mirror: Knowledge,
     decoder: Decoder,
     sensed: FloatArray,
-) -> None:
-    """Decode the candidate :func:`choose` evaluates first (the fewest bits, then the lowest θ;
-    it is never pruned), so that its components are in ``decoder``'s cache."""
-    if len(codebook) == 1:
-        return  # choose() decodes nothing
-    sent = [
-        len(codebook.sent_blocks(t, center, mirror.shape, mirror.known))
-        for t in range(len(codebook))
-    ]
-    first = _cheapest_first(_bits(codebook, sent, mirror.n_m))[0]
-    blocks, lv = candidate(codebook, first, center, mirror, sensed)
-    decoder.decode(mirror, Rows.from_blocks(blocks, lv))
+) -> Candidates:
+    """Lines 4–6 of Algorithm 1 for every θ: what each would send, and what it costs in bits."""
+    sent = [candidate(codebook, theta, center, mirror, sensed) for theta in range(len(codebook))]
+    bits = _bits(codebook, [len(blocks) for blocks, _ in sent], mirror.n_m)
+    base = decoder.base(mirror) if len(codebook) > 1 else None
+    return Candidates(mirror, [b for b, _ in sent], [lv for _, lv in sent], bits, base)
+
+
+def decode_all(ready: Candidates, decoder: Decoder) -> Iterator[None]:
+    """Decode every template of ``ready`` into ``decoder``'s cache, in :func:`choose`'s order,
+    yielding after each unit of work (one candidate's components, then each of its QPs).
+
+    Speculative work for idle time: a later :func:`choose` over the same mirror finds these
+    decodes in the content-keyed cache. Nothing else changes, and stopping at any yield is safe.
+    """
+    if ready.base is None:
+        return
+    done: set[bytes] = set()
+    for theta in ready.order():
+        rows = ready.rows(theta)
+        key = _rows_key(rows)
+        if key in done:
+            continue
+        done.add(key)
+        part = ready.base.with_rows(rows)
+        yield
+        for comp in part.pending:
+            decoder.solve(comp)
+            yield
 
 
 def choose(
@@ -75,50 +114,66 @@ def choose(
     lambda0: float,
 ) -> Choice:
     """Lines 4–11 of Algorithm 1: try every θ with the mirrored decoder, keep the cheapest."""
-    candidates = [
-        candidate(codebook, theta, center, mirror, sensed) for theta in range(len(codebook))
-    ]
-    bits = _bits(codebook, [len(blocks) for blocks, _ in candidates], mirror.n_m)
-    if len(codebook) == 1:  # nothing to choose: skip the decode
-        return Choice(0, candidates[0][0], candidates[0][1], bits[0], (0.0,))
+    ready = candidates(codebook, center, mirror, decoder, sensed)
+    return choose_from(ready, decoder, sensed, weights, lambda0)
+
+
+def choose_from(
+    ready: Candidates, decoder: Decoder, sensed: FloatArray, weights: FloatArray, lambda0: float
+) -> Choice:
+    """:func:`choose` over candidates computed beforehand (lines 7–11 of Algorithm 1)."""
+    steps = choose_steps(ready, decoder, sensed, weights, lambda0)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def choose_steps(
+    ready: Candidates, decoder: Decoder, sensed: FloatArray, weights: FloatArray, lambda0: float
+) -> Generator[None, None, Choice]:
+    """:func:`choose_from`, yielding after each QP (for speculative work); returns the choice."""
+    bits = ready.bits
+    if ready.base is None:  # nothing to choose: skip the decode
+        return Choice(0, ready.blocks[0], ready.levels[0], bits[0], (0.0,))
     seen = np.isfinite(sensed)
     w2 = np.where(seen, weights.ravel() ** 2, 0.0)
     truth = np.where(seen, sensed, 0.0)
-    costs = [math.inf] * len(codebook)
-    best = (math.inf, len(codebook))  # (J, θ): lowest J, then lowest θ
+    costs = [math.inf] * len(bits)
+    best = (math.inf, len(bits))  # (J, θ): lowest J, then lowest θ
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
-    base = decoder.base(mirror)  # the mirror's components, shared by every candidate
     # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
     # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
-    for theta in _cheapest_first(bits):
+    for theta in ready.order():
         if lambda0 * bits[theta] > best[0]:
             continue
-        blocks, lv = candidates[theta]
-        rows = Rows.from_blocks(blocks, lv)
-        key = rows.ptr.tobytes() + rows.cells.tobytes() + rows.levels.tobytes()
+        rows = ready.rows(theta)
+        key = _rows_key(rows)
         if key not in distortion:
-            part = base.with_rows(rows)
+            part = ready.base.with_rows(rows)
             if part.pending and _bound(part, w2, truth, seen) + lambda0 * bits[theta] > best[0] * (
                 1.0 + BOUND_MARGIN
             ):
                 continue  # cannot win even if its unsolved cells were reconstructed exactly
-            x = decoder.complete(part).x
-            err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
+            for comp in part.pending:
+                part.x[comp.var_ids] = decoder.solve(comp)
+                yield
+            err = np.where(seen, truth - np.nan_to_num(part.x, nan=0.0), 0.0)
             distortion[key] = float(np.dot(w2, err * err))
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
-    return Choice(theta, candidates[theta][0], candidates[theta][1], bits[theta], tuple(costs))
+    return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _rows_key(rows: Rows) -> bytes:
+    return rows.ptr.tobytes() + rows.cells.tobytes() + rows.levels.tobytes()
 
 
 def _bits(codebook: Codebook, blocks_sent: list[int], n_m: int) -> list[int]:
     """``n_θ = k_θ·n_m + n_i`` for every θ, from the number of blocks each sends."""
     return [k * n_m + codebook.index_bits for k in blocks_sent]
-
-
-def _cheapest_first(bits: list[int]) -> list[int]:
-    """The order :func:`choose` tries templates in: fewest bits, then lowest θ."""
-    return sorted(range(len(bits)), key=lambda t: (bits[t], t))
 
 
 def _bound(part: Partial, w2: FloatArray, truth: FloatArray, seen: npt.NDArray[np.bool_]) -> float:

@@ -5,13 +5,16 @@ router); they may arrive in either order, so both are queued and the abstraction
 both of the same tick are there. Paths carry no tick: the k-th path is tick k (the Seeker sends
 one per tick while the route lasts).
 
-A Sense that arrives before its Path (the usual order: the Seeker plans first) is applied at once
-and the agent prefetches (:meth:`SupporterAgent.prefetch`): it decodes, while the Seeker is still
-planning, the candidate every choice decodes first. That only fills the decoder's content-keyed
-cache, so the bytes sent are the same whether or not it happens (in-process runs skip it).
+A Sense that arrives before its Path (the usual order: the Seeker plans first, and the world sends
+the Supporter's Sense as early as it can) is applied at once, and the agent's speculation
+(:meth:`SupporterAgent.speculate`) becomes the node's idle work: the runtime calls :meth:`idle`,
+one bounded unit at a time, whenever its inbox is empty. Speculating only fills caches, so the
+bytes sent are the same however much of it is done (in-process runs do none).
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
 
 from protocol import sim
 from protocol.config import RunConfig
@@ -27,13 +30,14 @@ class SupporterNode:
     role: str = "supporter"
     inputs: tuple[str, ...] = ("sense/supporter", "path")
 
-    def __init__(self, cfg: RunConfig) -> None:
-        self.cfg = cfg
+    def __init__(self, cfg: RunConfig, speculate: bool = True) -> None:
+        self.cfg, self.speculate = cfg, speculate
         self.agent = SupporterAgent(cfg)
         self.senses: list[sim.Sense] = []
         self.paths: list[bytes] = []
         self.tick = 0
-        self.applied = False  # the first queued Sense is already in the agent (and prefetched)
+        self.applied = False  # the first queued Sense is already in the agent
+        self.work: Iterator[None] | None = None  # speculation while its Path is on its way
 
     def on_message(self, topic: str, payload: bytes) -> Output:
         if topic == "sense/supporter":
@@ -60,7 +64,7 @@ class SupporterNode:
                 )
             if not self.applied:
                 self.agent.on_sense(s.tick, s.pos, s.values)
-            self.applied = False
+            self.applied, self.work = False, None
             out.append(("abstraction", self.agent.on_path(p).payload))
             self.tick = s.tick + 1
         if self.senses and not self.paths and not self.applied:
@@ -68,5 +72,14 @@ class SupporterNode:
             if s.tick < self.cfg.t_max:  # past the route the Path's arrival raises, above
                 self.agent.on_sense(s.tick, s.pos, s.values)
                 self.applied = True
-                self.agent.prefetch()
+                self.work = self.agent.speculate() if self.speculate else None
         return out
+
+    def idle(self) -> bool:
+        """One unit of speculative work while nothing is in the inbox; False when none is left."""
+        if self.work is None:
+            return False
+        if next(self.work, StopIteration) is StopIteration:
+            self.work = None
+            return False
+        return True

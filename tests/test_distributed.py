@@ -15,6 +15,7 @@ from mcap.reader import make_reader
 
 from tools.inprocess import run_episode
 from tools.net import free_port
+from tools.recording import open_recording, ticks
 from world.scenario import load_scenario
 
 from .procs import SMALL_SCENARIO as SCENARIO
@@ -87,6 +88,20 @@ def test_distributed_equals_in_process(procs: Procs, scenario: Path, tmp_path: P
         encodings = {c.topic: c.message_encoding for c in reader.get_summary().channels.values()}
     assert encodings["commap/t1/path"] == "x-commap-bits/1"
     assert encodings["commap/t1/move"] == "msgpack"
+    # the world sends the Supporter's Sense of tick t+1 once tick t's abstraction is in, never
+    # one of a tick that does not come; the recording still groups every message by its tick
+    kinds = [t.removeprefix("commap/t1/") for t in topics]
+    assert kinds.count("sense/supporter") == len(ref.payloads)
+    ahead = [
+        i for i, k in enumerate(kinds) if k == "sense/supporter" and kinds[i - 1] == "abstraction"
+    ]
+    assert ahead, "no Supporter Sense went out ahead of its tick"
+    run = ticks(open_recording(tmp_path / "run.mcap"))
+    assert len(run.ticks) == ref.steps and run.end is not None
+    assert all(
+        t.supporter is not None and t.supporter.tick == t.tick
+        for t in run.ticks[: len(ref.payloads)]
+    )
 
 
 def test_missing_robot_is_named(procs: Procs, scenario: Path, tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ from protocol.codebook import load_codebook
 from protocol.decoder import Decoder
 from protocol.knowledge import Knowledge, Rows
 from protocol.window import window_cells
-from supporter.encoder import candidate, choose
+from supporter.encoder import candidate, candidates, choose, choose_from, choose_steps, decode_all
 from supporter.weights import path_weights
 
 SHAPE = (16, 16)
@@ -63,3 +63,65 @@ def test_choose_is_the_argmin_of_j_over_an_episode(seed: int, lambda0: float) ->
             else:
                 assert c == pytest.approx(costs[theta], rel=1e-9, abs=1e-12)
         mirror.add_rows(got.blocks, got.levels)
+
+
+def _flight(seed: int):
+    """The mirror, sensed map and weights of a few ticks of a flight, tick by tick."""
+    rng = np.random.default_rng(seed)
+    truth = np.where(rng.random(SHAPE) < 0.4, rng.integers(0, 2, SHAPE), rng.random(SHAPE))
+    truth = truth.ravel().astype(float)
+    mirror = Knowledge(SHAPE, 12)
+    sensed = np.full(truth.size, np.nan)
+    path = [(int(r), int(c)) for r, c in zip(range(2, 14), range(3, 15), strict=True)]
+    for tick, center in enumerate([(3 + i, 2 + i + i % 3) for i in range(6)]):
+        cells = window_cells(center, 7, SHAPE)
+        sensed[cells] = truth[cells]
+        mirror.fill_values(sensed)
+        seeker = window_cells(path[tick], 3, SHAPE)
+        mirror.measure(seeker, sensed[seeker])
+        yield center, mirror, sensed, path_weights(path[tick:], SHAPE, 3.0)
+
+
+def _counting_solves(monkeypatch) -> list[int]:
+    import protocol.decoder
+
+    calls = [0]
+    real = protocol.decoder.solve_component
+
+    def counted(*args):
+        calls[0] += 1
+        return real(*args)
+
+    monkeypatch.setattr(protocol.decoder, "solve_component", counted)
+    return calls
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_choose_steps_and_decode_all_change_no_choice(seed: int, monkeypatch) -> None:
+    """Stepping the choice, or decoding every template beforehand, gives choose()'s choice; after
+    decode_all a choice over the same candidates solves no QP at all."""
+    cb = load_codebook()
+    solves = _counting_solves(monkeypatch)
+    decoder = Decoder()
+    for center, mirror, sensed, w in _flight(seed):
+        want = choose(cb, center, mirror, Decoder(), sensed, w, 0.0005)
+        ready = candidates(cb, center, mirror, decoder, sensed)
+        steps = list(decode_all(ready, decoder))
+        assert len(steps) >= len({t for t in ready.order()})  # one unit per template at least
+        before = solves[0]
+        got = choose_from(ready, decoder, sensed, w, 0.0005)
+        assert solves[0] == before  # every decode it needs is in the cache now
+        stepped = choose_steps(ready, Decoder(), sensed, w, 0.0005)
+        while True:
+            try:
+                next(stepped)
+            except StopIteration as done:
+                again = done.value
+                break
+        for c in (got, again):
+            assert (c.theta, c.bits) == (want.theta, want.bits)
+            assert np.array_equal(c.levels, want.levels)
+            # a cached decode is evaluated exactly instead of pruned: only inf entries may differ
+            for mine, theirs in zip(c.costs, want.costs, strict=True):
+                assert mine == theirs or math.inf in (mine, theirs)
+        mirror.add_rows(want.blocks, want.levels)

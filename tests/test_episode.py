@@ -7,7 +7,7 @@ import pytest
 
 from protocol.window import window_cells
 from tools.inprocess import InProcessRobots, run_episode
-from world.episode import lockstep, run_config
+from world.episode import lockstep, run_config, sense_ahead
 from world.scenario import load_scenario
 
 
@@ -97,3 +97,18 @@ def test_costs_are_true_costs_of_the_trail(maze) -> None:
     truth = np.asarray(build_map(maze.map))
     assert ep.cost == pytest.approx(path_cost(cell_cost(truth, maze.a, maze.epsilon), ep.trail))
     assert ep.trail[-1] == maze.goal and ep.reached
+
+
+def test_sense_ahead_only_for_a_tick_that_surely_comes() -> None:
+    """The world may send the Supporter's Sense of tick t+1 early only if tick t+1 will happen
+    whatever the Seeker's move, and the Supporter still senses then."""
+    scen = load_scenario("realistic")
+    cfg = run_config(scen, "as")
+    far = (cfg.goal[0] - 3, cfg.goal[1] - 3)
+    assert sense_ahead(cfg, 5, far, scen.max_steps) == 6
+    for next_to_goal in ((cfg.goal[0] - 1, cfg.goal[1]), (cfg.goal[0], cfg.goal[1] + 1)):
+        assert sense_ahead(cfg, 5, next_to_goal, scen.max_steps) is None  # the move may end it
+    assert sense_ahead(cfg, cfg.t_max - 2, far, scen.max_steps) == cfg.t_max - 1
+    assert sense_ahead(cfg, cfg.t_max - 1, far, scen.max_steps) is None  # the route has ended
+    assert sense_ahead(cfg, 5, far, 6) is None  # tick 6 is past the step cap
+    assert sense_ahead(run_config(scen, "u"), 5, far, scen.max_steps) is None

@@ -1,12 +1,14 @@
 """The sans-IO nodes, driven message by message without a network, against the in-process run.
 
-The Supporter's node applies a Sense that arrives before its Path at once and prefetches a
-decode; a Path that arrives first waits for its Sense. Both orders, and the in-process runner
-(which never prefetches), must give the very same bytes.
+The Supporter's node applies a Sense that arrives before its Path at once and speculates, one
+unit of work per ``idle()`` call, until the Path comes; a Path that arrives first waits for its
+Sense. Both orders, any amount of speculation, and the in-process runner (which never
+speculates) must give the very same bytes.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from protocol import sim
@@ -15,24 +17,37 @@ from protocol.errors import SolverError
 from seeker.node import SeekerNode
 from supporter.node import SupporterNode
 from tools.inprocess import run_episode
-from world.episode import Exchange, Window, lockstep, run_config
+from world.episode import Exchange, Window, lockstep, run_config, sense_ahead, supporter_window
+from world.mapsource import build_map
 from world.scenario import Scenario, load_scenario
 
 
 class NodeRobots:
-    """The lockstep's robots as the two nodes, fed in a chosen order."""
+    """The lockstep's robots as the two nodes, fed in a chosen order; with the Sense first, the
+    Supporter's node gets ``idle_steps`` calls of idle work (None: until it has none left).
 
-    def __init__(self, cfg: RunConfig, sense_first: bool) -> None:
+    With ``truth`` (the flat true map), the Supporter's next Sense is delivered as the world
+    sends it: as soon as the Supporter has answered, before the Seeker gets the abstraction.
+    """
+
+    def __init__(
+        self,
+        cfg: RunConfig,
+        sense_first: bool,
+        idle_steps: int | None = 0,
+        truth: np.ndarray | None = None,
+        max_steps: int = 0,
+    ) -> None:
         self.seeker, self.supporter = SeekerNode(cfg), SupporterNode(cfg)
-        self.sense_first = sense_first
-        self.prefetches = 0
-        agent_prefetch = self.supporter.agent.prefetch
+        self.cfg, self.sense_first, self.idle_steps = cfg, sense_first, idle_steps
+        self.truth, self.max_steps, self.sensed_ahead = truth, max_steps, -1
+        self.idle_calls = 0
 
-        def counted() -> None:
-            self.prefetches += 1
-            agent_prefetch()
-
-        self.supporter.agent.prefetch = counted  # type: ignore[method-assign]
+    def _idle(self) -> None:
+        for _ in range(10_000 if self.idle_steps is None else self.idle_steps):
+            if not self.supporter.idle():
+                break
+            self.idle_calls += 1
 
     def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
         sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
@@ -40,16 +55,28 @@ class NodeRobots:
             (out,) = self.seeker.on_message("sense/seeker", sense)
             return Exchange(None, None, sim.decode(out[1]).move)
         theirs = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
-        if self.sense_first:
+        if self.sense_first and self.sensed_ahead != tick:
             assert self.supporter.on_message("sense/supporter", theirs) == []
+        if self.sense_first:
+            self._idle()
+        assert not self.seeker.idle()
         ((topic, path),) = self.seeker.on_message("sense/seeker", sense)
         assert topic == "path"
         out = self.supporter.on_message("path", path)
         if not self.sense_first:
             assert out == []
             out = self.supporter.on_message("sense/supporter", theirs)
+        assert not self.supporter.idle()  # the Path ends the speculation
         ((topic, abstraction),) = out
         assert topic == "abstraction"
+        nxt = None
+        if self.truth is not None:
+            nxt = sense_ahead(self.cfg, tick, seeker.pos, self.max_steps)
+        if nxt is not None and (win := supporter_window(self.cfg, self.truth, nxt)) is not None:
+            early = sim.encode(sim.Sense(nxt, win.pos, tuple(win.values)))
+            assert self.supporter.on_message("sense/supporter", early) == []
+            self.sensed_ahead = nxt
+            self._idle()  # the Supporter speculates while the Seeker decodes and moves
         ((topic, move),) = self.seeker.on_message("abstraction", abstraction)
         return Exchange(path, abstraction, sim.decode(move).move)
 
@@ -59,29 +86,85 @@ def realistic() -> Scenario:
     return load_scenario("realistic")
 
 
+@pytest.mark.parametrize("idle_steps", [0, 2, None])
+def test_a_sense_sent_ahead_changes_no_byte(realistic: Scenario, idle_steps: int | None) -> None:
+    """The world's order: the Supporter's next Sense as soon as it has answered; the Supporter
+    speculates over the next tick while the Seeker decodes, moves and plans."""
+    want = run_episode(realistic, "as")
+    cfg = run_config(realistic, "as")
+    truth = np.asarray(build_map(realistic.map)).ravel()
+    robots = NodeRobots(cfg, True, idle_steps, truth, realistic.max_steps)
+    got = lockstep(realistic, cfg, robots)
+    assert got.payloads == want.payloads and got.trail == want.trail
+    assert robots.sensed_ahead == cfg.t_max - 1  # every Sense but the first went out ahead
+
+
 @pytest.mark.parametrize("mode", ["as", "fi"])
-@pytest.mark.parametrize("sense_first", [True, False])
+@pytest.mark.parametrize(
+    ("sense_first", "idle_steps"), [(False, 0), (True, 0), (True, 1), (True, 3), (True, None)]
+)
 def test_nodes_in_either_order_send_the_in_process_bytes(
-    realistic: Scenario, mode: str, sense_first: bool
+    realistic: Scenario, mode: str, sense_first: bool, idle_steps: int | None
 ) -> None:
     want = run_episode(realistic, mode)
     cfg = run_config(realistic, mode)
-    robots = NodeRobots(cfg, sense_first)
+    robots = NodeRobots(cfg, sense_first, idle_steps)
     got = lockstep(realistic, cfg, robots)
     assert got.payloads == want.payloads
     assert got.trail == want.trail and got.cost == want.cost
-    # prefetch runs exactly when the Sense comes first, once per tick of the route
-    assert robots.prefetches == (cfg.t_max if sense_first else 0)
+    if mode == "as" and idle_steps != 0:
+        assert robots.idle_calls >= cfg.t_max  # it did speculate
 
 
-def test_a_failing_prefetch_never_ends_the_run(realistic: Scenario, monkeypatch) -> None:
-    """Prefetching is speculative: a solver failure there is dropped, the real choice decides."""
+def _solves_in_on_path(
+    scen: Scenario, idle_steps: int | None, monkeypatch
+) -> tuple[int, list[bytes]]:
+    import protocol.decoder
+    import supporter.agent
+
+    calls, inside = [0], [False]
+    real_solve, real_on_path = (
+        protocol.decoder.solve_component,
+        supporter.agent.SupporterAgent.on_path,
+    )
+
+    def solve(*args):
+        calls[0] += inside[0]
+        return real_solve(*args)
+
+    def on_path(self, payload):
+        inside[0] = True
+        try:
+            return real_on_path(self, payload)
+        finally:
+            inside[0] = False
+
+    monkeypatch.setattr(protocol.decoder, "solve_component", solve)
+    monkeypatch.setattr(supporter.agent.SupporterAgent, "on_path", on_path)
+    cfg = run_config(scen, "as")
+    ep = lockstep(scen, cfg, NodeRobots(cfg, True, idle_steps))
+    monkeypatch.undo()
+    return calls[0], ep.payloads
+
+
+def test_speculation_takes_the_work_off_the_path(realistic: Scenario, monkeypatch) -> None:
+    """With time to finish, speculation leaves on_path almost no QP to solve (the guess of the
+    Seeker's position misses on a few ticks), and the bytes do not change."""
+    cold, want = _solves_in_on_path(realistic, 0, monkeypatch)
+    warm, got = _solves_in_on_path(realistic, None, monkeypatch)
+    assert got == want
+    print(f"QPs solved in on_path: {cold} without speculation, {warm} with")
+    assert cold > 100 and warm < cold / 5, (cold, warm)
+
+
+def test_a_failing_speculation_never_ends_the_run(realistic: Scenario, monkeypatch) -> None:
+    """Speculating is optional work: a solver failure there is dropped, the real choice decides."""
     import supporter.agent
 
     def broken(*_args: object) -> None:
         raise SolverError("injected")
 
-    monkeypatch.setattr(supporter.agent, "prefetch", broken)
+    monkeypatch.setattr(supporter.agent, "decode_all", broken)
     cfg = run_config(realistic, "as")
-    got = lockstep(realistic, cfg, NodeRobots(cfg, sense_first=True))
+    got = lockstep(realistic, cfg, NodeRobots(cfg, sense_first=True, idle_steps=None))
     assert got.payloads == run_episode(realistic, "as").payloads

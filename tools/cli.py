@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import logging
 import signal
@@ -218,7 +219,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
     from seeker.node import SeekerNode
     from supporter.node import SupporterNode
 
-    make: Callable[[RunConfig], Node] = SeekerNode if args.command == "seeker" else SupporterNode
+    make: Callable[[RunConfig], Node] = SeekerNode
+    if args.command == "supporter":
+        make = functools.partial(SupporterNode, speculate=not args.no_speculate)
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return run_robot(
@@ -259,6 +262,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
     return 0
+
+
+def add_speculate_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-speculate",
+        action="store_true",
+        help="the Supporter does no work ahead of the Seeker's path (same bytes, slower ticks)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -318,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
         r.add_argument(
             "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
         )
+        if role == "supporter":
+            add_speculate_arg(r)
         add_network_args(r, router=False)
         add_latency_arg(r)
         r.set_defaults(func=cmd_robot)
@@ -327,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--scenario", default="realistic")
     d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     d.add_argument("--timeout", type=float, default=600.0)
+    add_speculate_arg(d)
     add_latency_arg(d)
     d.set_defaults(func=cmd_demo)
     register_recording_commands(sub)

@@ -29,10 +29,12 @@ def run_demo(
     timeout_s: float,
     run_id: str | None = None,
     prefix: Mapping[str, Sequence[str]] | None = None,
+    speculate: bool = True,
 ) -> tuple[int, str, dict]:
     """Start the three processes, wait for them (bounded), return (exit code, output, summary).
 
-    ``prefix`` may put a command before a role's (e.g. ``taskset -c 1`` for the benchmark)."""
+    ``prefix`` may put a command before a role's (e.g. ``taskset -c 1`` for the benchmark);
+    ``speculate=False`` runs the Supporter with ``--no-speculate``."""
     pre = prefix or {}
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_id = run_id or time.strftime("demo-%Y%m%d-%H%M%S")
@@ -66,6 +68,7 @@ def run_demo(
                 endpoint,
                 "--run-id",
                 run_id,
+                *(() if speculate else ("--no-speculate",)),
                 prefix=pre.get("supporter", ()),
             )
         deadline = time.monotonic() + timeout_s
@@ -95,7 +98,9 @@ def run_demo(
 
 def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    code, text, _ = run_demo(args.scenario, args.mode, args.timeout)
+    code, text, _ = run_demo(
+        args.scenario, args.mode, args.timeout, speculate=not args.no_speculate
+    )
     print(text)
     print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
     return code

@@ -241,6 +241,7 @@ def ticks(rec: Recording) -> Run:
     """Group the lockstep messages by tick; raises :class:`RecordingError` on a broken sequence."""
     cfg, run = rec.config, Run()
     n_paths = n_abstractions = 0
+    ahead: dict[int, tuple[Any, Msg]] = {}  # Supporter Senses recorded before their tick began
 
     def tick_for(m: Msg, t: int) -> Tick:
         if not 0 <= t < len(run.ticks):
@@ -262,9 +263,17 @@ def ticks(rec: Recording) -> Run:
                 )
             run.tick_of[m.index] = msg.tick
             run.ticks.append(Tick(msg.tick, msg, m))
+            if msg.tick in ahead:
+                early, early_m = ahead.pop(msg.tick)
+                run.tick_of[early_m.index] = msg.tick
+                run.ticks[-1].supporter, run.ticks[-1].supporter_msg = early, early_m
         elif s == "sense/supporter":
             msg = _sim(rec, m, None, cfg.supporter_window)
-            t = tick_for(m, msg.tick if isinstance(msg, sim.Sense) else -1)
+            at = msg.tick if isinstance(msg, sim.Sense) else -1
+            if at == len(run.ticks) and at not in ahead:
+                ahead[at] = (msg, m)  # sent ahead of its tick (world.node._sense_ahead)
+                continue
+            t = tick_for(m, at)
             t.supporter, t.supporter_msg = msg, m
         elif s == "path":
             tick_for(m, n_paths).path = m
@@ -284,6 +293,12 @@ def ticks(rec: Recording) -> Run:
                 run.abort = msg
             elif isinstance(msg, sim.Report):
                 run.reports[msg.role] = msg
+    if ahead and run.end is not None:  # a run cut short may hold one; a finished run never
+        early_m = next(iter(ahead.values()))[1]
+        raise RecordingError(
+            f"{rec.where(early_m)}: a Supporter Sense of tick {min(ahead)}, which never began; "
+            f"{RE_RECORD}"
+        )
     _check_ticks(rec, run)
     return run
 

@@ -5,6 +5,13 @@ node says which key suffixes it listens to and returns what to publish. The runt
 world's Hello on ``commap/<run>/hello/<role>`` (any run, unless ``run_id`` is given), then
 declares its subscribers and its liveliness token, and serves until the End (exit 0), an abort
 or the world's disappearance (exit 2), or an error (exit 1, after publishing an abort).
+
+The lockstep inputs are read by polling (:class:`Inbox`): Zenoh's own threads put them in FIFO
+channels without taking Python's GIL, so the robot sees a message within microseconds even
+while it is doing the node's idle work (the Supporter's speculation) between two polls. After
+each message it polls without sleeping for ``SPIN_S`` (longer than any wait inside a tick, so
+no wake-up of an idle CPU is on the tick's critical path), then sleeps ``POLL_S`` between polls.
+The cost is a busy core per robot while a run is going; docs/performance.md has the figures.
 """
 
 from __future__ import annotations
@@ -26,6 +33,9 @@ from .tcpstats import tcp_counters
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_ERROR, EXIT_PEER_LOST = 0, 1, 2
 IDLE_TIMEOUT_S = 300.0
+SPIN_S = 0.05  # poll without sleeping this long after each message
+POLL_S = 0.001  # then sleep this long between polls
+CHANNEL_CAPACITY = 64  # lockstep keeps a few messages in flight; the node refuses more
 
 
 class Node(Protocol):
@@ -33,6 +43,40 @@ class Node(Protocol):
     inputs: tuple[str, ...]
 
     def on_message(self, topic: str, payload: bytes) -> list[tuple[str, bytes]]: ...
+
+    def idle(self) -> bool:
+        """One bounded unit of optional work while the inbox is empty; False when none is left."""
+        ...
+
+
+class Inbox:
+    """A robot's messages: the node's inputs in Zenoh FIFO channels, the rest (end, abort, the
+    world's liveliness) put in a queue by callbacks. Both are polled (module docstring)."""
+
+    def __init__(self, control: queue.Queue[tuple[str, object]]) -> None:
+        self.control = control
+        self.channels: list[tuple[str, zenoh.Subscriber]] = []
+
+    def next(self, idle: Callable[[], bool], timeout_s: float) -> tuple[str, object] | None:
+        """The next message, doing ``idle`` work while there is none; None after ``timeout_s``."""
+        now = time.monotonic()
+        spin_until, give_up = now + SPIN_S, now + timeout_s
+        while True:
+            try:
+                return self.control.get_nowait()
+            except queue.Empty:
+                pass
+            for suffix, channel in self.channels:
+                sample = channel.try_recv()
+                if sample is not None:
+                    return suffix, sample.payload.to_bytes()
+            if idle():
+                continue
+            now = time.monotonic()
+            if now >= give_up:
+                return None
+            if now >= spin_until:
+                time.sleep(POLL_S)
 
 
 def run_robot(
@@ -43,7 +87,8 @@ def run_robot(
     join_timeout_s: float,
 ) -> int:
     """Serve one run as ``role``; returns the process exit code."""
-    inbox: queue.Queue[tuple[str, object]] = queue.Queue()
+    control: queue.Queue[tuple[str, object]] = queue.Queue()
+    inbox = Inbox(control)
 
     def on_hello(query: zenoh.Query) -> None:
         try:
@@ -52,16 +97,16 @@ def run_robot(
                 raise DecodeError(f"expected a Hello for the {role}, got {hello}")
         except DecodeError as exn:
             query.reply_err(str(exn).encode())
-            inbox.put(("bad-hello", str(exn)))
+            control.put(("bad-hello", str(exn)))
             return
         query.reply(str(query.key_expr), b"ok")
-        inbox.put(("hello", hello))
+        control.put(("hello", hello))
 
     with zenoh.open(conf) as session:
         selector = keys.hello(run_id or "*", role)
         queryable = session.declare_queryable(selector, on_hello)
         try:
-            kind, hello = inbox.get(timeout=join_timeout_s)
+            kind, hello = control.get(timeout=join_timeout_s)
         except queue.Empty:
             print(
                 f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start `commap world` "
@@ -92,15 +137,24 @@ def run_robot(
             )
 
         def forward(suffix: str) -> Callable[[zenoh.Sample], None]:
-            return lambda sample: inbox.put((suffix, sample.payload.to_bytes()))
+            return lambda sample: control.put((suffix, sample.payload.to_bytes()))
 
-        subs = [
+        inbox.channels = [
+            (
+                suffix,
+                session.declare_subscriber(
+                    f"{keys.ROOT}/{run}/{suffix}", zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+                ),
+            )
+            for suffix in node.inputs
+        ]
+        subs = [sub for _, sub in inbox.channels] + [
             session.declare_subscriber(f"{keys.ROOT}/{run}/{suffix}", forward(suffix))
-            for suffix in (*node.inputs, "end", "abort")
+            for suffix in ("end", "abort")
         ]
         world = session.liveliness().declare_subscriber(
             keys.alive(run, "world"),
-            lambda s: inbox.put(
+            lambda s: control.put(
                 ("world-" + ("up" if s.kind == zenoh.SampleKind.PUT else "down"), b"")
             ),
             history=True,
@@ -118,14 +172,13 @@ def run_robot(
 def _serve(
     role: str,
     node: Node,
-    inbox: queue.Queue[tuple[str, object]],
+    inbox: Inbox,
     publish: Callable[[str, bytes], None],
 ) -> int:
     last = time.monotonic()
     while True:
-        try:
-            topic, payload = inbox.get(timeout=1.0)
-        except queue.Empty:
+        got = inbox.next(node.idle, 1.0)
+        if got is None:
             if time.monotonic() - last > IDLE_TIMEOUT_S:
                 print(
                     f"commap {role}: nothing from the world for {IDLE_TIMEOUT_S:.0f} s; giving up",
@@ -133,6 +186,7 @@ def _serve(
                 )
                 return EXIT_PEER_LOST
             continue
+        topic, payload = got
         last = time.monotonic()
         assert isinstance(payload, bytes)
         if topic == "world-up":

@@ -118,6 +118,29 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
     )
 
 
+def supporter_window(cfg: RunConfig, truth: FloatArray, tick: int) -> Window | None:
+    """What the Supporter senses at ``tick`` (``truth`` flat): its route alone decides where it
+    is, so this is known before the tick starts. None in U mode and once the route has ended."""
+    if cfg.mode == "u" or tick >= cfg.t_max:
+        return None
+    pos = cfg.supporter_route[tick]
+    return Window(pos, truth[window_cells(pos, cfg.supporter_window, cfg.shape)])
+
+
+def sense_ahead(cfg: RunConfig, tick: int, seeker: Cell, max_steps: int) -> int | None:
+    """The tick whose Supporter Sense may go out as soon as tick ``tick`` is answered: ``tick + 1``
+    if that tick surely comes and the Supporter senses in it, else None.
+
+    Tick t may be the last when the Seeker (at ``seeker`` during tick t) is next to its goal or
+    t+1 is the step cap; a Sense is never sent for a tick that does not come.
+    """
+    nxt = tick + 1
+    near_goal = abs(seeker[0] - cfg.goal[0]) + abs(seeker[1] - cfg.goal[1]) <= 1
+    if cfg.mode == "u" or nxt >= min(cfg.t_max, max_steps) or near_goal:
+        return None
+    return nxt
+
+
 def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     """Run one episode tick by tick (DESIGN.md §3).
 
@@ -132,10 +155,7 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     pos = scen.seeker_start
     for tick in range(scen.max_steps):
         cells = window_cells(pos, scen.seeker_window, cfg.shape)
-        bwin = None
-        if cfg.mode != "u" and tick < cfg.t_max:
-            bpos = cfg.supporter_route[tick]
-            bwin = Window(bpos, flat[window_cells(bpos, scen.supporter_window, cfg.shape)])
+        bwin = supporter_window(cfg, flat, tick)
         t0 = time.perf_counter()
         ex = robots.step(tick, Window(pos, flat[cells]), bwin)
         ep.tick_seconds.append(time.perf_counter() - t0)
