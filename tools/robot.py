@@ -9,14 +9,17 @@ or the world's disappearance (exit 2), or an error (exit 1, after publishing an 
 The lockstep inputs are read by polling (:class:`Inbox`): Zenoh's own threads put them in FIFO
 channels without taking Python's GIL, so the robot sees a message within microseconds even
 while it is doing the node's idle work (the Supporter's speculation) between two polls. After
-each message it polls without sleeping for ``SPIN_S`` (longer than any wait inside a tick, so
-no wake-up of an idle CPU is on the tick's critical path), then sleeps ``POLL_S`` between polls.
-The cost is a busy core per robot while a run is going; docs/performance.md has the figures.
+each message it polls for ``SPIN_S`` without sleeping, calling ``sched_yield`` between polls so
+that any runnable thread on its CPU (the router's, the other robot's) goes first: longer than
+any wait inside a tick, so no wake-up of a halted CPU is on the tick's critical path. Then it
+sleeps ``POLL_S`` between polls. The cost is a core kept busy per robot while a run is going;
+docs/performance.md has the figures.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import time
 from collections.abc import Callable
@@ -33,7 +36,7 @@ from .tcpstats import tcp_counters
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_ERROR, EXIT_PEER_LOST = 0, 1, 2
 IDLE_TIMEOUT_S = 300.0
-SPIN_S = 0.05  # poll without sleeping this long after each message
+SPIN_S = 0.05  # after each message, poll (yielding the CPU) without sleeping this long
 POLL_S = 0.001  # then sleep this long between polls
 CHANNEL_CAPACITY = 64  # lockstep keeps a few messages in flight; the node refuses more
 
@@ -75,7 +78,9 @@ class Inbox:
             now = time.monotonic()
             if now >= give_up:
                 return None
-            if now >= spin_until:
+            if now < spin_until:
+                os.sched_yield()  # anything runnable here goes first; the CPU never idles
+            else:
                 time.sleep(POLL_S)
 
 
