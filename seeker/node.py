@@ -33,7 +33,7 @@ class SeekerNode:
         return [("move", sim.encode(sim.Move(self.tick, self.agent.next_move())))]
 
     def idle(self) -> bool:
-        """The Seeker has no speculative work: its runtime blocks on the inbox."""
+        """The Seeker has no work to do ahead of its messages (see ``tools.robot.Inbox``)."""
         return False
 
     def on_message(self, topic: str, payload: bytes) -> Output:

@@ -86,13 +86,12 @@ class SupporterAgent:
         mirror.measure(seen, self.sensed[seen])
         try:
             ready = candidates(self.codebook, self.position, mirror, self.decoder, self.sensed)
-            self._ready = _Speculation(cells, ready)
+            self._ready = spec = _Speculation(cells, ready)
             yield
             w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
-            choice = yield from choose_steps(
+            spec.choice = yield from choose_steps(
                 ready, self.decoder, self.sensed, w, self.cfg.active_lambda0
             )
-            self._ready.choice = choice
             yield from decode_all(ready, self.decoder)
         except SolverError:  # speculative work must never end a run: on_path decides for real
             log.debug("speculate: a speculative decode failed", exc_info=True)
