@@ -43,21 +43,30 @@ def small_scenario(tmp: Path) -> Scenario:
 
 
 class _Recording:
+    """Records what the world would: the Supporter's next Sense right after its abstraction."""
+
     def __init__(self, robots: InProcessRobots, rec: Recorder) -> None:
         self.robots, self.rec = robots, rec
+        self.sensed_ahead = -1
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+    def step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    ) -> Exchange:
         r = self.rec
         r.record(
             keys.sense(RUN, "seeker"), sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
         )
-        if supporter is not None:
+        if supporter is not None and self.sensed_ahead != tick:
             sense = sim.Sense(tick, supporter.pos, tuple(supporter.values))
             r.record(keys.sense(RUN, "supporter"), sim.encode(sense))
         ex = self.robots.step(tick, seeker, supporter)
         if ex.path is not None and ex.abstraction is not None:
             r.record(keys.path(RUN), ex.path)
             r.record(keys.abstraction(RUN), ex.abstraction)
+            if ahead is not None:
+                early = sim.Sense(tick + 1, ahead.pos, tuple(ahead.values))
+                r.record(keys.sense(RUN, "supporter"), sim.encode(early))
+                self.sensed_ahead = tick + 1
         r.record(keys.move(RUN), sim.encode(sim.Move(tick, ex.move)))
         return ex
 

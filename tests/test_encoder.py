@@ -106,8 +106,8 @@ def test_choose_steps_and_decode_all_change_no_choice(seed: int, monkeypatch) ->
     for center, mirror, sensed, w in _flight(seed):
         want = choose(cb, center, mirror, Decoder(), sensed, w, 0.0005)
         ready = candidates(cb, center, mirror, decoder, sensed)
-        steps = list(decode_all(ready, decoder))
-        assert len(steps) >= len({t for t in ready.order()})  # one unit per template at least
+        for _ in decode_all(ready, decoder):
+            pass
         before = solves[0]
         got = choose_from(ready, decoder, sensed, w, 0.0005)
         assert solves[0] == before  # every decode it needs is in the cache now

@@ -14,11 +14,12 @@ import pytest
 from protocol import sim
 from protocol.config import RunConfig
 from protocol.errors import SolverError
+from protocol.knowledge import Knowledge
 from seeker.node import SeekerNode
+from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
 from tools.inprocess import run_episode
-from world.episode import Exchange, Window, lockstep, run_config, sense_ahead, supporter_window
-from world.mapsource import build_map
+from world.episode import Exchange, Window, lockstep, run_config
 from world.scenario import Scenario, load_scenario
 
 
@@ -26,8 +27,9 @@ class NodeRobots:
     """The lockstep's robots as the two nodes, fed in a chosen order; with the Sense first, the
     Supporter's node gets ``idle_steps`` calls of idle work (None: until it has none left).
 
-    With ``truth`` (the flat true map), the Supporter's next Sense is delivered as the world
-    sends it: as soon as the Supporter has answered, before the Seeker gets the abstraction.
+    With ``send_ahead``, the Supporter's next Sense is delivered as the world sends it: as soon
+    as the Supporter has answered, before the Seeker gets the abstraction. Every tick, the
+    Supporter's mirror is checked against an agent that never speculates.
     """
 
     def __init__(
@@ -35,12 +37,12 @@ class NodeRobots:
         cfg: RunConfig,
         sense_first: bool,
         idle_steps: int | None = 0,
-        truth: np.ndarray | None = None,
-        max_steps: int = 0,
+        send_ahead: bool = False,
     ) -> None:
         self.seeker, self.supporter = SeekerNode(cfg), SupporterNode(cfg)
-        self.cfg, self.sense_first, self.idle_steps = cfg, sense_first, idle_steps
-        self.truth, self.max_steps, self.sensed_ahead = truth, max_steps, -1
+        self.twin = SupporterAgent(cfg)
+        self.sense_first, self.idle_steps, self.send_ahead = sense_first, idle_steps, send_ahead
+        self.sensed_ahead = -1
         self.idle_calls = 0
 
     def _idle(self) -> None:
@@ -49,7 +51,9 @@ class NodeRobots:
                 break
             self.idle_calls += 1
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+    def step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    ) -> Exchange:
         sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
             (out,) = self.seeker.on_message("sense/seeker", sense)
@@ -69,16 +73,24 @@ class NodeRobots:
         assert not self.supporter.idle()  # the Path ends the speculation
         ((topic, abstraction),) = out
         assert topic == "abstraction"
-        nxt = None
-        if self.truth is not None:
-            nxt = sense_ahead(self.cfg, tick, seeker.pos, self.max_steps)
-        if nxt is not None and (win := supporter_window(self.cfg, self.truth, nxt)) is not None:
-            early = sim.encode(sim.Sense(nxt, win.pos, tuple(win.values)))
+        self.twin.on_sense(tick, supporter.pos, supporter.values)
+        assert self.twin.on_path(path).payload == abstraction
+        assert_same_knowledge(self.supporter.agent.mirror, self.twin.mirror)
+        if self.send_ahead and ahead is not None:
+            early = sim.encode(sim.Sense(tick + 1, ahead.pos, tuple(ahead.values)))
             assert self.supporter.on_message("sense/supporter", early) == []
-            self.sensed_ahead = nxt
+            self.sensed_ahead = tick + 1
             self._idle()  # the Supporter speculates while the Seeker decodes and moves
         ((topic, move),) = self.seeker.on_message("abstraction", abstraction)
         return Exchange(path, abstraction, sim.decode(move).move)
+
+
+def assert_same_knowledge(a: Knowledge, b: Knowledge) -> None:
+    assert np.array_equal(a.fixed, b.fixed) and np.array_equal(a.known, b.known)
+    assert np.array_equal(a.values, b.values, equal_nan=True)
+    ra, rb = a.rows, b.rows
+    assert np.array_equal(ra.ptr, rb.ptr) and np.array_equal(ra.cells, rb.cells)
+    assert np.array_equal(ra.levels, rb.levels)
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +104,7 @@ def test_a_sense_sent_ahead_changes_no_byte(realistic: Scenario, idle_steps: int
     speculates over the next tick while the Seeker decodes, moves and plans."""
     want = run_episode(realistic, "as")
     cfg = run_config(realistic, "as")
-    truth = np.asarray(build_map(realistic.map)).ravel()
-    robots = NodeRobots(cfg, True, idle_steps, truth, realistic.max_steps)
+    robots = NodeRobots(cfg, True, idle_steps, send_ahead=True)
     got = lockstep(realistic, cfg, robots)
     assert got.payloads == want.payloads and got.trail == want.trail
     assert robots.sensed_ahead == cfg.t_max - 1  # every Sense but the first went out ahead
@@ -132,8 +143,11 @@ def _solves_in_on_path(
         calls[0] += inside[0]
         return real_solve(*args)
 
+    cfg = run_config(scen, "as")
+    robots = NodeRobots(cfg, True, idle_steps)
+
     def on_path(self, payload):
-        inside[0] = True
+        inside[0] = self is robots.supporter.agent  # not the twin that checks it
         try:
             return real_on_path(self, payload)
         finally:
@@ -141,8 +155,7 @@ def _solves_in_on_path(
 
     monkeypatch.setattr(protocol.decoder, "solve_component", solve)
     monkeypatch.setattr(supporter.agent.SupporterAgent, "on_path", on_path)
-    cfg = run_config(scen, "as")
-    ep = lockstep(scen, cfg, NodeRobots(cfg, True, idle_steps))
+    ep = lockstep(scen, cfg, robots)
     monkeypatch.undo()
     return calls[0], ep.payloads
 

@@ -14,7 +14,7 @@ from protocol import sim
 from tools.cat import lines
 from tools.cli import format_summary
 from tools.info import info
-from tools.recording import RecordingError, open_recording
+from tools.recording import RecordingError, open_recording, ticks
 from tools.recording_cli import summary_lines
 from tools.replay import verify
 from tools.summary import ZENOH_FRAMING_BYTES
@@ -223,3 +223,37 @@ def test_version_check_reads_the_hello_too(
     rewrite(path, out, v9)
     with pytest.raises(RecordingError, match="protocol version 9"):
         open_recording(out)
+
+
+def test_a_sense_sent_ahead_is_grouped_with_its_tick(
+    recorded: tuple[Path, Episode, int], tmp_path: Path
+) -> None:
+    """The world records the Supporter's Sense of tick t+1 right after abstraction t (the helper
+    records the same order); the reader groups it with its tick, and refuses, in a finished run,
+    a Sense of a tick that never began."""
+    path, ep, _ = recorded
+    rec = open_recording(path)
+    kinds = [m.suffix for m in rec.messages]
+    ahead = [
+        i for i, k in enumerate(kinds) if k == "sense/supporter" and kinds[i - 1] == "abstraction"
+    ]
+    assert ahead  # the recording does hold Senses sent ahead
+    run = ticks(rec)
+    helped = [t for t in run.ticks if t.supporter is not None]
+    assert len(helped) == len(ep.payloads)
+    assert all(t.supporter.tick == t.tick for t in helped)
+
+    seen = {"ahead": False, "abstraction": False}
+
+    def cut_after_first_ahead(i: int, topic: str, data: bytes) -> bytes | None:
+        kind = topic.removeprefix(f"commap/{RUN}/")
+        if seen["ahead"]:
+            return data if kind == "end" or kind.startswith("report/") else None
+        seen["ahead"] = kind == "sense/supporter" and seen["abstraction"]
+        seen["abstraction"] = kind == "abstraction"
+        return data
+
+    orphan = tmp_path / "orphan.mcap"
+    rewrite(path, orphan, cut_after_first_ahead)
+    with pytest.raises(RecordingError, match="never began"):
+        ticks(open_recording(orphan))

@@ -26,7 +26,10 @@ class InProcessRobots:
             # time). Two processes cannot share it: share_decoder=False is their computation.
             self.supporter.decoder = self.seeker.decoder
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+    def step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    ) -> Exchange:
+        """One tick, in order (``ahead`` is of no use to one thread)."""
         path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
         payload = None
         if supporter is not None and self.supporter is not None:

@@ -74,6 +74,7 @@ class Inbox:
                 if sample is not None:
                     return suffix, sample.payload.to_bytes()
             if idle():
+                spin_until = time.monotonic() + SPIN_S  # the spin starts when the work ends
                 continue
             now = time.monotonic()
             if now >= give_up:
@@ -182,7 +183,11 @@ def _serve(
 ) -> int:
     last = time.monotonic()
     while True:
-        got = inbox.next(node.idle, 1.0)
+        try:
+            got = inbox.next(node.idle, 1.0)
+        except Exception as exn:  # a bug in the node's idle work: abort the run cleanly
+            log.exception("the node's idle work failed")
+            return _abort(role, publish, f"{role}: idle work: {type(exn).__name__}: {exn}")
         if got is None:
             if time.monotonic() - last > IDLE_TIMEOUT_S:
                 print(
@@ -211,14 +216,17 @@ def _serve(
                 publish(suffix, out)
         except ProtocolError as exn:
             print(f"commap {role}: error: {topic}: {exn}", flush=True)
-            publish("abort", sim.encode(sim.Abort(f"{role}: {topic}: {exn}")))
-            time.sleep(0.05)
-            return EXIT_ERROR
+            return _abort(role, publish, f"{role}: {topic}: {exn}")
         except Exception as exn:  # a bug or an inconsistent peer: abort the run cleanly
             log.exception("node failed on %s", topic)
-            publish("abort", sim.encode(sim.Abort(f"{role}: {type(exn).__name__}: {exn}")))
-            time.sleep(0.05)
-            return EXIT_ERROR
+            return _abort(role, publish, f"{role}: {type(exn).__name__}: {exn}")
+
+
+def _abort(role: str, publish: Callable[[str, bytes], None], reason: str) -> int:
+    """Tell every process the run is over (the world records why), then exit 1."""
+    publish("abort", sim.encode(sim.Abort(reason)))
+    time.sleep(0.05)  # let the abort leave before the session closes
+    return EXIT_ERROR
 
 
 def _reason(payload: bytes) -> str:

@@ -56,9 +56,16 @@ class Exchange:
 class Robots(Protocol):
     """What the loop needs from the two robots, however they are reached."""
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+    def step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    ) -> Exchange:
         """Hand both robots their windows (``supporter`` is None once its route has ended or in
-        U mode) and return what they exchanged and the Seeker's move."""
+        U mode) and return what they exchanged and the Seeker's move.
+
+        ``ahead`` is the Supporter's window of tick ``tick + 1`` when that tick surely comes
+        (:func:`sense_ahead`): robots that run concurrently may hand it over as soon as the
+        Supporter has answered (the world's Zenoh node does); the next call repeats it as
+        ``supporter``."""
         ...
 
 
@@ -156,8 +163,10 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     for tick in range(scen.max_steps):
         cells = window_cells(pos, scen.seeker_window, cfg.shape)
         bwin = supporter_window(cfg, flat, tick)
+        nxt = sense_ahead(cfg, tick, pos, scen.max_steps)
+        ahead = None if nxt is None else supporter_window(cfg, flat, nxt)
         t0 = time.perf_counter()
-        ex = robots.step(tick, Window(pos, flat[cells]), bwin)
+        ex = robots.step(tick, Window(pos, flat[cells]), bwin, ahead)
         ep.tick_seconds.append(time.perf_counter() - t0)
         model.seeker_at(pos)
         if bwin is not None:

@@ -29,19 +29,8 @@ import zenoh
 from protocol import keys, sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
-from protocol.knowledge import FloatArray
 
-from .episode import (
-    Cell,
-    Episode,
-    Exchange,
-    Window,
-    fi_equivalent_bits,
-    lockstep,
-    run_config,
-    sense_ahead,
-    supporter_window,
-)
+from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
 from .errors import JoinTimeout, PeerLost
 from .mapsource import build_map
 from .recorder import Recorder
@@ -71,8 +60,6 @@ class ZenohRobots:
         run_id: str,
         cfg: RunConfig,
         recorder: Recorder | None,
-        truth: FloatArray,
-        max_steps: int,
         pace_s: float = 0.0,
     ) -> None:
         self.session, self.run, self.cfg, self.rec, self.pace_s = (
@@ -82,7 +69,6 @@ class ZenohRobots:
             recorder,
             pace_s,
         )
-        self.truth, self.max_steps = truth, max_steps  # flat; for _sense_ahead
         self.sensed_ahead = -1  # the tick whose Supporter Sense is already out
         self.roles = ("seeker",) if cfg.mode == "u" else ("seeker", "supporter")
         self.inbox = _Inbox()
@@ -182,7 +168,7 @@ class ZenohRobots:
 
     # ---- the lockstep exchange -----------------------------------------------------------
 
-    def _wait(self, want: set[str], seeker: Cell) -> dict[str, bytes]:
+    def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
         deadline = time.monotonic() + TICK_TIMEOUT_S
         while want - set(got):
@@ -204,29 +190,28 @@ class ZenohRobots:
                     f"tick {self.tick}: unexpected message on {key} ({len(payload)} bytes)"
                 )
             got[key] = payload
-            if key == keys.abstraction(self.run):
-                self._sense_ahead(seeker)
+            if key == keys.abstraction(self.run) and ahead is not None:
+                self._sense_ahead(ahead)
         return got
 
-    def _sense_ahead(self, seeker: Cell) -> None:
-        """Send the Supporter its Sense of the next tick now, if that tick surely comes.
+    def _sense_ahead(self, ahead: Window) -> None:
+        """Send the Supporter its Sense of the next tick now that it has answered this one.
 
-        The Supporter's window depends on its route alone, so its Sense of tick t+1 is known as
-        soon as it has answered tick t; sending it then, instead of after the Seeker's move,
-        changes no result and gives the Supporter the Seeker's decode and replanning time to
-        speculate on tick t+1 (``SupporterAgent.speculate``). Never for a tick that may not
-        come (:func:`world.episode.sense_ahead`).
+        Its window depends on its route alone, so sending it now instead of after the Seeker's
+        move changes no result, and gives the Supporter the Seeker's decode, move and planning
+        time to speculate on the next tick (``SupporterAgent.speculate``). The loop offers it
+        only for a tick that surely comes (:func:`world.episode.sense_ahead`).
         """
-        nxt = sense_ahead(self.cfg, self.tick, seeker, self.max_steps)
-        if nxt is None or (win := supporter_window(self.cfg, self.truth, nxt)) is None:
-            return
+        nxt = self.tick + 1
         self._publish(
             keys.sense(self.run, "supporter"),
-            sim.encode(sim.Sense(nxt, win.pos, tuple(win.values))),
+            sim.encode(sim.Sense(nxt, ahead.pos, tuple(ahead.values))),
         )
         self.sensed_ahead = nxt
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None) -> Exchange:
+    def step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
         self._publish(
@@ -241,7 +226,7 @@ class ZenohRobots:
                     sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values))),
                 )
             want |= {keys.path(self.run), keys.abstraction(self.run)}
-        got = self._wait(want, seeker.pos)
+        got = self._wait(want, ahead)
         try:
             mv = sim.decode(got[keys.move(self.run)])
         except DecodeError as exn:
@@ -332,7 +317,7 @@ def serve_world(
     try:
         with zenoh.open(conf) as session:
             token = session.liveliness().declare_token(keys.alive(run_id, "world"))
-            robots = ZenohRobots(session, run_id, cfg, rec, truth.ravel(), scen.max_steps, pace_s)
+            robots = ZenohRobots(session, run_id, cfg, rec, pace_s)
             try:
                 robots.handshake(join_timeout_s)
                 ep = lockstep(scen, cfg, robots)
