@@ -187,7 +187,7 @@ def _serve(
             got = inbox.next(node.idle, 1.0)
         except Exception as exn:  # a bug in the node's idle work: abort the run cleanly
             log.exception("the node's idle work failed")
-            return _abort(role, publish, f"{role}: idle work: {type(exn).__name__}: {exn}")
+            return _abort(publish, f"{role}: idle work: {type(exn).__name__}: {exn}")
         if got is None:
             if time.monotonic() - last > IDLE_TIMEOUT_S:
                 print(
@@ -216,13 +216,13 @@ def _serve(
                 publish(suffix, out)
         except ProtocolError as exn:
             print(f"commap {role}: error: {topic}: {exn}", flush=True)
-            return _abort(role, publish, f"{role}: {topic}: {exn}")
+            return _abort(publish, f"{role}: {topic}: {exn}")
         except Exception as exn:  # a bug or an inconsistent peer: abort the run cleanly
             log.exception("node failed on %s", topic)
-            return _abort(role, publish, f"{role}: {type(exn).__name__}: {exn}")
+            return _abort(publish, f"{role}: {type(exn).__name__}: {exn}")
 
 
-def _abort(role: str, publish: Callable[[str, bytes], None], reason: str) -> int:
+def _abort(publish: Callable[[str, bytes], None], reason: str) -> int:
     """Tell every process the run is over (the world records why), then exit 1."""
     publish("abort", sim.encode(sim.Abort(reason)))
     time.sleep(0.05)  # let the abort leave before the session closes
