@@ -9,11 +9,11 @@ or the world's disappearance (exit 2), or an error (exit 1, after publishing an 
 The lockstep inputs are read by polling (:class:`Inbox`): Zenoh's own threads put them in FIFO
 channels without taking Python's GIL, so the robot sees a message within microseconds even
 while it is doing the node's idle work (the Supporter's speculation) between two polls. After
-each message it polls for ``SPIN_S`` without sleeping, calling ``sched_yield`` between polls so
-that any runnable thread on its CPU (the router's, the other robot's) goes first: longer than
-any wait inside a tick, so no wake-up of a halted CPU is on the tick's critical path. Then it
-sleeps ``POLL_S`` between polls. The cost is a core kept busy per robot while a run is going;
-docs/performance.md has the figures.
+each message, and after idle work ends, it polls for ``SPIN_S`` without sleeping, calling
+``sched_yield`` between polls so that any runnable thread on its CPU (the router's, the other
+robot's) goes first: longer than any wait inside a tick, so no wake-up of a halted CPU is on
+the tick's critical path. Then it sleeps ``POLL_S`` between polls. The cost is a core kept busy
+per robot while a run is going; docs/performance.md has the figures.
 """
 
 from __future__ import annotations
