@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 
 from tools.inprocess import run_episode
 from tools.net import free_port
-from tools.recording import open_recording, ticks
+from tools.recording.model import open_recording, ticks
 from world.scenario import load_scenario
 
 from .procs import SMALL_SCENARIO as SCENARIO

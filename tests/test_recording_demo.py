@@ -17,11 +17,11 @@ from mcap.reader import make_reader
 from PIL import Image
 
 from tools.demo import run_demo
-from tools.info import info
-from tools.mcapio import scan
 from tools.net import free_port
-from tools.recording import open_recording
-from tools.recording_cli import summary_lines
+from tools.recording.cli import summary_lines
+from tools.recording.info import info
+from tools.recording.mcapio import scan
+from tools.recording.model import open_recording
 
 from .procs import Procs
 from .recording_helpers import SMALL

@@ -14,11 +14,11 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from PIL import Image
 
-from tools.foxglove import GRID, POSES, SCHEMA_FILES, export, schema
-from tools.mcapio import scan
-from tools.recording import RecordingError, open_recording
-from tools.recover import recover
-from tools.render import render
+from tools.recording.foxglove import GRID, POSES, SCHEMA_FILES, export, schema
+from tools.recording.mcapio import scan
+from tools.recording.model import RecordingError, open_recording
+from tools.recording.recover import recover
+from tools.recording.render import render
 from world.episode import Episode
 
 from .recording_helpers import make_recording, small_scenario

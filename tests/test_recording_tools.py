@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from protocol import sim
-from tools.cat import lines
 from tools.cli import format_summary
-from tools.info import info
-from tools.recording import RecordingError, open_recording, ticks
-from tools.recording_cli import summary_lines
-from tools.replay import verify
+from tools.recording.cat import lines
+from tools.recording.cli import summary_lines
+from tools.recording.info import info
+from tools.recording.model import RecordingError, open_recording, ticks
+from tools.recording.replay import verify
 from tools.summary import ZENOH_FRAMING_BYTES
 from world.episode import Episode
 from world.node import WorldResult

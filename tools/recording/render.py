@@ -2,7 +2,7 @@
 
 Two panels per tick: the true map (from the recording's attachment) with the Supporter's whole
 route, and the Seeker's estimate after tick T — what it moved on, recomputed by a fresh Seeker
-agent fed the recorded messages (:func:`tools.replay.replay_steps`) — with the cells it has
+agent fed the recorded messages (:func:`tools.recording.replay.replay_steps`) — with the cells it has
 traversed (blue), its current plan (green), the Supporter's route so far (red), the Supporter's
 window at T (red square) and the Seeker's own window (blue square). Grey levels are occupancy on
 one fixed scale, 0 (free, white) to 1 (blocked, black); cells the Seeker knows nothing about
@@ -28,7 +28,7 @@ from PIL import Image
 from protocol.config import RunConfig
 
 from .info import decode_run
-from .recording import Recording, RecordingError, ticks
+from .model import Recording, RecordingError, ticks
 from .replay import Step, replay_steps
 
 Cell = tuple[int, int]

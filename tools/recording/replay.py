@@ -36,7 +36,7 @@ from protocol.messages import decode_path
 from seeker.agent import SeekerAgent
 from supporter.agent import SupporterAgent
 
-from .recording import Msg, Recording, RecordingError, Run, Tick, ticks
+from .model import Msg, Recording, RecordingError, Run, Tick, ticks
 
 FloatArray = npt.NDArray[np.float64]
 MAX_SHOWN_BYTES = 24

@@ -1,7 +1,7 @@
 """``commap recover``: copy every readable record of a truncated MCAP file into a finished one.
 
 A writer killed with SIGKILL leaves the records it had flushed, the last one possibly cut off,
-and no summary or index. :func:`tools.mcapio.scan` reads up to the last whole record; the
+and no summary or index. :func:`tools.recording.mcapio.scan` reads up to the last whole record; the
 records are streamed in order into a new chunked, indexed file that any MCAP reader opens.
 Works on any MCAP file, not only commap recordings.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 from mcap.records import Message
 
 from .mcapio import McapFileError, RecordWriter, scan
-from .recording import RecordingError
+from .model import RecordingError
 
 EXIT_COMPLETE, EXIT_NOTHING_READ, EXIT_SOME_LOST = 0, 1, 3
 

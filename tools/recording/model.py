@@ -1,7 +1,7 @@
 """A commap recording, opened and validated: its run, its messages, and the messages by tick.
 
 :func:`open_recording` reads an MCAP file written by ``commap world`` (DESIGN.md §6) with
-:func:`tools.mcapio.scan`, so a truncated file (a killed writer) opens too, up to its last whole
+:func:`tools.recording.mcapio.scan`, so a truncated file (a killed writer) opens too, up to its last whole
 record. It checks what every tool relies on — the ``commap`` metadata, the protocol version, the
 Hello that carries the run's :class:`~protocol.config.RunConfig`, the true map — and raises
 :class:`RecordingError` with a one-line message naming the file, the record and the fix.

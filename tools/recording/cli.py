@@ -2,7 +2,7 @@
 
 :func:`register_recording_commands` adds them to ``commap``'s subparsers. Like ``tools.cli``,
 this module prints; the modules it calls return data. Every bad input (not MCAP, empty, another
-protocol version, undecodable bytes) is a :class:`~tools.recording.RecordingError`, printed as
+protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`, printed as
 one line (``commap <command>: error: ...``) with exit code 1. Other exit codes: ``replay
 --verify`` 3 when the replay diverges; ``recover`` 3 when records were lost.
 """
@@ -21,12 +21,12 @@ from tqdm import tqdm
 
 from protocol.errors import ProtocolError
 
-from . import summary
+from .. import summary
+from ..net import DEFAULT_ENDPOINT, zenoh_config
 from .cat import lines, raw_lines
 from .foxglove import export
 from .info import Info, info
-from .net import DEFAULT_ENDPOINT, zenoh_config
-from .recording import RecordingError, open_recording
+from .model import RecordingError, open_recording
 from .recover import EXIT_NOTHING_READ, recover
 from .replay import republish, verify
 

@@ -20,8 +20,8 @@ from protocol.link import Received, SeekerModel
 from protocol.messages import Path, decode_path, path_bits
 from world.episode import fi_equivalent_bits
 
-from .recording import RE_RECORD, Recording, RecordingError, Run, Tick, ticks
-from .summary import ZENOH_FRAMING_BYTES, framing_messages
+from ..summary import ZENOH_FRAMING_BYTES, framing_messages
+from .model import RE_RECORD, Recording, RecordingError, Run, Tick, ticks
 
 Cell = tuple[int, int]
 SENDS = {  # which topics each process publishes

@@ -18,7 +18,7 @@ Frame ``map``: x to the right along columns, y up, one cell = 1 m, so map cell (
 its centre at ``(c + 0.5, rows - r - 0.5)``; grid data start at the bottom row, as the schema
 says. Each grid cell carries ``occupancy`` (float32) and ``red green blue alpha`` (uint8, a grey
 level: white free, black blocked) for the panel's "RGBA fields" colour mode. The schemas are the
-published JSON Schemas, shipped in ``tools/data/foxglove/`` (schema name = their title,
+published JSON Schemas, shipped in ``tools/recording/data/foxglove/`` (schema name = their title,
 encoding ``jsonschema``, message encoding ``json``).
 """
 
@@ -37,7 +37,7 @@ from mcap.records import Message
 
 from .info import decode_run
 from .mcapio import RecordWriter
-from .recording import Recording, ticks
+from .model import Recording, ticks
 from .replay import replay_steps
 
 Cell = tuple[int, int]
@@ -60,7 +60,11 @@ TOPICS = {
 
 def schema(name: str) -> bytes:
     """The published JSON Schema of ``name`` (``foxglove.Grid`` or ``foxglove.PosesInFrame``)."""
-    return resources.files("tools").joinpath(f"data/foxglove/{SCHEMA_FILES[name]}").read_bytes()
+    return (
+        resources.files("tools.recording")
+        .joinpath(f"data/foxglove/{SCHEMA_FILES[name]}")
+        .read_bytes()
+    )
 
 
 def _time(ns: int) -> dict[str, int]:

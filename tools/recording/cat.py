@@ -27,7 +27,7 @@ from protocol.quantize import dequantize
 
 from .info import LinkTick, decode_run
 from .mcapio import McapFileError, scan
-from .recording import Msg, Recording, RecordingError, messages_of, ticks
+from .model import Msg, Recording, RecordingError, messages_of, ticks
 
 
 def matches(topic: str, suffix: str, patterns: list[str] | None) -> bool:
