@@ -31,7 +31,7 @@ from collections.abc import Callable
 
 from tools.demo import run_demo
 from tools.inprocess import run_episode
-from tools.latency import LatencyError, cpu_latency
+from tools.runtime.latency import LatencyError, cpu_latency
 from world.scenario import load_scenario
 
 # one machine, two cores: the world and the Seeker share CPU 0, the Supporter (the heaviest

@@ -1,6 +1,6 @@
 """The Seeker's node logic, sans-IO: which keys it listens to and what it answers.
 
-The Zenoh runtime (``tools.robot``) owns the session and calls :meth:`SeekerNode.on_message`
+The Zenoh runtime (``tools.runtime.robot``) owns the session and calls :meth:`SeekerNode.on_message`
 with the key suffix and the exact bytes; it publishes what the method returns. Per tick: a Sense
 arrives → measure, plan, send the Path (while the Supporter is flying) or the Move; an
 Abstraction arrives → add it, replan, send the Move.
@@ -33,7 +33,7 @@ class SeekerNode:
         return [("move", sim.encode(sim.Move(self.tick, self.agent.next_move())))]
 
     def idle(self) -> bool:
-        """The Seeker has no work to do ahead of its messages (see ``tools.robot.Inbox``)."""
+        """The Seeker has no work to do ahead of its messages (see ``tools.runtime.robot.Inbox``)."""
         return False
 
     def on_message(self, topic: str, payload: bytes) -> Output:

@@ -14,8 +14,8 @@ import pytest
 from mcap.reader import make_reader
 
 from tools.inprocess import run_episode
-from tools.net import free_port
 from tools.recording import open_recording, ticks
+from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
 from .procs import SMALL_SCENARIO as SCENARIO
@@ -119,7 +119,7 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
 
     import zenoh
 
-    from tools.net import zenoh_config
+    from tools.runtime.net import zenoh_config
 
     class Args:
         config = None
@@ -179,7 +179,7 @@ def test_sigterm_on_the_world(procs: Procs, scenario: Path, tmp_path: Path) -> N
 def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     import zenoh
 
-    from tools.net import zenoh_config
+    from tools.runtime.net import zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")

@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass, field
 
 from protocol import sim
-from tools.robot import EXIT_ERROR, EXIT_OK, Inbox, _serve
+from tools.runtime.robot import EXIT_ERROR, EXIT_OK, Inbox, _serve
 
 
 @dataclass

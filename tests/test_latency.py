@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from tools import latency
-from tools.latency import LatencyError, cpu_latency
+from tools.runtime import latency
+from tools.runtime.latency import LatencyError, cpu_latency
 
 
 def test_no_request_is_a_no_op() -> None:

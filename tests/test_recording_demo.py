@@ -19,9 +19,9 @@ from PIL import Image
 from tools.demo import run_demo
 from tools.info import info
 from tools.mcapio import scan
-from tools.net import free_port
 from tools.recording import open_recording
 from tools.recording_cli import summary_lines
+from tools.runtime.net import free_port
 
 from .procs import Procs
 from .recording_helpers import SMALL

@@ -25,10 +25,10 @@ from world.scenario import load_scenario
 
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
-from .latency import LatencyError, add_latency_arg, cpu_latency
-from .net import add_network_args, zenoh_config
 from .recording_cli import register_recording_commands
-from .robot import Node, run_robot
+from .runtime.latency import LatencyError, add_latency_arg, cpu_latency
+from .runtime.net import add_network_args, zenoh_config
+from .runtime.robot import Node, run_robot
 from .summary import summary_lines
 
 log = logging.getLogger("commap")

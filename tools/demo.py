@@ -11,7 +11,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from .net import free_port
+from .runtime.net import free_port
 
 
 def launch(role: str, *args: str, prefix: Sequence[str] = ()) -> subprocess.Popen[str]:

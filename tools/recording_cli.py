@@ -25,10 +25,10 @@ from . import summary
 from .cat import lines, raw_lines
 from .foxglove import export
 from .info import Info, info
-from .net import DEFAULT_ENDPOINT, zenoh_config
 from .recording import RecordingError, open_recording
 from .recover import EXIT_NOTHING_READ, recover
 from .replay import republish, verify
+from .runtime.net import DEFAULT_ENDPOINT, zenoh_config
 
 EXIT_OK, EXIT_ERROR, EXIT_DIVERGED = 0, 1, 3
 T = TypeVar("T")
