@@ -22,7 +22,7 @@ from tqdm import tqdm
 from protocol.errors import ProtocolError
 
 from .. import summary
-from ..net import DEFAULT_ENDPOINT, zenoh_config
+from ..runtime.net import DEFAULT_ENDPOINT, zenoh_config
 from .cat import lines, raw_lines
 from .foxglove import export
 from .info import Info, info
