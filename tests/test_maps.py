@@ -1,4 +1,4 @@
-"""Tests for world.maps: real ROS / Moving AI files, synthetic PGMs, resample and maze."""
+"""Tests for world.maps: Moving AI files, .npy, resample (mean) and the maze generator."""
 
 from __future__ import annotations
 
@@ -18,67 +18,16 @@ _ROOT = str(Path(__file__).resolve().parents[1])
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 
-from world.errors import MapError, ScenarioError  # noqa: E402
-from world.maps import (  # noqa: E402
-    MAX_MAP_CELLS,
-    load_map,
-    load_movingai,
-    load_ros_map,
-    maze,
-    resample,
-)
+from tests.shared_data import SHARED_MAPS, needs_shared  # noqa: E402
+from world.errors import MapError  # noqa: E402
+from world.maps import load_map, load_movingai, maze, resample  # noqa: E402
 
-SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "maps"
-TURTLEBOT = SHARED_MAPS / "turtlebot3_world" / "map.yaml"
 MOVINGAI = sorted((SHARED_MAPS / "movingai").glob("*.map")) if SHARED_MAPS.is_dir() else []
-needs_shared = pytest.mark.skipif(
-    not SHARED_MAPS.is_dir(), reason=f"shared map data not found at {SHARED_MAPS}"
-)
 
 Grid = npt.NDArray[np.float64]
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def pgm_p2(values: list[list[int]], maxval: int, comment: bool = True) -> bytes:
-    """ASCII PGM of ``values`` (rows of ints), with header comments if ``comment``."""
-    rows, cols = len(values), len(values[0])
-    note = "# a comment\n" if comment else ""
-    header = f"P2\n{note}{cols} {note}{rows}\n{note}{maxval}\n"
-    body = "\n".join(" ".join(str(v) for v in row) for row in values)
-    return (header + body + "\n").encode()
-
-
-def pgm_p5(values: list[list[int]], maxval: int, comment: bool = True) -> bytes:
-    """Binary PGM of ``values``; 16-bit big-endian when ``maxval`` > 255."""
-    arr = np.array(values)
-    rows, cols = arr.shape
-    note = "# CREATOR: test\n" if comment else ""
-    header = f"P5\n{note}{cols} {rows}\n{maxval}\n".encode()
-    dtype = ">u2" if maxval > 255 else "u1"
-    return header + arr.astype(dtype).tobytes()
-
-
-def write_ros(
-    folder: Path, pgm: bytes, *, name: str = "map.pgm", yaml_image: str | None = None, **keys: str
-) -> Path:
-    """Write ``pgm`` and a map.yaml naming it into ``folder``; ``keys`` override defaults."""
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / name).write_bytes(pgm)
-    fields = {
-        "image": yaml_image if yaml_image is not None else name,
-        "resolution": "0.05",
-        "origin": "[-1.0, -2.5, 0.0]",
-        "negate": "0",
-        "occupied_thresh": "0.65",
-        "free_thresh": "0.25",
-    }
-    fields.update(keys)
-    text = "".join(f"{k}: {v}\n" for k, v in fields.items() if v != "<omit>")
-    path = folder / "map.yaml"
-    path.write_text(text)
-    return path
 
 
 def free_graph(grid: Grid) -> tuple[int, int]:
@@ -109,55 +58,7 @@ def connected(grid: Grid) -> bool:
     return len(seen) == len(free)
 
 
-# Hand-computed: maxval 10, p = (10 - v) / 10, occupied 0.65, free 0.25.
-# v:        0    3    4    7    8    10
-# p:        1.0  0.7  0.6  0.3  0.2  0.0
-# trinary:  1    1    .5   .5   0    0
-# scale:    1    1    .875 .125 0    0        ((p - 0.25) / 0.4, clipped)
-VALUES = [[0, 3, 4], [7, 8, 10]]
-TRINARY = np.array([[1.0, 1.0, 0.5], [0.5, 0.0, 0.0]])
-SCALE = np.array([[1.0, 1.0, 0.875], [0.125, 0.0, 0.0]])
-RAW = np.array([[0.0, 0.3, 0.4], [0.7, 0.8, 1.0]])
-# negate = 1: p = v / 10 -> 0.0 0.3 0.4 / 0.7 0.8 1.0
-NEGATED = np.array([[0.0, 0.5, 0.5], [1.0, 1.0, 1.0]])
-
-
 # --------------------------------------------------------------------------- real files
-
-
-@needs_shared
-def test_turtlebot_map_shape_values_and_pixels() -> None:
-    grid = load_ros_map(TURTLEBOT)
-    assert grid.shape == (384, 384)
-    assert grid.dtype == np.float64
-    assert set(np.unique(grid).tolist()) <= {0.0, 0.5, 1.0}
-    assert (grid == 0.0).sum() > 5000
-    assert (grid == 1.0).sum() > 500
-    assert (grid == 0.5).sum() > 100_000
-    # Pixel (row 132, col 184) is 0 (black: occupied), (132, 185) is 254 (free) and (0, 0) is
-    # 205: p = 50/255 = 0.19608 > free_thresh 0.196, so unknown.
-    assert grid[132, 184] == 1.0
-    assert grid[132, 185] == 0.0
-    assert grid[0, 0] == 0.5
-
-
-@needs_shared
-def test_turtlebot_map_matches_independent_decoding() -> None:
-    raw = (TURTLEBOT.parent / "map.pgm").read_bytes()
-    pixels = np.frombuffer(raw[-384 * 384 :], dtype=np.uint8).reshape(384, 384)
-    expected = np.select([pixels == 0, pixels == 254, pixels == 205], [1.0, 0.0, 0.5], np.nan)
-    np.testing.assert_array_equal(load_ros_map(TURTLEBOT), expected)
-    np.testing.assert_array_equal(load_map(str(TURTLEBOT)), expected)
-
-
-@needs_shared
-def test_turtlebot_resample_to_64() -> None:
-    grid = load_ros_map(TURTLEBOT)
-    small = resample(grid, 64)
-    assert small.shape == (64, 64)
-    assert abs(small.mean() - grid.mean()) < 1e-12
-    # 6x6 block means
-    np.testing.assert_allclose(small[10, 20], grid[60:66, 120:126].mean(), atol=1e-12)
 
 
 @needs_shared
@@ -183,174 +84,6 @@ def test_movingai_known_cells() -> None:
     assert den.shape == (81, 65)
     assert den[24, 13] == 1.0  # '@'
     assert den[24, 3] == 0.0  # '.'
-
-
-# --------------------------------------------------------------------------- synthetic ROS
-
-
-@pytest.mark.parametrize("fmt", ["p2", "p5"])
-@pytest.mark.parametrize(
-    ("mode", "expected"), [("trinary", TRINARY), ("scale", SCALE), ("raw", RAW)]
-)
-def test_ros_modes(tmp_path: Path, fmt: str, mode: str, expected: Grid) -> None:
-    image = pgm_p2(VALUES, 10) if fmt == "p2" else pgm_p5(VALUES, 10)
-    path = write_ros(tmp_path, image, mode=mode)
-    grid = load_ros_map(path)
-    assert grid.dtype == np.float64
-    assert grid.shape == (2, 3)  # rows = height, row 0 = image top
-    np.testing.assert_allclose(grid, expected, atol=1e-12)
-
-
-def test_ros_thresholds_are_strict(tmp_path: Path) -> None:
-    # maxval 20: v = 7 gives p = 0.65 == occupied_thresh, v = 15 gives p = 0.25 == free_thresh;
-    # ROS compares strictly (p > occupied, p < free), so both are unknown.
-    path = write_ros(tmp_path, pgm_p2([[6, 7, 15, 16]], 20))
-    np.testing.assert_array_equal(load_ros_map(path), [[1.0, 0.5, 0.5, 0.0]])
-
-
-def test_ros_default_mode_is_trinary(tmp_path: Path) -> None:
-    path = write_ros(tmp_path, pgm_p2(VALUES, 10))
-    np.testing.assert_array_equal(load_ros_map(path), TRINARY)
-
-
-def test_ros_negate(tmp_path: Path) -> None:
-    path = write_ros(tmp_path, pgm_p5(VALUES, 10), negate="1")
-    np.testing.assert_array_equal(load_ros_map(path), NEGATED)
-    # raw ignores negate
-    path = write_ros(tmp_path, pgm_p5(VALUES, 10), negate="1", mode="raw")
-    np.testing.assert_allclose(load_ros_map(path), RAW, atol=1e-12)
-
-
-def test_ros_p5_8bit_turtlebot_levels(tmp_path: Path) -> None:
-    # 0 -> p 1.0 occupied; 205 -> p 0.196 unknown with free 0.196; 254 -> p 0.004 free;
-    # 255 -> p 0 free; 100 -> p 0.608 unknown; 80 -> p 0.686 occupied.
-    values = [[0, 205, 254], [255, 100, 80]]
-    path = write_ros(tmp_path, pgm_p5(values, 255), free_thresh="0.196")
-    np.testing.assert_array_equal(load_ros_map(path), [[1.0, 0.5, 0.0], [0.0, 0.5, 1.0]])
-
-
-def test_ros_p5_16bit_big_endian(tmp_path: Path) -> None:
-    # 258 = 0x0102 (little-endian would read 513); 65535 is the 16-bit maximum.
-    values = [[0, 258, 1000], [65535, 40000, 7]]
-    path = write_ros(tmp_path, pgm_p5(values, 65535), mode="raw")
-    np.testing.assert_allclose(load_ros_map(path), np.array(values) / 65535, atol=1e-15)
-    path = write_ros(tmp_path, pgm_p5([[0, 258, 1000], [300, 800, 999]], 1000))
-    # p = (1000 - v)/1000: 1.0, 0.742, 0.0 / 0.7, 0.2, 0.001
-    np.testing.assert_array_equal(load_ros_map(path), [[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-
-
-def test_ros_p2_16bit_and_multiline_comments(tmp_path: Path) -> None:
-    image = b"P2 # magic\n# two\n# comment lines\n3\n2 65535\n0 65535 1\n# in body\n2 3 4\n"
-    path = write_ros(tmp_path, image, mode="raw")
-    np.testing.assert_allclose(load_ros_map(path), np.array([[0, 65535, 1], [2, 3, 4]]) / 65535)
-
-
-def test_ros_yaml_comments_quotes_and_relative_image(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    folder = tmp_path / "maps" / "lab"
-    folder.mkdir(parents=True)
-    (folder / "my map.pgm").write_bytes(pgm_p2(VALUES, 10, comment=False))
-    (folder / "map.yaml").write_text(
-        '# saved by hand\n\nimage: "my map.pgm"\nresolution: 0.1  # metres\n'
-        "origin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
-        "mode: 'trinary'\n"
-    )
-    monkeypatch.chdir(tmp_path)  # image is resolved against the YAML folder, not the cwd
-    np.testing.assert_array_equal(load_ros_map(Path("maps/lab/map.yaml")), TRINARY)
-    np.testing.assert_array_equal(load_map("maps/lab/map.yaml"), TRINARY)
-
-
-def test_ros_yml_suffix(tmp_path: Path) -> None:
-    path = write_ros(tmp_path, pgm_p2(VALUES, 10))
-    yml = path.rename(tmp_path / "map.yml")
-    np.testing.assert_array_equal(load_map(yml), TRINARY)
-
-
-# --------------------------------------------------------------------------- malformed ROS
-
-
-def test_missing_yaml(tmp_path: Path) -> None:
-    with pytest.raises(MapError, match="nope.yaml"):
-        load_ros_map(tmp_path / "nope.yaml")
-
-
-def test_missing_image(tmp_path: Path) -> None:
-    path = write_ros(tmp_path, pgm_p2(VALUES, 10), yaml_image="ghost.pgm")
-    with pytest.raises(MapError, match="ghost.pgm"):
-        load_ros_map(path)
-
-
-def test_map_error_is_scenario_error(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError):
-        load_map(tmp_path / "nope.map")
-
-
-@pytest.mark.parametrize(
-    ("keys", "needle"),
-    [
-        ({"occupied_thresh": "1.5"}, "occupied_thresh.*1.5"),
-        ({"free_thresh": "-0.1"}, "free_thresh.*-0.1"),
-        ({"free_thresh": "0.7"}, "free_thresh.*0.7.*occupied_thresh.*0.65"),
-        ({"occupied_thresh": "abc"}, "occupied_thresh.*abc"),
-        ({"occupied_thresh": "nan"}, "occupied_thresh.*nan"),
-        ({"mode": "fancy"}, "fancy"),
-        ({"negate": "2"}, "negate.*2"),
-        ({"resolution": "-0.05"}, "resolution"),
-        ({"origin": "[1.0, 2.0]"}, "origin"),
-        ({"origin": "1.0, 2.0, 3.0"}, "origin"),
-        ({"image": "<omit>"}, "image"),
-        ({"color": "red"}, "color"),
-    ],
-)
-def test_bad_yaml_values(tmp_path: Path, keys: dict[str, str], needle: str) -> None:
-    path = write_ros(tmp_path, pgm_p2(VALUES, 10), **keys)
-    with pytest.raises(MapError, match=needle):
-        load_ros_map(path)
-
-
-@pytest.mark.parametrize(
-    ("text", "needle"),
-    [
-        ("image: map.pgm\n  nested: 1\n", "nested"),
-        ("image: map.pgm\n- item\n", "- item"),
-        ("image: map.pgm\nimage: other.pgm\n", "duplicate.*image"),
-        ("image map.pgm\n", "image map.pgm"),
-    ],
-)
-def test_bad_yaml_syntax(tmp_path: Path, text: str, needle: str) -> None:
-    (tmp_path / "map.pgm").write_bytes(pgm_p2(VALUES, 10))
-    (tmp_path / "map.yaml").write_text(text)
-    with pytest.raises(MapError, match=needle):
-        load_ros_map(tmp_path / "map.yaml")
-
-
-@pytest.mark.parametrize(
-    ("image", "needle"),
-    [
-        (pgm_p5(VALUES, 10)[:-1], "truncated"),
-        (pgm_p5(VALUES, 1000)[:-1], "truncated"),
-        (pgm_p5(VALUES, 10) + b"\x00", "extra"),
-        (b"P2\n3 2\n10\n0 3 4\n7 8\n", "truncated"),
-        (b"P2\n3 2\n10\n0 3 4\n7 8 10 1\n", "extra"),
-        (b"P2\n3 2\n10\n0 3 4\n7 x 10\n", "integer"),
-        (b"P2\n3 2\n10\n0 3 4\n7 11 10\n", "11.*maxval 10"),
-        (b"P2\n3 2\n0\n0 0 0\n0 0 0\n", "maxval.*0"),
-        (b"P2\n3 2\n70000\n0 0 0\n0 0 0\n", "maxval.*70000"),
-        (b"P2\n3 0\n10\n", "3x0|0x3"),
-        (b"P2\n3 2\n", "header"),
-        (b"P6\n3 2\n255\n", "P6"),
-        (b"P5\n5000 5000\n255\n\x00", "MAX_MAP_CELLS"),
-    ],
-)
-def test_bad_pgm(tmp_path: Path, image: bytes, needle: str) -> None:
-    path = write_ros(tmp_path, image)
-    with pytest.raises(MapError, match=needle):
-        load_ros_map(path)
-
-
-def test_max_map_cells_value() -> None:
-    assert MAX_MAP_CELLS == 16_000_000
 
 
 # --------------------------------------------------------------------------- Moving AI
@@ -447,7 +180,7 @@ def test_load_map_npy(tmp_path: Path) -> None:
         (np.zeros((2, 2, 2)), "2-D"),
         (np.zeros(4), "2-D"),
         (np.array([[0.0, 1.5]]), r"\[0, 1\]"),
-        (np.array([[0.0, np.nan]]), "finite"),
+        (np.array([[0.0, np.inf]]), "finite"),
         (np.array([["a", "b"]]), "dtype"),
     ],
 )

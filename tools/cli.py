@@ -56,7 +56,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     ep = run_episode(scen, args.mode)
     dt = time.perf_counter() - t0
-    outcome = "reached the goal" if ep.reached else f"stopped at the step cap ({scen.max_steps})"
+    outcome = ep.outcome + ("" if ep.reached else f" ({scen.max_steps})")
     print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
     print(
         f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   ratio {ep.cost / ep.oracle_cost:.3f}"
@@ -68,6 +68,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
     if args.json:
         Path(args.json).write_text(json.dumps(_episode_dict(ep), indent=1))
+    if ep.reached and ep.infeasible:
+        return 4  # the goal was only reached through walls: not a success
     return 0 if ep.reached else 3
 
 
@@ -156,9 +158,8 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
 def format_summary(res: WorldResult) -> list[str]:
     ep = res.episode
-    outcome = "reached the goal" if ep.reached else "stopped at the step cap"
     lines = summary_lines(
-        f"{outcome} in {ep.steps} steps",
+        f"{ep.outcome} in {ep.steps} steps",
         ep.cost,
         ep.messages,
         ep.paper_bits,
@@ -212,7 +213,7 @@ def cmd_world(args: argparse.Namespace) -> int:
                 indent=1,
             )
         )
-    return 0
+    return 4 if res.episode.infeasible else 0
 
 
 def cmd_robot(args: argparse.Namespace) -> int:

@@ -28,7 +28,7 @@ from seeker.planner import cell_cost, plan
 from tools.inprocess import run_episode
 from world.episode import Episode
 from world.errors import ScenarioError
-from world.mapsource import build_map
+from world.mapsource import build_map, scen_pairs
 from world.routes import family_route, route_family
 from world.scenario import Scenario
 
@@ -65,6 +65,16 @@ def variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]
                     "goal": list(goal),
                 }
         raise ScenarioError(f"{scen.source}: found no reachable start/goal pair in 1000 draws")
+    if scen.vary == "scen":
+        pairs = scen_pairs(scen.map, scen.epsilon)
+        if s >= len(pairs):
+            raise ScenarioError(
+                f"{scen.source}: simulation {s} needs pair {s + 1} but map.scen has only "
+                f"{len(pairs)} usable start/goal pairs on this grid; run at most {len(pairs)} sims"
+            )
+        p = pairs[s]
+        drawn = {"start": list(p.start), "goal": list(p.goal), "scen_problem": p.index}
+        return scen.replace(seeker_start=p.start, goal=p.goal), drawn
     return scen, {}
 
 

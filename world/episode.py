@@ -27,7 +27,8 @@ from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
 
 from .errors import ScenarioError
-from .mapsource import build_map
+from .mapsource import build_map, feasible_components
+from .reach import check_reachable
 from .scenario import Scenario, validate
 
 Cell = tuple[int, int]
@@ -87,6 +88,16 @@ class Episode:
     thetas: list[int] = field(default_factory=list)
     payloads: list[bytes] = field(default_factory=list)
     tick_seconds: list[float] = field(default_factory=list)  # wall time of each robots.step
+    infeasible: int = 0  # cells entered whose true value is above ε (a wall driven through)
+
+    @property
+    def outcome(self) -> str:
+        """How the episode ended, in words: the goal reached cleanly, only through walls, or not."""
+        if not self.reached:
+            return "stopped at the step cap"
+        if self.infeasible:
+            return f"reached the goal only by crossing {self.infeasible} infeasible cells"
+        return "reached the goal"
 
 
 def run_config(scen: Scenario, mode: str) -> RunConfig:
@@ -108,6 +119,9 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
                 f"{scen.source}: {what} {list(cell)} is on an infeasible cell (x = {truth[cell]:.3f} > "
                 f"epsilon = {scen.epsilon}); move it to a free cell"
             )
+    check_reachable(
+        feasible_components(scen.map, scen.epsilon), scen.seeker_start, scen.goal, scen.source
+    )
     return RunConfig(
         shape=(int(truth.shape[0]), int(truth.shape[1])),
         mode=mode,
@@ -193,6 +207,7 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
             raise DecodeError(f"tick {tick}: the Seeker's move leaves the map at {pos}")
         ep.trail.append(pos)
         ep.cost += float(true_cost[pos])
+        ep.infeasible += int(truth[pos] > scen.epsilon)
         ep.steps = tick + 1
         if pos == scen.goal:
             ep.reached = True

@@ -5,25 +5,29 @@ A map is a ``numpy.float64`` array of shape ``(rows, cols)`` with values in ``[0
 from the top-left. Every function is pure; invalid input raises :class:`world.errors.MapError`
 with a message naming the file or value, the limit and the fix.
 
+Loading runs in four stages (:func:`world.mapsource.build_map` chains them):
+:func:`read_map` (occupancy with ``NaN`` where the file says unknown), :func:`crop`,
+:func:`apply_unknown` and :func:`resample`.
+
 Decisions worth knowing:
 
-* ROS YAML: a strict line parser (no PyYAML). Accepted: blank lines, ``#`` comments (full-line,
-  or after whitespace), ``key: value`` lines for exactly ``image``, ``resolution``, ``origin``,
-  ``negate``, ``occupied_thresh``, ``free_thresh``, ``mode``; values may be quoted. Unknown or
-  duplicate keys, indentation and any other syntax are rejected. Only ``image`` is required;
-  missing keys take the values ROS 1 map_saver writes (negate 0, occupied_thresh 0.65,
-  free_thresh 0.196, mode trinary). ``resolution`` and ``origin`` are validated, not returned.
-* PGM: the pixel count must match ``width * height`` exactly (extra bytes/values are an error,
-  not ignored); P2 may carry ``#`` comments between pixel values too.
-* ``raw`` mode returns ``v / maxval`` (ROS returns ``v`` itself); thresholds/negate are unused.
+* ROS map_server maps are read as map_server reads them: see :mod:`world.rosmap`.
+* Unknown cells (map_server's -1) become :data:`PRIOR` = 0.5 by default: the value the Seeker's
+  decoder assumes for a cell it has no information about (the QP's point closest to ``1/2``).
+  With the paper's ε = 0.501 and a = 0.025 such a cell is drivable at cost 0.525, 21 times a
+  free cell's 0.025: the robot may cross unmapped space but prefers mapped floor. ``free``
+  makes it 0.0, ``occupied`` 1.0 (nothing unmapped is ever driven through).
 * Moving AI: ``W`` (water) is untraversable for a ground robot, like ``@``, ``O`` and ``T``;
   ``S`` (swamp) and ``G`` are passable. Trailing blank lines and CRLF line ends are accepted.
 * Size bounds: at most :data:`MAX_MAP_CELLS` cells per map (checked from the header before the
   array is allocated) and at most :data:`MAX_FILE_BYTES` bytes per file read.
-* :func:`resample` uses sparse weight matrices (each input cell overlaps at most two output
-  cells), so memory stays linear in the map size; the output is clipped to ``[0, 1]`` to remove
-  rounding noise. Its input must itself be finite and in ``[0, 1]``. An int ``size`` rounds the
-  shorter side half-to-even (Python ``round``), never below 1.
+* :func:`resample` ``mean`` uses sparse weight matrices (each input cell overlaps at most two
+  output cells), so memory stays linear in the map size; the output is clipped to ``[0, 1]`` to
+  remove rounding noise. ``max`` makes a coarse cell as occupied as the most occupied fine cell
+  it overlaps (even partly), so a wall one fine cell thick survives any down-sampling; it may
+  thicken walls and close a corridor narrower than a coarse cell. The input must be finite and
+  in ``[0, 1]``. An int ``size`` sets the longer side and rounds the shorter side half-to-even
+  (Python ``round``), never below 1.
 * :func:`maze`: lattice cells sit at odd (row, col); the start cell is random; the number of
   walls removed for loops is ``round(loops * candidates)``, where candidates are the walls
   still standing between two lattice cells after the perfect maze is carved.
@@ -49,10 +53,11 @@ MAX_MAP_CELLS = 16_000_000
 MAX_FILE_BYTES = 8 * MAX_MAP_CELLS
 """Largest file read: room for a 16-bit P5 or an ASCII P2 image of MAX_MAP_CELLS pixels."""
 
-_ROS_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
-_MODES = ("trinary", "scale", "raw")
-_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
 _SUFFIXES = (".yaml", ".yml", ".map", ".npy")
+UNKNOWN_POLICIES = ("prior", "free", "occupied")
+PRIOR = 0.5
+"""The value the Seeker's decoder assumes for a cell it knows nothing about (eq. ``decod_paper``)."""
+RESAMPLE_METHODS = ("mean", "max")
 
 
 def _err(where: object, problem: str, fix: str) -> MapError:
@@ -60,7 +65,7 @@ def _err(where: object, problem: str, fix: str) -> MapError:
     return MapError(f"{where}: {problem}; {fix}")
 
 
-def _require_file(path: Path) -> None:
+def require_file(path: Path) -> None:
     """Raise a MapError naming ``path`` unless it is an existing regular file."""
     if not path.is_file():
         raise _err(path, "map file not found", "check the path")
@@ -72,16 +77,16 @@ def _check_unit(where: object, grid: Grid, fix: str) -> None:
         raise _err(where, "map values must be finite and in [0, 1]", fix)
 
 
-def _read(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
+def read_bytes(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
     """Return the bytes of ``path`` after checking it exists and is at most ``limit`` bytes."""
-    _require_file(path)
+    require_file(path)
     size = path.stat().st_size
     if size > limit:
         raise _err(path, f"file is {size} bytes, over the limit of {limit}", "use a smaller map")
     return path.read_bytes()
 
 
-def _check_cells(where: str, rows: int, cols: int) -> None:
+def check_cells(where: str, rows: int, cols: int) -> None:
     """Raise unless ``rows`` x ``cols`` is a non-empty map of at most MAX_MAP_CELLS cells."""
     if rows < 1 or cols < 1:
         raise MapError(f"{where}: map size must be at least 1x1, got {rows}x{cols}; fix the header")
@@ -90,148 +95,11 @@ def _check_cells(where: str, rows: int, cols: int) -> None:
         raise _err(where, too_big, "downsample the map first")
 
 
-def _number(where: str, key: str, text: str) -> float:
-    """Parse a plain decimal number (no nan/inf/underscores) for YAML ``key``."""
-    if not _NUMBER.fullmatch(text):
-        raise MapError(f"{where}: '{key}' must be a number, got {text!r}; fix the YAML")
-    return float(text)
-
-
-def _parse_ros_yaml(where: str, text: str) -> dict[str, str]:
-    """Split a ROS map YAML into ``{key: raw value}``, rejecting anything but known keys."""
-    fields: dict[str, str] = {}
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        body = re.sub(r"(^|\s)#.*$", "", line).rstrip()
-        if not body:
-            continue
-        at, match = f"{where}: line {lineno}", re.fullmatch(r"([A-Za-z_]+):\s*(.*)", body)
-        if match is None:
-            raise _err(at, f"expected 'key: value', got {line!r}", "fix the YAML")
-        key, value = match.groups()
-        if key not in _ROS_KEYS:
-            raise _err(at, f"unknown key {key!r}", f"use {', '.join(_ROS_KEYS)}")
-        if key in fields:
-            raise _err(at, f"duplicate key {key!r}", "keep one")
-        if len(value) >= 2 and value[0] == value[-1] and value[0] in "'\"":
-            value = value[1:-1]
-        fields[key] = value
-    return fields
-
-
-def _parse_pgm(where: str, data: bytes) -> tuple[npt.NDArray[np.int64], int]:
-    """Decode a P2 or P5 PGM into ``(pixels as int64 (rows, cols), maxval)``."""
-    tokens: list[bytes] = []
-    pos = 0
-    while len(tokens) < 4:
-        while pos < len(data) and (data[pos : pos + 1].isspace() or data[pos] == ord("#")):
-            if data[pos] == ord("#"):
-                end = data.find(b"\n", pos)
-                pos = len(data) if end < 0 else end
-            pos += 1
-        start = pos
-        while pos < len(data) and not data[pos : pos + 1].isspace() and data[pos] != ord("#"):
-            pos += 1
-        if start == pos:
-            raise _err(where, "PGM header is truncated", "need magic, width, height, maxval")
-        tokens.append(data[start:pos])
-    magic = tokens[0]
-    if magic not in (b"P2", b"P5"):
-        raise _err(where, f"unsupported image magic {magic[:8]!r}", "convert it to PGM P2/P5")
-    if not all(t.isdigit() for t in tokens[1:]):
-        raise _err(where, f"PGM width/height/maxval not integers: {tokens[1:]}", "fix the image")
-    cols, rows, maxval = (int(t) for t in tokens[1:])
-    _check_cells(where, rows, cols)
-    if not 1 <= maxval <= 65535:
-        raise MapError(f"{where}: PGM maxval must be in [1, 65535], got {maxval}; fix the image")
-    count = rows * cols
-    if magic == b"P5":
-        dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
-        have, need = len(data) - pos - 1, count * dtype.itemsize
-        if have != need or not data[pos : pos + 1].isspace():
-            problem = "truncated" if have < need else "followed by extra bytes"
-            if not data[pos : pos + 1].isspace():
-                problem = "not preceded by a single whitespace byte"
-            got = f"{max(have, 0)} bytes for {cols}x{rows} pixels, expected {need}"
-            raise _err(where, f"P5 pixel data is {problem}: {got}", "re-export the image")
-        flat = np.frombuffer(data, dtype=dtype, count=count, offset=pos + 1).astype(np.int64)
-    else:
-        body = re.sub(rb"#[^\n]*", b"", data[pos:]).split()
-        if len(body) != count:
-            problem = "truncated" if len(body) < count else "followed by extra values"
-            got = f"{len(body)} values for {cols}x{rows} pixels, expected {count}"
-            raise _err(where, f"P2 pixel data is {problem}: {got}", "re-export the image")
-        if not all(t.isdigit() for t in body):
-            raise MapError(f"{where}: P2 pixel values must be non-negative integers; fix the image")
-        flat = np.array(body, dtype=np.int64)
-    pixels = flat.reshape(rows, cols)
-    if int(pixels.max()) > maxval:
-        r, c = np.argwhere(pixels > maxval)[0]
-        bad = f"pixel (row {r}, col {c}) is {pixels[r, c]}, above maxval {maxval}"
-        raise _err(where, bad, "fix the image")
-    return pixels, maxval
-
-
-def load_ros_map(yaml_path: str | os.PathLike[str]) -> Grid:
-    """Load a ROS map_server YAML and its PGM image into an occupancy grid (row 0 = image top).
-
-    With ``p = (maxval - v) / maxval`` (or ``v / maxval`` if ``negate`` is 1): ``trinary`` gives
-    1.0 where ``p > occupied_thresh``, 0.0 where ``p < free_thresh``, else 0.5; ``scale`` gives
-    the same 1.0/0.0 and a linear ramp in between; ``raw`` gives ``v / maxval``.
-    """
-    path = Path(yaml_path)
-    where = str(path)
-    try:
-        text = _read(path, limit=1 << 20).decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise MapError(f"{where}: not UTF-8 text ({exc}); a ROS map YAML is plain text") from exc
-    fields = _parse_ros_yaml(where, text)
-    if not fields.get("image"):
-        raise MapError(f"{where}: required key 'image' is missing or empty; add 'image: map.pgm'")
-    if "resolution" in fields:
-        res = _number(where, "resolution", fields["resolution"])
-        if not (math.isfinite(res) and res > 0):
-            raise MapError(f"{where}: 'resolution' must be > 0, got {res}; fix the YAML")
-    if "origin" in fields:
-        match = re.fullmatch(r"\[(.*)\]", fields["origin"])
-        parts = match.group(1).split(",") if match else []
-        if len(parts) != 3:
-            raise _err(where, f"'origin' must be [x, y, yaw], got {fields['origin']!r}", "fix it")
-        for part in parts:
-            if not math.isfinite(_number(where, "origin", part.strip())):
-                raise MapError(f"{where}: 'origin' entries must be finite; fix the YAML")
-    negate = fields.get("negate", "0")
-    if negate not in ("0", "1"):
-        raise MapError(f"{where}: 'negate' must be 0 or 1, got {negate!r}; fix the YAML")
-    occ = _number(where, "occupied_thresh", fields.get("occupied_thresh", "0.65"))
-    free = _number(where, "free_thresh", fields.get("free_thresh", "0.196"))
-    for key, val in (("occupied_thresh", occ), ("free_thresh", free)):
-        if not 0.0 <= val <= 1.0:
-            raise MapError(f"{where}: '{key}' must be in [0, 1], got {val}; fix the YAML")
-    if not free < occ:
-        order = f"'free_thresh' ({free}) must be less than 'occupied_thresh' ({occ})"
-        raise _err(where, order, "fix the YAML")
-    mode = fields.get("mode", "trinary")
-    if mode not in _MODES:
-        raise _err(where, f"'mode' must be one of {', '.join(_MODES)}, got {mode!r}", "fix it")
-    image = path.parent / fields["image"]
-    pixels, maxval = _parse_pgm(str(image), _read(image))
-    value = pixels.astype(np.float64) / maxval
-    if mode == "raw":
-        return value
-    p = value if negate == "1" else (maxval - pixels).astype(np.float64) / maxval
-    if mode == "scale":
-        return np.clip((p - free) / (occ - free), 0.0, 1.0)
-    grid = np.full(p.shape, 0.5, dtype=np.float64)
-    grid[p > occ] = 1.0
-    grid[p < free] = 0.0
-    return grid
-
-
 def load_movingai(path: str | os.PathLike[str]) -> Grid:
     """Load a Moving AI ``.map``: ``.``/``G``/``S`` become 0.0, ``@``/``O``/``T``/``W`` 1.0."""
     file = Path(path)
     where = str(file)
-    lines = _read(file).decode("latin-1").replace("\r\n", "\n").split("\n")
+    lines = read_bytes(file).decode("latin-1").replace("\r\n", "\n").split("\n")
     while lines and not lines[-1].strip():
         lines.pop()
     header = [line.split() for line in lines[:4]]
@@ -242,7 +110,7 @@ def load_movingai(path: str | os.PathLike[str]) -> Grid:
             fix = "a Moving AI map starts with 'type T', 'height H', 'width W', 'map'"
             raise _err(f"{where}: line {i + 1}", f"expected {pattern!r}, got {got}", fix)
     rows, cols = int(header[1][1]), int(header[2][1])
-    _check_cells(where, rows, cols)
+    check_cells(where, rows, cols)
     body = lines[4:]
     if len(body) != rows:
         rows_msg = f"header says height {rows} but the map has {len(body)} rows"
@@ -278,10 +146,15 @@ def _weights(n_in: int, n_out: int) -> sp.csr_array:
     return sp.csr_array((data, (rows, np.concatenate([j, j]))), shape=(n_out, n_in))
 
 
-def resample(grid: Grid, size: int | tuple[int, int]) -> Grid:
-    """Down-sample by area-weighted averaging: each output cell is the mean of the input area
-    it covers, fractional overlaps weighted. An int ``size`` sets the longer side (aspect kept,
-    the other side rounded, at least 1); a tuple sets ``(rows, cols)``."""
+def resample(grid: Grid, size: int | tuple[int, int], method: str = "mean") -> Grid:
+    """Down-sample: ``mean`` makes each output cell the area-weighted mean of the input area it
+    covers (fractional overlaps weighted); ``max`` the largest value of any input cell it
+    overlaps. An int ``size`` sets the longer side (aspect kept, the other side rounded, at
+    least 1); a tuple sets ``(rows, cols)``."""
+    if method not in RESAMPLE_METHODS:
+        raise _err(
+            "resample", f"method {method!r} is unknown", f"use {' or '.join(RESAMPLE_METHODS)}"
+        )
     arr = np.asarray(grid, dtype=np.float64)
     if arr.ndim != 2 or arr.size == 0:
         raise MapError(f"resample: grid must be a non-empty 2-D array, got shape {arr.shape}")
@@ -299,9 +172,22 @@ def resample(grid: Grid, size: int | tuple[int, int]) -> Grid:
     if out_r > n_r or out_c > n_c:
         up = f"size {out_r}x{out_c} is larger than the map {n_r}x{n_c} (no up-sampling)"
         raise _err("resample", up, "pass a smaller size")
+    if method == "max":
+        return _max_pool(_max_pool(arr, out_r).T, out_c).T.copy()
     rows_done = np.asarray(_weights(n_r, out_r) @ arr)
     out = np.asarray(_weights(n_c, out_c) @ rows_done.T).T
     return np.ascontiguousarray(np.clip(out, 0.0, 1.0))
+
+
+def _max_pool(arr: Grid, n_out: int) -> Grid:
+    """Max over axis 0 of every input row that output row ``i`` overlaps: rows
+    ``floor(i n / n_out)`` to ``ceil((i + 1) n / n_out) - 1``."""
+    n_in = arr.shape[0]
+    out = np.empty((n_out, arr.shape[1]))
+    for i in range(n_out):
+        lo, hi = (i * n_in) // n_out, -((-(i + 1) * n_in) // n_out)
+        out[i] = arr[lo:hi].max(axis=0)
+    return out
 
 
 def maze(seed: int, size: int = 30, loops: float = 0.1) -> Grid:
@@ -345,27 +231,86 @@ def maze(seed: int, size: int = 30, loops: float = 0.1) -> Grid:
     return grid
 
 
-def load_map(path: str | os.PathLike[str]) -> Grid:
-    """Load any supported map by suffix: ``.yaml``/``.yml`` (ROS), ``.map`` (Moving AI) or
-    ``.npy`` (a 2-D array of finite values in [0, 1], returned as float64)."""
+def load_ros_map(yaml_path: str | os.PathLike[str], unknown: str = "prior") -> Grid:
+    """A ROS map_server map (:mod:`world.rosmap`) with its unknown cells set by ``unknown``."""
+    from world.rosmap import read_ros_map
+
+    return apply_unknown(read_ros_map(yaml_path), unknown)
+
+
+def read_map(path: str | os.PathLike[str]) -> Grid:
+    """Any supported map by suffix, ``NaN`` where the file marks a cell unknown: ``.yaml``/``.yml``
+    (ROS map_server), ``.map`` (Moving AI, no unknown cells) or ``.npy`` (a 2-D array of values
+    in [0, 1], NaN allowed for unknown)."""
+    from world.rosmap import read_ros_map
+
     file = Path(path)
     suffix = file.suffix.lower()
     if suffix in (".yaml", ".yml"):
-        return load_ros_map(file)
+        return read_ros_map(file)
     if suffix == ".map":
         return load_movingai(file)
     if suffix != ".npy":
         raise _err(file, f"unsupported map suffix {suffix!r}", f"use {', '.join(_SUFFIXES)}")
-    _require_file(file)
+    require_file(file)
     try:
         raw = np.load(file, mmap_mode="r", allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise MapError(f"{file}: not a readable .npy array ({exc}); save it with np.save") from exc
+    except (ValueError, OSError, EOFError) as exn:
+        raise MapError(f"{file}: not a readable .npy array ({exn}); save it with np.save") from exn
     if raw.ndim != 2:
         raise _err(file, f".npy map must be 2-D, got shape {raw.shape}", "save (rows, cols)")
-    _check_cells(str(file), *raw.shape)
+    check_cells(str(file), *raw.shape)
     if raw.dtype.kind not in "biuf":
         raise MapError(f"{file}: .npy map must be numeric, got dtype {raw.dtype}; save floats")
     grid = np.array(raw, dtype=np.float64)
-    _check_unit(file, grid, "clip the array before saving")
+    known = grid[~np.isnan(grid)]
+    if not (
+        np.isfinite(known).all() and (known.size == 0 or (known.min() >= 0 and known.max() <= 1))
+    ):
+        raise _err(
+            file, "map values must be finite and in [0, 1] (NaN = unknown)", "clip the array"
+        )
     return grid
+
+
+def load_map(path: str | os.PathLike[str], unknown: str = "prior") -> Grid:
+    """:func:`read_map` with the unknown cells set by ``unknown`` (:func:`apply_unknown`)."""
+    return apply_unknown(read_map(path), unknown)
+
+
+def apply_unknown(grid: Grid, unknown: str) -> Grid:
+    """Replace unknown (NaN) cells: ``prior`` -> :data:`PRIOR`, ``free`` -> 0.0, ``occupied`` -> 1.0."""
+    value = {"prior": PRIOR, "free": 0.0, "occupied": 1.0}.get(unknown)
+    if value is None:
+        raise _err(
+            "map.unknown", f"{unknown!r} is not a policy", f"use {', '.join(UNKNOWN_POLICIES)}"
+        )
+    return np.where(np.isnan(grid), value, grid)
+
+
+def known_box(grid: Grid, margin: int = 0) -> tuple[int, int, int, int]:
+    """``(r0, c0, r1, c1)`` (end-exclusive) of the cells that are not unknown, grown by ``margin``
+    cells on every side and clipped to the map; the whole map if it has no unknown cells."""
+    known = ~np.isnan(grid)
+    if not known.any():
+        raise MapError("map.crop = 'known': every cell of the map is unknown; crop it by hand")
+    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    n_r, n_c = grid.shape
+    return (
+        max(0, int(rows[0]) - margin),
+        max(0, int(cols[0]) - margin),
+        min(n_r, int(rows[-1]) + 1 + margin),
+        min(n_c, int(cols[-1]) + 1 + margin),
+    )
+
+
+def crop(grid: Grid, box: tuple[int, int, int, int]) -> Grid:
+    """The cells ``[r0:r1, c0:c1]`` of ``grid`` (end-exclusive), after checking the box."""
+    r0, c0, r1, c1 = box
+    n_r, n_c = grid.shape
+    if not (0 <= r0 < r1 <= n_r and 0 <= c0 < c1 <= n_c):
+        raise MapError(
+            f"map.crop {list(box)} is not inside the {n_r}x{n_c} map; give [r0, c0, r1, c1] "
+            f"with 0 <= r0 < r1 <= {n_r} and 0 <= c0 < c1 <= {n_c} (r1, c1 excluded)"
+        )
+    return np.ascontiguousarray(grid[r0:r1, c0:c1])

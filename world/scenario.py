@@ -23,7 +23,23 @@ from .routes import family_route, route_from_moves
 Cell = tuple[int, int]
 BUILTIN = ("realistic", "maze")
 MAX_STEPS_LIMIT = 1_000_000
-VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints")
+VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints", "scen")
+# The keys of [map]; any other key is a generator option (see world/realistic.py, world/maps.maze).
+MAP_KEYS = (
+    "generator",
+    "file",
+    "size",
+    "seed",
+    "unknown",
+    "crop",
+    "crop_margin",
+    "resample",
+    "scen",
+)
+MAP_FILE_KEYS = ("file", "size", "unknown", "crop", "crop_margin", "resample", "scen")
+"""The [map] keys that apply to a map file (the others are generator keys)."""
+UNKNOWN_CHOICES = ("prior", "free", "occupied")
+RESAMPLE_CHOICES = ("mean", "max")
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,9 +48,15 @@ class MapSpec:
 
     generator: str | None = None
     file: str | None = None
-    size: tuple[int, int] | None = None  # generator size, or resample target for files
+    # generator size, or the resample target of a file: an int sets the longer side
+    size: tuple[int, int] | int | None = None
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
+    unknown: str = "prior"  # what unknown cells of a file become: prior (0.5) | free | occupied
+    crop: str | tuple[int, int, int, int] | None = None  # "known" or (r0, c0, r1, c1)
+    crop_margin: int = 0  # with crop = "known": file cells kept around the known area
+    resample: str = "mean"  # mean | max (a coarse cell as occupied as its most occupied part)
+    scen: str | None = None  # a Moving AI .scen of start/goal pairs (vary = "scen")
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,22 +120,7 @@ def scenario_from_dict(
         sp = doc.get("supporter", {})
         pl = doc.get("planner", {})
         en = doc.get("encoder", {})
-        size = m.get("size")
-        if isinstance(size, int):
-            size = [size, size]
-        if size is not None and not (isinstance(size, list) and len(size) == 2):
-            raise ScenarioError(f"map.size must be an integer or [rows, columns], got {size!r}")
-        file = m.get("file")
-        if file is not None and base is not None and not Path(file).is_absolute():
-            file = str(base / file)
-        options = {k: v for k, v in m.items() if k not in ("generator", "file", "size", "seed")}
-        mapspec = MapSpec(
-            generator=m.get("generator"),
-            file=file,
-            size=tuple(size) if size is not None else None,
-            seed=_get(m, "seed", int, "map", doc.get("seed", 0)),
-            options=options,
-        )
+        mapspec = _mapspec(m, base, doc.get("seed", 0))
         start_b = _cell(sp, "start", "supporter")
         t_max = _get(sp, "t_max", int, "supporter", None)
         route_spec = sp.get("route", "family")
@@ -145,6 +152,61 @@ def scenario_from_dict(
     ):
         scen = scen.replace(codebook=str(base / scen.codebook))
     return _with_route(scen, route_spec, t_max)
+
+
+def _mapspec(m: dict[str, Any], base: Path | None, seed: Any) -> MapSpec:
+    """The [map] table as a MapSpec (file paths made relative to ``base``)."""
+    size = m.get("size")
+    is_int = isinstance(size, int) and not isinstance(size, bool)
+    if size is not None and not (
+        is_int
+        or (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size))
+    ):
+        raise ScenarioError(f"map.size must be an integer or [rows, columns], got {size!r}")
+    if is_int and "file" not in m:
+        size = [size, size]  # a generator's int size is a square
+    paths = {}
+    for key in ("file", "scen"):
+        value = _get(m, key, str, "map", None)
+        if value is not None and base is not None and not Path(value).is_absolute():
+            value = str(base / value)
+        paths[key] = value
+    crop = m.get("crop")
+    if crop is not None and crop != "known":
+        if not (
+            isinstance(crop, list) and len(crop) == 4 and all(isinstance(v, int) for v in crop)
+        ):
+            raise ScenarioError(f'map.crop must be "known" or [r0, c0, r1, c1], got {crop!r}')
+        crop = tuple(crop)
+    unknown = _get(m, "unknown", str, "map", "prior")
+    if unknown not in UNKNOWN_CHOICES:
+        raise ScenarioError(
+            f"map.unknown = {unknown!r}; choose one of {', '.join(UNKNOWN_CHOICES)}"
+        )
+    resample = _get(m, "resample", str, "map", "mean")
+    if resample not in RESAMPLE_CHOICES:
+        raise ScenarioError(
+            f"map.resample = {resample!r}; choose one of {', '.join(RESAMPLE_CHOICES)}"
+        )
+    margin = _get(m, "crop_margin", int, "map", 0)
+    if margin < 0:
+        raise ScenarioError(f"map.crop_margin = {margin} must be >= 0")
+    if "generator" in m:
+        extra = [k for k in MAP_FILE_KEYS if k in m and k not in ("file", "size")]
+        if extra:
+            raise ScenarioError(f"map: {', '.join(extra)} only apply to map.file")
+    return MapSpec(
+        generator=m.get("generator"),
+        file=paths["file"],
+        size=size if is_int and "file" in m else (tuple(size) if size is not None else None),
+        seed=_get(m, "seed", int, "map", seed),
+        options={k: v for k, v in m.items() if k not in MAP_KEYS},
+        unknown=unknown,
+        crop=crop,
+        crop_margin=margin,
+        resample=resample,
+        scen=paths["scen"],
+    )
 
 
 def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
@@ -220,6 +282,10 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
         )
     if scen.vary not in VARY_CHOICES:
         raise ScenarioError(f"{src}: vary = {scen.vary!r}; choose one of {', '.join(VARY_CHOICES)}")
+    if (scen.vary == "scen") != (scen.map.scen is not None):
+        raise ScenarioError(
+            f'{src}: vary = "scen" and map.scen (a Moving AI .scen file) go together'
+        )
     if not scen.supporter_route:
         raise ScenarioError(f"{src}: the supporter route is empty; set supporter.t_max >= 1")
 
