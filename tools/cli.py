@@ -26,9 +26,11 @@ from world.scenario import load_scenario
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
 from .latency import LatencyError, add_latency_arg, cpu_latency
+from .mapview import register as register_map_command
 from .net import add_network_args, zenoh_config
 from .recording_cli import register_recording_commands
 from .robot import Node, run_robot
+from .scenario_new import register as register_scenario_command
 from .summary import summary_lines
 
 log = logging.getLogger("commap")
@@ -345,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_latency_arg(d)
     d.set_defaults(func=cmd_demo)
     register_recording_commands(sub)
+    register_map_command(sub)
+    register_scenario_command(sub)
     return p
 
 
