@@ -10,7 +10,8 @@ one value per block, the mean of the block's cells. Cells a template leaves out 
 
 Offsets are ``[row, column]`` inside the window, ``(0, 0)`` at its top-left. Rules (checked on
 load): the window is odd; every block is non-empty and inside the window; the blocks of a template
-are disjoint; names are unique; at most ``MAX_TEMPLATES`` templates.
+are disjoint; names are unique; at most ``MAX_TEMPLATES`` templates. A template may have no
+blocks at all (:func:`with_nothing`): choosing it sends no value, ``n_θ = n_i``.
 
 What is sent (DESIGN.md §4): only a block's cells inside the map count, and a block whose in-map
 cells the Seeker already knows is not sent, so ``k_θ`` is the number of blocks actually sent.
@@ -139,9 +140,11 @@ def _validate(window: int, templates: tuple[Template, ...]) -> None:
     names = [t.name for t in templates]
     if len(set(names)) != len(names):
         raise CodebookError(f"template names must be unique, got {names}")
+    if sum(not t.blocks for t in templates) > 1:
+        raise CodebookError(
+            "more than one template has no blocks; keep one (they would all send nothing)"
+        )
     for t in templates:
-        if not t.blocks:
-            raise CodebookError(f"template {t.name!r} has no blocks; give it at least one")
         seen = np.zeros((window, window), dtype=bool)
         for j, b in enumerate(t.blocks):
             if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] == 0:
@@ -211,6 +214,20 @@ def load_codebook(source: str | Path = DEFAULT_CODEBOOK) -> Codebook:
     except json.JSONDecodeError as exn:
         raise CodebookError(f"{path}: not JSON ({exn}); fix the file") from exn
     return codebook_from_dict(doc, str(path))
+
+
+NOTHING = "nothing"
+
+
+def with_nothing(cb: Codebook) -> Codebook:
+    """``cb`` with a last template that sends no value (``k_θ = 0``, ``n_θ = n_i``), unless one
+    already has no blocks: with it, not sending is always a choice (the route-aware encoder)."""
+    if any(not t.blocks for t in cb.templates):
+        return cb
+    name = NOTHING
+    while name in {t.name for t in cb.templates}:
+        name += "_"
+    return Codebook(cb.window, cb.templates + (Template(name, (), "sends no value"),))
 
 
 def full_resolution(window: int) -> Codebook:

@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from .codebook import Codebook, full_resolution
 
 MODES = ("as", "fi", "u")
+# how the Seeker prices a cell it has measured infeasible (seeker.planner.planning_cost)
+WALLS = ("measured", "paper")
+# how the Supporter picks θ (supporter.encoder: "paper" is Algorithm 1; see supporter.route_aware)
+METHODS = ("paper", "route")
 Cell = tuple[int, int]
 
 
@@ -27,10 +31,16 @@ class RunConfig:
     n_m: int
     lambda0: float
     codebook: Codebook
+    walls: str = "measured"
+    method: str = "paper"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.walls not in WALLS:
+            raise ValueError(f"walls {self.walls!r} is not one of {', '.join(WALLS)}")
+        if self.method not in METHODS:
+            raise ValueError(f"method {self.method!r} is not one of {', '.join(METHODS)}")
 
     @property
     def t_max(self) -> int:

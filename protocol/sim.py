@@ -40,7 +40,7 @@ from .codebook import (
     codebook_from_dict,
     codebook_to_dict,
 )
-from .config import MODES, RunConfig
+from .config import METHODS, MODES, WALLS, RunConfig
 from .errors import CodebookError, DecodeError, EncodeError
 from .keys import check_run_id
 from .messages import MAX_MAP_SIDE
@@ -128,6 +128,10 @@ def check_config(c: RunConfig) -> None:
     _real(c.sigma, "config.sigma", 0.0, open_lo=True)
     _index(c.n_m, "config.n_m", MIN_VALUE_BITS, MAX_VALUE_BITS)
     _real(c.lambda0, "config.lambda0", 0.0)
+    if c.walls not in WALLS:
+        raise EncodeError(f"config.walls = {c.walls!r:.40} is not one of {', '.join(WALLS)}")
+    if c.method not in METHODS:
+        raise EncodeError(f"config.method = {c.method!r:.40} is not one of {', '.join(METHODS)}")
 
 
 # ---- the messages --------------------------------------------------------------------------
@@ -238,7 +242,7 @@ SimMessage = Hello | Sense | Move | End | Abort | Report
 
 
 def _config_dict(c: RunConfig) -> dict[str, Any]:
-    return {
+    doc: dict[str, Any] = {
         "shape": [int(n) for n in c.shape],
         "mode": c.mode,
         "seeker_start": [int(i) for i in c.seeker_start],
@@ -253,6 +257,12 @@ def _config_dict(c: RunConfig) -> dict[str, Any]:
         "lambda0": float(c.lambda0),
         "codebook": codebook_to_dict(c.codebook),
     }
+    # optional, written only when not the default, so a default Hello keeps its bytes
+    if c.walls != "measured":
+        doc["walls"] = c.walls
+    if c.method != "paper":
+        doc["method"] = c.method
+    return doc
 
 
 def encode(m: SimMessage) -> bytes:
@@ -345,7 +355,7 @@ def _codebook(v: Any) -> Codebook:
         t = _fields(t, where, ("name", "blocks"), ("description",))
         _text(t["name"], f"{where}.name")
         _text(t.get("description", ""), f"{where}.description")
-        for j, b in enumerate(_list(t["blocks"], f"{where}.blocks", 1, MAX_WINDOW_VALUES)):
+        for j, b in enumerate(_list(t["blocks"], f"{where}.blocks", 0, MAX_WINDOW_VALUES)):
             for p in _list(b, f"{where}.blocks[{j}]", 1, MAX_WINDOW_VALUES):
                 r, c = _pair(p, f"{where}.blocks[{j}] cell")
                 if not (0 <= r < window and 0 <= c < window):
@@ -379,7 +389,13 @@ _CONFIG_FIELDS = (
 
 
 def _config(v: Any) -> RunConfig:
-    d = _fields(v, "hello.config", _CONFIG_FIELDS)
+    d = _fields(v, "hello.config", _CONFIG_FIELDS, ("walls", "method"))
+    walls = _text(d.get("walls", "measured"), "config.walls")
+    method = _text(d.get("method", "paper"), "config.method")
+    if walls not in WALLS:
+        raise DecodeError(f"config.walls = {walls!r:.40} is not one of {', '.join(WALLS)}")
+    if method not in METHODS:
+        raise DecodeError(f"config.method = {method!r:.40} is not one of {', '.join(METHODS)}")
     route = _list(d["supporter_route"], "config.supporter_route", 0, MAX_ROUTE)
     mode = _text(d["mode"], "config.mode")
     if mode not in MODES:
@@ -400,6 +416,8 @@ def _config(v: Any) -> RunConfig:
         n_m=_int(d["n_m"], "config.n_m"),
         lambda0=_num(d["lambda0"], "config.lambda0"),
         codebook=_codebook(d["codebook"]),
+        walls=walls,
+        method=method,
     )
 
 

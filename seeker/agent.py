@@ -38,6 +38,7 @@ class SeekerAgent:
             k.fixed.reshape(self.cfg.shape),
             self.cfg.a,
             self.cfg.epsilon,
+            self.cfg.walls,
         )
         via = None
         if self.plan is not None and self.position in self.plan.path:  # the rest of the last plan

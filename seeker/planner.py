@@ -39,7 +39,9 @@ FloatArray = npt.NDArray[np.float64]
 TIE_TOL = 1e-9
 
 
-def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float) -> FloatArray:
+def planning_cost(
+    x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float, walls: str = "measured"
+) -> FloatArray:
     """The cost the Seeker plans with: eq. ``cell_cost``, with infeasible cells in two tiers.
 
     The paper gives every infeasible cell the same ``N (ε + a)``, so when the estimate leaves no
@@ -48,8 +50,11 @@ def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: fl
     drive through the wall. We keep the paper's cost for estimated cells and multiply it by
     ``N`` for cells known exactly to be infeasible, so the Seeker first goes to look at the
     uncertain ones. With no known infeasible cell on the best path this is the paper's planner.
+    ``walls = "paper"`` is the paper's cost exactly (scenario ``[planner] walls``).
     """
     cost = cell_cost(x, a, eps)
+    if walls == "paper":
+        return cost
     return np.where(known & (x > eps), cost * x.size, cost)
 
 

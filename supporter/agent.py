@@ -21,6 +21,7 @@ from protocol.messages import Abstraction, decode_path, encode_abstraction
 from protocol.window import window_cells
 
 from .encoder import Candidates, Choice, candidates, choose_from, choose_steps, decode_all
+from .route_aware import RouteContext, choose_route
 from .weights import path_weights
 
 Cell = tuple[int, int]
@@ -88,13 +89,27 @@ class SupporterAgent:
             ready = candidates(self.codebook, self.position, mirror, self.decoder, self.sensed)
             self._ready = spec = _Speculation(cells, ready)
             yield
-            w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
-            spec.choice = yield from choose_steps(
-                ready, self.decoder, self.sensed, w, self.cfg.active_lambda0
-            )
+            if self._method == "paper":
+                w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
+                spec.choice = yield from choose_steps(
+                    ready, self.decoder, self.sensed, w, self.cfg.active_lambda0
+                )
             yield from decode_all(ready, self.decoder)
         except SolverError:  # speculative work must never end a run: on_path decides for real
             log.debug("speculate: a speculative decode failed", exc_info=True)
+
+    @property
+    def _method(self) -> str:
+        """The encoder method (FI is always Algorithm 1 over the full-resolution codebook)."""
+        return "paper" if self.cfg.mode == "fi" else self.cfg.method
+
+    def _choose(self, ready: Candidates, w: npt.NDArray[np.float64], cells: list[Cell]) -> Choice:
+        lam = self.cfg.active_lambda0
+        if self._method == "route":
+            cfg = self.cfg
+            ctx = RouteContext(tuple(cells), cfg.goal, cfg.a, cfg.epsilon, cfg.walls)
+            return choose_route(ready, self.decoder, self.sensed, w, lam, ctx)
+        return choose_from(ready, self.decoder, self.sensed, w, lam)
 
     def on_path(self, payload: bytes) -> Sent:
         """The Seeker's current path π*_t; returns the abstraction to send (Algorithm 1)."""
@@ -120,7 +135,7 @@ class SupporterAgent:
             choice = spec.choice  # the same computation, already done
         else:
             w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
-            choice = choose_from(ready, self.decoder, self.sensed, w, self.cfg.active_lambda0)
+            choice = self._choose(ready, w, cells)
         self.mirror.add_rows(choice.blocks, choice.levels)
         payload_out, bits = encode_abstraction(
             Abstraction(choice.theta, tuple(int(q) for q in choice.levels)),

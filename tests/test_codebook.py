@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol.codebook import codebook_from_dict, full_resolution, load_codebook
+from protocol.codebook import codebook_from_dict, codebook_to_dict, full_resolution, load_codebook
 from protocol.errors import CodebookError
 
 
@@ -41,7 +41,7 @@ def test_index_bits_follow_codebook_size() -> None:
         (_doc([[[[0, 0], [0, 1]], [[0, 1]]]]), "overlaps"),
         (_doc([[[[0, 0]], [[3, 0]]]]), "leaves the 3x3 window"),
         (_doc([[[[0, 0]]]], window=4), "odd"),
-        (_doc([[]]), "no blocks"),
+        (_doc([[], []]), "no blocks"),
         ({"format": "nope"}, "not a codebook"),
         ({"format": "commap-codebook/1", "window": 3}, "malformed"),
     ],
@@ -49,6 +49,17 @@ def test_index_bits_follow_codebook_size() -> None:
 def test_invalid_codebooks_are_rejected(doc: dict, message: str) -> None:
     with pytest.raises(CodebookError, match=message):
         codebook_from_dict(doc)
+
+
+def test_the_nothing_template_sends_no_value() -> None:
+    from protocol.codebook import with_nothing
+
+    cb = with_nothing(load_codebook())
+    assert len(cb) == 11 and cb.index_bits == 4 and with_nothing(cb) is cb
+    assert cb.templates[-1].name == "nothing" and cb.templates[-1].blocks == ()
+    known = np.zeros(12 * 12, dtype=bool)
+    assert cb.sent_blocks(10, (5, 5), (12, 12), known) == []
+    assert codebook_from_dict(codebook_to_dict(cb)) == cb
 
 
 def test_duplicate_names_rejected() -> None:

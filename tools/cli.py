@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from protocol.config import RunConfig
+from protocol.config import METHODS, RunConfig
 from protocol.errors import ProtocolError
 from protocol.keys import check_run_id
 from tools.inprocess import run_episode
@@ -24,7 +24,14 @@ from world.node import WorldResult, serve_world
 from world.scenario import load_scenario
 
 from .demo import cmd_demo
-from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
+from .experiment import (
+    FRAMEWORKS,
+    SimResult,
+    default_jobs,
+    parse_frameworks,
+    run_experiment,
+    tables,
+)
 from .latency import LatencyError, add_latency_arg, cpu_latency
 from .net import add_network_args, zenoh_config
 from .recording_cli import register_recording_commands
@@ -53,6 +60,8 @@ def _episode_dict(ep: Episode) -> dict[str, Any]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     scen = load_scenario(args.scenario)
+    if args.encoder:
+        scen = scen.replace(method=args.encoder)
     t0 = time.perf_counter()
     ep = run_episode(scen, args.mode)
     dt = time.perf_counter() - t0
@@ -80,43 +89,83 @@ def _progress(it: Iterator[SimResult], total: int) -> Iterator[SimResult]:
 
 
 def format_table(tb: dict[str, Any]) -> str:
-    """The paper's Table I/II layout, plus our extra rows."""
+    """The paper's Table I/II layout (FI, AS, U), plus our extra rows; then, when more than one
+    AS variant ran, every variant counted in its own triple (FI, variant, U)."""
     fw = tb["frameworks"]
+    cols = tb.get("paper", {}).get("columns", list(FRAMEWORKS))
     head = f"{'':>14}" + "".join(
         f"{n:>18}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
     )
     lines = [head]
 
-    def row(label: str, key: str, fmt: str) -> None:
+    def row(label: str, key: str, fmt: str, names: list[str], width: int = 18) -> None:
         cells = []
-        for f in FRAMEWORKS:
+        for f in names:
             v = fw[f].get(key)
-            cells.append(f"{'-':>18}" if v is None else f"{v:>18{fmt}}")
+            cells.append(f"{'-':>{width}}" if v is None else f"{v:>{width}{fmt}}")
         lines.append(f"{label:>14}" + "".join(cells))
 
-    row("failures", "failures", "d")
-    row("neutral", "neutral", "d")
-    row("r_time", "r_time", ".3f")
-    row("r_bits", "r_bits", ".3f")
-    row("r_oracle", "r_oracle", ".3f")
-    row("reached", "reached", "d")
-    row("mean steps", "mean_steps", ".1f")
-    row("paper bits", "paper_bits", "d")
-    row("payload bytes", "payload_bytes", "d")
+    rows = [
+        ("failures", "failures", "d"),
+        ("ties", "ties", "d"),
+        ("neutral", "neutral", "d"),
+        ("r_time", "r_time", ".3f"),
+        ("r_bits", "r_bits", ".3f"),
+        ("r_oracle", "r_oracle", ".3f"),
+        ("reached", "reached", "d"),
+        ("mean steps", "mean_steps", ".1f"),
+        ("paper bits", "paper_bits", "d"),
+        ("payload bytes", "payload_bytes", "d"),
+    ]
+    for label, key, fmt in rows:
+        row(label, key, fmt, cols)
+    variants = [f for f in fw if f.startswith("AS")]
+    if len(variants) > 1:
+        lines.append("")
+        lines.append("AS variants, each counted in its own triple (FI, variant, U):")
+        lines.append(f"{'':>14}" + "".join(f"{n:>14}" for n in variants))
+        for label, key, fmt in rows:
+            if key not in ("ties", "neutral"):
+                row(label, key, fmt, variants, 14)
     return "\n".join(lines)
+
+
+_CSV_KEYS = ("cost", "steps", "reached", "paper_bits", "payload_bytes")
+
+
+def write_csv(path: str, results: list[SimResult], frameworks: tuple[str, ...]) -> None:
+    """One row per simulation, every framework's figures (columns ``<framework>_<figure>``)."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["sim", "oracle"] + [f"{f}_{k}" for f in frameworks for k in _CSV_KEYS])
+        for r in results:
+            w.writerow([r.index, r.oracle] + [r.runs[f][k] for f in frameworks for k in _CSV_KEYS])
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     scen = load_scenario(args.scenario)
+    if args.encoder:
+        scen = scen.replace(method=args.encoder)
+    frameworks = parse_frameworks(args.frameworks)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
-    results = run_experiment(scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress)
+    results = run_experiment(
+        scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress, frameworks=frameworks
+    )
     dt = time.perf_counter() - t0
-    tb = tables(results)
-    tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
+    tb = tables(results, frameworks)
+    tb.update(
+        {
+            "scenario": scen.name,
+            "seed": args.seed,
+            "seconds": dt,
+            "jobs": jobs,
+            "method": scen.method,
+        }
+    )
     print(
         f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
-        f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)"
+        f"{dt:.1f} s ({args.sims / dt:.2f} sims/s); AS = encoder method {scen.method!r}"
     )
     print(format_table(tb))
     print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
@@ -128,25 +177,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         for path in plot_experiment(tb, Path(args.plot), scen.name):
             print(f"figure: {path}")
     if args.csv:
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                ["sim", "oracle"]
-                + [
-                    f"{f}_{k}"
-                    for f in FRAMEWORKS
-                    for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
-                ]
-            )
-            for r in results:
-                w.writerow(
-                    [r.index, r.oracle]
-                    + [
-                        r.runs[f][k]
-                        for f in FRAMEWORKS
-                        for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
-                    ]
-                )
+        write_csv(args.csv, results, frameworks)
     return 0
 
 
@@ -264,6 +295,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_encoder_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--encoder",
+        choices=METHODS,
+        help="the Supporter's encoder method (default: the scenario's [encoder] method)",
+    )
+
+
 def add_speculate_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-speculate",
@@ -282,6 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     r.add_argument("--json", help="write the episode to this JSON file")
+    add_encoder_arg(r)
     r.set_defaults(func=cmd_run)
     e = sub.add_parser(
         "experiment", help="the paper's experiment: FI, AS and U over many simulations"
@@ -292,6 +332,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json")
     e.add_argument("--csv")
+    e.add_argument(
+        "--frameworks",
+        default=",".join(FRAMEWORKS),
+        help="comma-separated: FI, U and AS variants (AS = the scenario's encoder method, "
+        "AS:<method> another, e.g. FI,AS,AS:paper,U)",
+    )
+    add_encoder_arg(e)
     e.add_argument(
         "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
     )

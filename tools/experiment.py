@@ -5,12 +5,19 @@ do not depend on ``--jobs``): the realistic experiment draws the Supporter's sta
 route family (``world.routes``); the maze experiment draws a reachable pair of Seeker start and
 goal. Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
 
-- ``failures``: simulations where the framework had the highest cost of the three (ties for the
-  highest count for each tied framework), neutral ones excluded;
+- ``failures``: simulations where the framework alone had the highest cost of the three; a
+  simulation whose highest cost is shared by two frameworks counts for neither (the paper's own
+  sums: Table I has 28 + 84 + 365 = 477 failures over 489 non-neutral simulations);
+- ``ties``: simulations where two frameworks share the highest cost (the third is lower);
 - ``neutral``: simulations where all three costs are equal;
 - ``r_time``: mean of ``C_i / min_j C_j`` (the best framework of that simulation, as the paper);
 - ``r_oracle``: mean of ``C_i / C_oracle`` (the optimal path on the true map: the lower bound);
-- ``r_bits`` (AS): mean of ``Σ n_θ(AS) / Σ n_θ(FI)``.
+- ``r_bits`` (AS): mean over simulations of ``Σ n_θ(AS) / Σ n_θ(FI)`` (not a ratio of sums).
+
+Several AS variants can run on the very same simulations (``frameworks``: ``AS`` is the
+scenario's encoder method, ``AS:<method>`` another one, e.g. ``AS:paper``). The paper's table is
+FI, AS (or the first AS variant) and U; every variant is also counted in its own triple
+(FI, variant, U), so its failures and r_time do not depend on which other variants ran.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from protocol.config import METHODS
 from seeker.planner import cell_cost, plan
 from tools.inprocess import run_episode
 from world.episode import Episode
@@ -91,31 +99,76 @@ def _summary(ep: Episode) -> dict[str, Any]:
 _uninformed: dict[str, Episode] = {}  # per process: U does not depend on the Supporter
 
 
+def parse_frameworks(spec: str) -> tuple[str, ...]:
+    """``"FI,AS,AS:paper,U"`` as a checked tuple: FI and U are required (the paper's table and
+    r_bits need them), each AS variant names a method of ``protocol.config.METHODS``."""
+    names = tuple(x.strip() for x in spec.split(",") if x.strip())
+    for n in names:
+        if n in _MODE:
+            continue
+        kind, _, method = n.partition(":")
+        if kind != "AS" or method not in METHODS:
+            raise ScenarioError(
+                f"--frameworks: {n!r} is not FI, U, AS or AS:<method> with method one of "
+                f"{', '.join(METHODS)}"
+            )
+    if "FI" not in names or "U" not in names or not any(n.startswith("AS") for n in names):
+        raise ScenarioError(f"--frameworks {spec!r} must list FI, U and at least one AS variant")
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"--frameworks {spec!r} lists a framework twice")
+    return names
+
+
+def as_variants(frameworks: tuple[str, ...]) -> list[str]:
+    return [f for f in frameworks if f.startswith("AS")]
+
+
+def paper_triple(frameworks: tuple[str, ...]) -> tuple[str, str, str]:
+    """The three columns of the paper's table: FI, AS (or the first AS variant), U."""
+    return ("FI", "AS" if "AS" in frameworks else as_variants(frameworks)[0], "U")
+
+
+def _resolve(v: Scenario, fw: str) -> tuple[Scenario, str]:
+    if fw.startswith("AS:"):
+        return v.replace(method=fw[3:]), "as"
+    return v, _MODE[fw]
+
+
 def _run(v: Scenario, fw: str) -> Episode:
     if fw != "U":
-        return run_episode(v, _MODE[fw])
+        scen, mode = _resolve(v, fw)
+        return run_episode(scen, mode)
     # U never sees the route or the encoder parameters, so the realistic experiment (which varies
     # only the route) needs one U episode, not one per simulation; the memo is exact. The key
     # leaves the whole route out (a constant in its place): the route's start differs per run
-    key = repr(v.replace(supporter_route=((0, 0),), sigma=0.0, lambda0=0.0, codebook=""))
+    key = repr(
+        v.replace(supporter_route=((0, 0),), sigma=0.0, lambda0=0.0, codebook="", method="paper")
+    )
     if key not in _uninformed:
         _uninformed[key] = run_episode(v, "u")
     return _uninformed[key]
 
 
-def simulate(scen: Scenario, seed: int, s: int) -> SimResult:
-    """One simulation: the same drawn episode under FI, AS and U."""
+def simulate(
+    scen: Scenario, seed: int, s: int, frameworks: tuple[str, ...] = FRAMEWORKS
+) -> SimResult:
+    """One simulation: the same drawn episode under every framework (a variant that resolves to
+    the same scenario as one already run, e.g. ``AS`` and ``AS:paper``, is run once)."""
     v, drawn = variant(scen, seed, s)
-    runs = {}
+    runs: dict[str, dict[str, Any]] = {}
+    done: dict[str, dict[str, Any]] = {}
     oracle = 0.0
-    for fw in FRAMEWORKS:
-        ep = _run(v, fw)
-        runs[fw] = _summary(ep)
-        oracle = ep.oracle_cost
+    for fw in frameworks:
+        key = repr(_resolve(v, fw))
+        if key not in done:
+            ep = _run(v, fw)
+            done[key] = _summary(ep)
+            oracle = ep.oracle_cost
+        runs[fw] = dict(done[key])
     return SimResult(s, drawn, oracle, runs)
 
 
-def _worker(args: tuple[Scenario, int, int]) -> SimResult:
+def _worker(args: tuple[Scenario, int, int, tuple[str, ...]]) -> SimResult:
     return simulate(*args)
 
 
@@ -125,9 +178,10 @@ def run_experiment(
     seed: int = 0,
     jobs: int = 1,
     progress: Callable[[Iterator[SimResult], int], Iterator[SimResult]] | None = None,
+    frameworks: tuple[str, ...] = FRAMEWORKS,
 ) -> list[SimResult]:
     """``sims`` simulations in ``jobs`` processes, returned in simulation order."""
-    tasks = [(scen, seed, s) for s in range(sims)]
+    tasks = [(scen, seed, s, frameworks) for s in range(sims)]
     if jobs <= 1:
         it: Iterator[SimResult] = (simulate(*t) for t in tasks)
         return list(progress(it, sims) if progress else it)
@@ -136,32 +190,66 @@ def run_experiment(
         return list(progress(it, sims) if progress else it)
 
 
-def tables(results: list[SimResult]) -> dict[str, Any]:
-    """The paper's metrics over ``results``."""
-    costs = np.array([[r.runs[f]["cost"] for f in FRAMEWORKS] for r in results])
-    best = costs.min(axis=1)
-    worst = costs.max(axis=1)
-    neutral = (worst - best) <= TIE * np.maximum(1.0, best)
+def _close(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.abs(x - y) <= TIE * np.maximum(1.0, np.maximum(np.abs(x), np.abs(y)))
+
+
+def triple_counts(costs: np.ndarray) -> dict[str, Any]:
+    """Failures, ties and neutral simulations of a ``(sims, 3)`` cost array, as the paper counts.
+
+    A simulation is neutral when all three costs are equal; otherwise the framework with the
+    highest cost fails, unless two share it (a tie, counted for neither).
+    """
+    best, worst = costs.min(axis=1), costs.max(axis=1)
+    neutral = _close(worst, best)
+    at_worst = np.stack([_close(costs[:, i], worst) for i in range(3)], axis=1)
+    alone = (at_worst.sum(axis=1) == 1) & ~neutral
+    return {
+        "failures": [int((at_worst[:, i] & alone).sum()) for i in range(3)],
+        "ties": int(((at_worst.sum(axis=1) == 2) & ~neutral).sum()),
+        "neutral": int(neutral.sum()),
+        "r_time": [float(np.mean(costs[:, i] / best)) for i in range(3)],
+    }
+
+
+def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -> dict[str, Any]:
+    """The paper's metrics over ``results``; every AS variant also counted in its own triple."""
+    triple = paper_triple(frameworks)
     oracle = np.array([r.oracle for r in results])
-    out: dict[str, Any] = {"sims": len(results), "frameworks": {}}
-    for i, f in enumerate(FRAMEWORKS):
-        is_worst = (np.abs(costs[:, i] - worst) <= TIE * np.maximum(1.0, worst)) & ~neutral
+
+    def costs_of(names: tuple[str, ...]) -> np.ndarray:
+        return np.array([[r.runs[f]["cost"] for f in names] for r in results], dtype=float)
+
+    paper = triple_counts(costs_of(triple))
+    out: dict[str, Any] = {
+        "sims": len(results),
+        "frameworks": {},
+        "paper": {"columns": list(triple), "ties": paper["ties"], "neutral": paper["neutral"]},
+    }
+    for f in frameworks:
+        own = paper
+        col = triple.index(f) if f in triple else 1
+        if f not in triple:
+            own = triple_counts(costs_of(("FI", f, "U")))
+        c = costs_of((f,))[:, 0]
         out["frameworks"][f] = {
-            "failures": int(is_worst.sum()),
-            "neutral": int(neutral.sum()),
-            "r_time": float(np.mean(costs[:, i] / best)),
-            "r_oracle": float(np.mean(costs[:, i] / oracle)),
+            "failures": own["failures"][col],
+            "ties": own["ties"],
+            "neutral": own["neutral"],
+            "r_time": own["r_time"][col],
+            "r_oracle": float(np.mean(c / oracle)),
             "reached": int(sum(r.runs[f]["reached"] for r in results)),
             "mean_steps": float(np.mean([r.runs[f]["steps"] for r in results])),
             "paper_bits": int(sum(r.runs[f]["paper_bits"] for r in results)),
             "payload_bytes": int(sum(r.runs[f]["payload_bytes"] for r in results)),
         }
-    ratios = [
-        r.runs["AS"]["paper_bits"] / r.runs["FI"]["paper_bits"]
-        for r in results
-        if r.runs["FI"]["paper_bits"]
-    ]
-    out["frameworks"]["AS"]["r_bits"] = float(np.mean(ratios)) if ratios else float("nan")
+        if f.startswith("AS"):
+            ratios = [
+                r.runs[f]["paper_bits"] / r.runs["FI"]["paper_bits"]
+                for r in results
+                if r.runs["FI"]["paper_bits"]
+            ]
+            out["frameworks"][f]["r_bits"] = float(np.mean(ratios)) if ratios else float("nan")
     out["oracle"] = {"mean_cost": float(oracle.mean())}
     out["rows"] = [dataclasses.asdict(r) for r in results]
     return out

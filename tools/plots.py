@@ -22,11 +22,12 @@ def plot_experiment(tb: dict[str, Any], out: Path, title: str) -> list[Path]:
     """Box plots of C_i / C_best per framework and of AS's per-simulation bit ratio."""
     out.mkdir(parents=True, exist_ok=True)
     rows = tb["rows"]
-    costs = {f: [r["runs"][f]["cost"] for r in rows] for f in FRAMEWORKS}
+    cols = tb.get("paper", {}).get("columns", list(FRAMEWORKS))
+    costs = {f: [r["runs"][c]["cost"] for r in rows] for f, c in zip(FRAMEWORKS, cols, strict=True)}
     best = [min(costs[f][i] for f in FRAMEWORKS) for i in range(len(rows))]
     ratios = {f: [c / b for c, b in zip(costs[f], best, strict=True)] for f in FRAMEWORKS}
     bits = [
-        r["runs"]["AS"]["paper_bits"] / r["runs"]["FI"]["paper_bits"]
+        r["runs"][cols[1]]["paper_bits"] / r["runs"]["FI"]["paper_bits"]
         for r in rows
         if r["runs"]["FI"]["paper_bits"]
     ]

@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from protocol.codebook import load_codebook
+from protocol.codebook import load_codebook, with_nothing
 from protocol.config import RunConfig
 from protocol.errors import CodebookError, DecodeError
 from protocol.grid import MOVES, cell_cost
@@ -102,6 +102,8 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
             f"{scen.source}: the codebook's window is {codebook.window} but supporter.window is "
             f"{scen.supporter_window}; make them equal"
         )
+    if scen.method == "route":  # not sending must always be a choice (supporter.route_aware)
+        codebook = with_nothing(codebook)
     for what, cell in (("seeker.start", scen.seeker_start), ("seeker.goal", scen.goal)):
         if truth[cell] > scen.epsilon:
             raise ScenarioError(
@@ -122,6 +124,8 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
         n_m=scen.n_m,
         lambda0=scen.lambda0,
         codebook=codebook,
+        walls=scen.walls,
+        method=scen.method,
     )
 
 

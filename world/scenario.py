@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.codebook import DEFAULT_CODEBOOK
+from protocol.config import METHODS, WALLS
 
 from .errors import ScenarioError
 from .routes import family_route, route_from_moves
@@ -54,6 +55,8 @@ class Scenario:
     n_m: int = 12
     codebook: str = DEFAULT_CODEBOOK
     lambda0: float = 0.0  # λ(θ) = λ₀ n_θ
+    method: str = "paper"  # how the Supporter picks θ (protocol.config.METHODS)
+    walls: str = "measured"  # how the Seeker prices measured walls (protocol.config.WALLS)
     max_steps: int = 1000
     seed: int = 0
     vary: str = "none"  # what an experiment varies between simulations
@@ -131,6 +134,8 @@ def scenario_from_dict(
             n_m=_get(en, "n_m", int, "encoder", 12),
             codebook=_get(en, "codebook", str, "encoder", DEFAULT_CODEBOOK),
             lambda0=float(_get(en, "lambda0", (int, float), "encoder", 0.0)),
+            method=_get(en, "method", str, "encoder", "paper"),
+            walls=_get(pl, "walls", str, "planner", "measured"),
             max_steps=_get(doc, "max_steps", int, "scenario", 1000),
             seed=_get(doc, "seed", int, "scenario", 0),
             vary=_get(doc, "vary", str, "scenario", "none"),
@@ -214,6 +219,14 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
         raise ScenarioError(f"{src}: encoder.n_m = {scen.n_m} must be in [1, 32] bits")
     if scen.lambda0 < 0:
         raise ScenarioError(f"{src}: encoder.lambda0 = {scen.lambda0} must be >= 0")
+    if scen.method not in METHODS:
+        raise ScenarioError(
+            f"{src}: encoder.method = {scen.method!r}; choose one of {', '.join(METHODS)}"
+        )
+    if scen.walls not in WALLS:
+        raise ScenarioError(
+            f"{src}: planner.walls = {scen.walls!r}; choose one of {', '.join(WALLS)}"
+        )
     if not 1 <= scen.max_steps <= MAX_STEPS_LIMIT:
         raise ScenarioError(
             f"{src}: max_steps = {scen.max_steps} must be in [1, {MAX_STEPS_LIMIT}]"

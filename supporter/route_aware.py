@@ -1,0 +1,162 @@
+"""The route-aware encoder (``[encoder] method = "route"``): judge θ by where it sends the Seeker.
+
+The paper's J (eq. ``encoder``) scores a candidate by its path-weighted squared error. That error
+is blind to the one thing the Seeker does with the map: plan on it. A coarse block whose mean is
+below ε over a one-cell wall opens a phantom passage; one above ε over a corridor closes a real
+one; both can have a small squared error and send the Seeker the wrong way, which can leave it
+worse off than with no information at all.
+
+This method adds the consequence. For every candidate θ the Supporter already decodes, on its
+mirror, the exact estimate x̂(θ) the Seeker will hold after receiving θ. It replans the Seeker's
+path on x̂(θ) (from the Seeker's position, the start of π*_t, to the goal, with the Seeker's own
+cell cost) and prices that path with what the Supporter knows to be true::
+
+    J_route(θ) = ||W ∘ (x̃ − x̂(θ))||² + λ₀·n_θ + C(θ)
+    C(θ)       = Σ over the cells the replanned path enters of  c_ε(x̃_p)   if p was sensed,
+                                                                c_ε(x̂_p)   otherwise
+
+(``c_ε`` is eq. ``cell_cost``). A path through a wall the Supporter has seen costs ``N (ε + a)``
+per wall cell, so a candidate that opens a phantom passage loses; one that hides a corridor sends
+the path round through dearer cells, and loses too. Where the candidates lead to the same path,
+C is the same for all and the paper's J decides. The codebook gains one template that sends no
+value (``n_θ = n_i``, :func:`protocol.codebook.with_nothing`): if every candidate misleads, the
+Supporter can say nothing.
+
+What the Supporter cannot know it takes as the Seeker's prior: a cell the Seeker measured but the
+Supporter never sensed decodes to NaN on the mirror; it is planned at 0 if it lies on π*_t (the
+Seeker planned through it, so it is feasible) and at ½ otherwise. The replanned path is a
+prediction used for scoring only; the normative decoder and the mirror are unchanged, so the
+Seeker needs nothing new. Ties go to the lowest θ, as in the paper's encoder.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+from protocol.decoder import Decoder
+from protocol.grid import MOVES, cell_cost
+
+from .encoder import Candidates, Choice, _rows_key
+
+Cell = tuple[int, int]
+FloatArray = npt.NDArray[np.float64]
+TIE_TOL = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class RouteContext:
+    """What the Supporter knows of the Seeker's planning: its path π*_t (which starts at the
+    Seeker's position), its goal, ``a``, ``ε`` and how it prices measured walls."""
+
+    path: tuple[Cell, ...]
+    goal: Cell
+    a: float
+    epsilon: float
+    walls: str
+
+
+def choose_route(
+    ready: Candidates,
+    decoder: Decoder,
+    sensed: FloatArray,
+    weights: FloatArray,
+    lambda0: float,
+    ctx: RouteContext,
+) -> Choice:
+    """The θ of least ``J_route`` (module docstring); ties to the lowest θ."""
+    bits = ready.bits
+    if ready.base is None:
+        return Choice(0, ready.blocks[0], ready.levels[0], bits[0], (0.0,))
+    shape = ready.mirror.shape
+    seen = np.isfinite(sensed)
+    w2 = np.where(seen, weights.ravel() ** 2, 0.0)
+    truth = np.where(seen, sensed, 0.0)
+    true_cost = np.where(seen, cell_cost(truth, ctx.a, ctx.epsilon), np.nan)
+    on_path = np.zeros(sensed.size, dtype=bool)
+    on_path[[r * shape[1] + c for r, c in ctx.path]] = True
+    fixed = ready.mirror.fixed
+    scored: dict[bytes, float] = {}
+    costs = [math.inf] * len(bits)
+    best = (math.inf, len(bits))
+    for theta in range(len(bits)):
+        rows = ready.rows(theta)
+        key = _rows_key(rows)
+        if key not in scored:
+            part = ready.base.with_rows(rows)
+            for comp in part.pending:
+                part.x[comp.var_ids] = decoder.solve(comp)
+            x = part.x
+            err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
+            distortion = float(np.dot(w2, err * err))
+            guess = np.where(np.isnan(x), np.where(on_path, 0.0, 0.5), x)
+            plan_cost = _planning_cost(guess, fixed, ctx)
+            cells = _route(plan_cost.reshape(shape), ctx.path[0], ctx.goal)
+            est = cell_cost(guess, ctx.a, ctx.epsilon)
+            price = np.where(seen[cells], true_cost[cells], est[cells])
+            scored[key] = distortion + float(price.sum())
+        costs[theta] = scored[key] + lambda0 * bits[theta]
+        best = min(best, (costs[theta], theta))
+    theta = best[1]
+    return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _planning_cost(x: FloatArray, fixed: npt.NDArray[np.bool_], ctx: RouteContext) -> FloatArray:
+    """The Seeker's planning cost (``seeker.planner.planning_cost``, which the Supporter may
+    not import): eq. ``cell_cost``, measured walls ``N`` times dearer unless walls = "paper"."""
+    cost = cell_cost(x, ctx.a, ctx.epsilon)
+    if ctx.walls == "paper":
+        return cost
+    return np.where(fixed & (x > ctx.epsilon), cost * x.size, cost)
+
+
+@lru_cache(maxsize=8)
+def _grid(
+    rows: int, cols: int
+) -> tuple[
+    npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.int64], npt.NDArray[np.int64]
+]:
+    """The reversed 4-neighbour grid in CSR (indptr, indices, degree) and each cell's neighbour
+    per move of ``MOVES`` (``rows*cols`` off the map)."""
+    n = rows * cols
+    r, c = np.divmod(np.arange(n), cols)
+    nb = np.empty((len(MOVES), n), dtype=np.int64)
+    for k, (dr, dc) in enumerate(MOVES):
+        ok = (r + dr >= 0) & (r + dr < rows) & (c + dc >= 0) & (c + dc < cols)
+        nb[k] = np.where(ok, (r + dr) * cols + (c + dc), n)
+    frm = np.repeat(np.arange(n), len(MOVES)).reshape(n, len(MOVES)).T.ravel()
+    to = nb.ravel()
+    keep = to < n
+    frm, to = frm[keep], to[keep]
+    order = np.lexsort((to, frm))
+    degree = np.bincount(frm, minlength=n)
+    indptr = np.concatenate(([0], np.cumsum(degree))).astype(np.int32)
+    return indptr, to[order].astype(np.int32), degree, nb
+
+
+def _route(cost: FloatArray, start: Cell, goal: Cell) -> npt.NDArray[np.int64]:
+    """Flat indices of the cells a least-cost path from ``start`` to ``goal`` enters, walked with
+    the Seeker's tie-breaking (the first of UP, DOWN, LEFT, RIGHT within ``TIE_TOL``)."""
+    rows, cols = cost.shape
+    n = rows * cols
+    indptr, indices, degree, nb = _grid(rows, cols)
+    flat = cost.ravel()
+    g = sp.csr_matrix((np.repeat(flat, degree), indices, indptr), shape=(n, n))
+    dist = np.asarray(dijkstra(g, directed=True, indices=goal[0] * cols + goal[1]))
+    value = np.append(flat + dist, np.inf)
+    i, end = start[0] * cols + start[1], goal[0] * cols + goal[1]
+    out: list[int] = []
+    while i != end and len(out) < n:
+        opts = value[nb[:, i]]
+        best = opts.min()
+        if not np.isfinite(best):
+            break
+        i = int(nb[int(np.argmax(opts <= best + TIE_TOL * max(1.0, best))), i])
+        out.append(i)
+    return np.asarray(out, dtype=np.int64)
