@@ -17,6 +17,9 @@ MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 MOVE_NAMES = ("UP", "DOWN", "LEFT", "RIGHT")
 
 
-def cell_cost(x: FloatArray, a: float, eps: float) -> FloatArray:
-    """Eq. ``cell_cost``: ``x + a`` on feasible cells (``x ≤ ε``), ``N (ε + a)`` elsewhere."""
-    return np.where(x <= eps, x + a, x.size * (eps + a))
+def cell_cost(x: FloatArray, a: float, eps: float, n: int | None = None) -> FloatArray:
+    """Eq. ``cell_cost``: ``x + a`` on feasible cells (``x ≤ ε``), ``N (ε + a)`` elsewhere.
+
+    ``N`` is the map's number of cells: ``x.size``, or ``n`` when ``x`` holds a few cells of it.
+    """
+    return np.where(x <= eps, x + a, (x.size if n is None else n) * (eps + a))

@@ -11,7 +11,8 @@ from protocol.knowledge import Knowledge
 from protocol.link import SeekerModel
 from protocol.messages import Path, encode_path
 
-from .planner import Plan, move_of, plan, planning_cost
+from .incremental import IncrementalPlanner
+from .planner import Plan, move_of, planning_cost
 
 Cell = tuple[int, int]
 
@@ -25,24 +26,27 @@ class SeekerAgent:
         self.tick = -1
         self.estimate = np.full(cfg.shape[0] * cfg.shape[1], 0.5)
         self.plan: Plan | None = None
+        self._planner: IncrementalPlanner | None = None
+        self._fixed = np.zeros(self.estimate.size, dtype=bool)  # what the planner's costs saw
 
     @property
     def knowledge(self) -> Knowledge:
         return self.model.knowledge
 
     def _replan(self) -> Plan:
+        """Decode, hand the planner the cells whose cost changed, plan from here."""
         k = self.model.knowledge
-        self.estimate = self.decoder.decode(k).x
-        cost = planning_cost(
-            self.estimate.reshape(self.cfg.shape),
-            k.fixed.reshape(self.cfg.shape),
-            self.cfg.a,
-            self.cfg.epsilon,
-        )
-        via = None
-        if self.plan is not None and self.position in self.plan.path:  # the rest of the last plan
-            via = self.plan.path[self.plan.path.index(self.position) :]
-        self.plan = plan(cost, self.position, self.cfg.goal, via)
+        old, self.estimate = self.estimate, self.decoder.decode(k).x
+        if self._planner is None:
+            cost = planning_cost(self.estimate, k.fixed, self.cfg.a, self.cfg.epsilon)
+            self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.cfg.goal)
+        else:
+            changed = np.flatnonzero((old != self.estimate) | (self._fixed != k.fixed))
+            x = self.estimate[changed]
+            cost = planning_cost(x, k.fixed[changed], self.cfg.a, self.cfg.epsilon, k.size)
+            self._planner.update(changed, cost)
+        self._fixed = k.fixed.copy()
+        self.plan = self._planner.plan(self.position)
         return self.plan
 
     def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> bytes:

@@ -39,7 +39,9 @@ FloatArray = npt.NDArray[np.float64]
 TIE_TOL = 1e-9
 
 
-def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float) -> FloatArray:
+def planning_cost(
+    x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float, n: int | None = None
+) -> FloatArray:
     """The cost the Seeker plans with: eq. ``cell_cost``, with infeasible cells in two tiers.
 
     The paper gives every infeasible cell the same ``N (ε + a)``, so when the estimate leaves no
@@ -48,9 +50,12 @@ def planning_cost(x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: fl
     drive through the wall. We keep the paper's cost for estimated cells and multiply it by
     ``N`` for cells known exactly to be infeasible, so the Seeker first goes to look at the
     uncertain ones. With no known infeasible cell on the best path this is the paper's planner.
+
+    ``n`` is the map's number of cells (``x.size`` by default), so ``x`` may be a few cells of it.
     """
-    cost = cell_cost(x, a, eps)
-    return np.where(known & (x > eps), cost * x.size, cost)
+    n = x.size if n is None else n
+    cost = cell_cost(x, a, eps, n)
+    return np.where(known & (x > eps), cost * n, cost)
 
 
 @lru_cache(maxsize=16)
