@@ -40,7 +40,12 @@ TIE_TOL = 1e-9
 
 
 def planning_cost(
-    x: FloatArray, known: npt.NDArray[np.bool_], a: float, eps: float, walls: str = "measured"
+    x: FloatArray,
+    known: npt.NDArray[np.bool_],
+    a: float,
+    eps: float,
+    walls: str = "measured",
+    n: int | None = None,
 ) -> FloatArray:
     """The cost the Seeker plans with: eq. ``cell_cost``, with infeasible cells in two tiers.
 
@@ -51,11 +56,13 @@ def planning_cost(
     ``N`` for cells known exactly to be infeasible, so the Seeker first goes to look at the
     uncertain ones. With no known infeasible cell on the best path this is the paper's planner.
     ``walls = "paper"`` is the paper's cost exactly (scenario ``[planner] walls``).
+    ``n`` is the map's number of cells (``x.size`` by default), so ``x`` may be a few cells of it.
     """
-    cost = cell_cost(x, a, eps)
+    n = x.size if n is None else n
+    cost = cell_cost(x, a, eps, n)
     if walls == "paper":
         return cost
-    return np.where(known & (x > eps), cost * x.size, cost)
+    return np.where(known & (x > eps), cost * n, cost)
 
 
 @lru_cache(maxsize=16)
