@@ -3,7 +3,9 @@
 Each simulation ``s`` draws its variation from ``numpy.random.default_rng([seed, s])`` (so results
 do not depend on ``--jobs``): the realistic experiment draws the Supporter's start, which selects a
 route family (``world.routes``); the maze experiment draws a reachable pair of Seeker start and
-goal. Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
+goal; ``vary = "scen"`` takes simulation ``s``'s pair from the ``s``-th usable problem of the
+map's Moving AI ``.scen`` (:func:`world.mapsource.scen_pairs`).
+Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
 
 - ``failures``: simulations where the framework had the highest cost of the three (ties for the
   highest count for each tied framework), neutral ones excluded;

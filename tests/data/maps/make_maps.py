@@ -124,8 +124,14 @@ def main() -> None:
     write_lab()
     grid = walls_grid()
     rows = ["".join("@" if v else "." for v in row) for row in grid]
-    (HERE / "walls.map").write_text("type octile\nheight 32\nwidth 32\nmap\n" + "\n".join(rows) + "\n")
-    write_scen("walls.map", grid.astype(bool), [(1, 1, 28, 28), (2, 26, 26, 2), (0, 0, 5, 5), (12, 3, 20, 29)])
+    (HERE / "walls.map").write_text(
+        "type octile\nheight 32\nwidth 32\nmap\n" + "\n".join(rows) + "\n"
+    )
+    write_scen(
+        "walls.map",
+        grid.astype(bool),
+        [(1, 1, 28, 28), (2, 26, 26, 2), (0, 0, 5, 5), (12, 3, 20, 29)],
+    )
     root = Path(__file__).resolve().parents[3]
     shared = [p / "shared/data/maps" for p in (root.parent, root.parent.parent)]
     arena = next(p for p in shared if p.is_dir()) / "movingai" / "arena.map"
