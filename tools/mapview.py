@@ -75,6 +75,8 @@ def draw_map(scen: Scenario, truth: FloatArray, out: Path, title: str) -> Path:
     _box(ax, scen.seeker_start, scen.seeker_window, "#2ca02c", "Seeker window")
     ax.plot(*scen.seeker_start[::-1], "o", color="#2ca02c", markersize=9, label="Seeker start")
     ax.plot(*scen.goal[::-1], "*", color="#d62728", markersize=14, label="goal")
+    ax.set_xlim(-0.5, cols - 0.5)  # a window's cells outside the map do not exist
+    ax.set_ylim(rows - 0.5, -0.5)
     ax.set_xlabel("column")
     ax.set_ylabel("row")
     ax.set_title(title, fontsize=10)
