@@ -295,6 +295,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_suite(args: argparse.Namespace) -> int:
+    from .suite import format_suite, run_suite, suite_scenarios
+
+    sources = args.scenarios or suite_scenarios()
+    sims, steps, route = (2, 60, 12) if args.quick else (args.sims, None, None)
+    if args.quick:
+        sources = sources[:2] if not args.scenarios else sources
+    t0 = time.perf_counter()
+    rows = run_suite(sources, sims, args.seed, args.jobs or default_jobs(), steps, route)
+    print(
+        f"suite: {len(rows)} scenarios, {sims} simulations each, {time.perf_counter() - t0:.1f} s"
+    )
+    print(format_suite(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
 def add_encoder_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--encoder",
@@ -343,6 +361,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
     )
     e.set_defaults(func=cmd_experiment)
+    su = sub.add_parser(
+        "suite", help="the map suite: FI, every AS encoder method and U, one table per scenario"
+    )
+    su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
+    su.add_argument("--sims", type=int, default=100)
+    su.add_argument("--jobs", type=int, default=0)
+    su.add_argument("--seed", type=int, default=0)
+    su.add_argument("--json")
+    su.add_argument(
+        "--quick", action="store_true", help="2 short simulations of the first two scenarios"
+    )
+    su.set_defaults(func=cmd_suite)
     sw = sub.add_parser(
         "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
     )
