@@ -43,7 +43,7 @@ from scipy.sparse.csgraph import dijkstra
 from protocol.decoder import Decoder
 from protocol.grid import MOVES, cell_cost
 
-from .encoder import Candidates, Choice, _rows_key
+from .encoder import BOUND_MARGIN, Candidates, Choice, _bound, _rows_key
 
 Cell = tuple[int, int]
 FloatArray = npt.NDArray[np.float64]
@@ -82,25 +82,37 @@ def choose_route(
     on_path = np.zeros(sensed.size, dtype=bool)
     on_path[[r * shape[1] + c for r, c in ctx.path]] = True
     fixed = ready.mirror.fixed
+    start, goal = ctx.path[0], ctx.goal
+    # a cell's price does not depend on θ: sensed cells have their true cost, and a cell the
+    # Supporter never sensed lies in no row, so every candidate leaves its estimate alone. The
+    # cheapest priced path is then a lower bound of every C(θ), and J_route(θ) >= the paper's
+    # distortion bound + λ₀ n_θ + that: the paper's exact pruning carries over.
+    prior = np.where(fixed & ~seen, np.where(on_path, 0.0, 0.5), 0.5)
+    price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
+    floor = _cheapest(price.reshape(shape), start, goal)
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
-    for theta in range(len(bits)):
+    for theta in ready.order():
         rows = ready.rows(theta)
         key = _rows_key(rows)
         if key not in scored:
+            if floor + lambda0 * bits[theta] > best[0]:
+                continue
             part = ready.base.with_rows(rows)
+            if part.pending and _bound(part, w2, truth, seen) + floor + lambda0 * bits[
+                theta
+            ] > best[0] * (1.0 + BOUND_MARGIN):
+                continue  # cannot win even with an exact reconstruction and the cheapest path
             for comp in part.pending:
                 part.x[comp.var_ids] = decoder.solve(comp)
             x = part.x
             err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
             distortion = float(np.dot(w2, err * err))
-            guess = np.where(np.isnan(x), np.where(on_path, 0.0, 0.5), x)
-            plan_cost = _planning_cost(guess, fixed, ctx)
-            cells = _route(plan_cost.reshape(shape), ctx.path[0], ctx.goal)
-            est = cell_cost(guess, ctx.a, ctx.epsilon)
-            price = np.where(seen[cells], true_cost[cells], est[cells])
-            scored[key] = distortion + float(price.sum())
+            guess = np.where(np.isnan(x), prior, x)
+            plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
+            cells = _route(plan_cost, start, goal, ctx.path)
+            scored[key] = distortion + float(price[cells].sum())
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
@@ -140,23 +152,46 @@ def _grid(
     return indptr, to[order].astype(np.int32), degree, nb
 
 
-def _route(cost: FloatArray, start: Cell, goal: Cell) -> npt.NDArray[np.int64]:
-    """Flat indices of the cells a least-cost path from ``start`` to ``goal`` enters, walked with
-    the Seeker's tie-breaking (the first of UP, DOWN, LEFT, RIGHT within ``TIE_TOL``)."""
+def _dist(cost: FloatArray, goal: Cell, limit: float = np.inf) -> FloatArray:
+    """Cost-to-go to ``goal`` of every cell (cells entered; ``inf`` beyond ``limit``)."""
     rows, cols = cost.shape
     n = rows * cols
-    indptr, indices, degree, nb = _grid(rows, cols)
+    indptr, indices, degree, _ = _grid(rows, cols)
+    g = sp.csr_matrix((np.repeat(cost.ravel(), degree), indices, indptr), shape=(n, n))
+    d = dijkstra(g, directed=True, indices=goal[0] * cols + goal[1], limit=limit)
+    return np.asarray(d, dtype=np.float64)
+
+
+def _cheapest(cost: FloatArray, start: Cell, goal: Cell) -> float:
+    """The least cost of the cells a path from ``start`` to ``goal`` enters."""
+    return float(_dist(cost, goal)[start[0] * cost.shape[1] + start[1]])
+
+
+def _route(
+    cost: FloatArray, start: Cell, goal: Cell, via: tuple[Cell, ...] = ()
+) -> npt.NDArray[np.int64]:
+    """Flat indices of the cells a least-cost path from ``start`` to ``goal`` enters, walked with
+    the Seeker's tie-breaking (the first of UP, DOWN, LEFT, RIGHT within ``TIE_TOL``).
+
+    ``via`` (a path from ``start`` to ``goal``, e.g. the Seeker's π*_t) bounds the search: every
+    cell of a least-cost path costs no more to go than the path does (seeker.planner.plan).
+    """
+    rows, cols = cost.shape
+    n = rows * cols
     flat = cost.ravel()
-    g = sp.csr_matrix((np.repeat(flat, degree), indices, indptr), shape=(n, n))
-    dist = np.asarray(dijkstra(g, directed=True, indices=goal[0] * cols + goal[1]))
+    limit = np.inf
+    if len(via) > 1 and via[0] == start and via[-1] == goal:
+        limit = float(sum(flat[r * cols + c] for r, c in via[1:])) * (1 + 1e-6) + 1e-6
+    dist = _dist(cost, goal, limit)
+    nb = _grid(rows, cols)[3]
     value = np.append(flat + dist, np.inf)
+    opts = value[nb]
+    top = opts.min(axis=0)
+    take = np.argmax(opts <= top + TIE_TOL * np.maximum(1.0, top), axis=0)
+    nxt = nb[take, np.arange(n)].tolist()
     i, end = start[0] * cols + start[1], goal[0] * cols + goal[1]
     out: list[int] = []
-    while i != end and len(out) < n:
-        opts = value[nb[:, i]]
-        best = opts.min()
-        if not np.isfinite(best):
-            break
-        i = int(nb[int(np.argmax(opts <= best + TIE_TOL * max(1.0, best))), i])
+    while i != end and len(out) < n and np.isfinite(dist[i]):
+        i = nxt[i]
         out.append(i)
     return np.asarray(out, dtype=np.int64)

@@ -3,6 +3,8 @@ choice is the argmin of J_route evaluated from scratch."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -83,5 +85,9 @@ def test_choose_route_is_the_argmin_of_j_route_from_scratch(lam: float) -> None:
         want.append(d + price + lam * ready.bits[theta])
     best = min(range(len(cb)), key=lambda t: (want[t], t))
     assert got.theta == best
-    assert got.costs == pytest.approx(want, rel=1e-9)
+    for theta, c in enumerate(got.costs):
+        if math.isinf(c):  # pruned: it could not have won
+            assert want[theta] > want[best] or (want[theta] == want[best] and theta > best)
+        else:
+            assert c == pytest.approx(want[theta], rel=1e-9)
     assert ready.bits[len(cb) - 1] == cb.index_bits  # "nothing": n_θ = n_i
