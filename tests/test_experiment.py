@@ -145,7 +145,8 @@ def test_sweep_trades_bits_for_time_and_plots(tmp_path) -> None:
 
     maze = load_scenario("maze").replace(max_steps=80)
     maze = maze.replace(supporter_route=maze.supporter_route[:12])
-    sw = run_sweep(maze, [0.0, 0.05], sims=2, seed=1, jobs=1)
+    sw = run_sweep(maze, [0.0, 0.05], sims=2, seed=1, jobs=1, methods=("paper", "route"))
+    assert sw["points"] == sw["methods"]["paper"] and len(sw["methods"]["route"]) == 2
     free, costly = sw["points"]
     assert free["r_bits"] > costly["r_bits"]  # a higher λ₀ sends fewer bits
     assert 0 < costly["r_bits"] < 1 and free["r_oracle"] >= 1 and sw["U"]["r_oracle"] >= 1

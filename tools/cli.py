@@ -277,15 +277,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print("commap sweep: error: give at least one λ₀ >= 0 with --lambdas")
         return 1
     t0 = time.perf_counter()
-    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=args.jobs or default_jobs())
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not methods or any(m not in METHODS for m in methods):
+        print(f"commap sweep: error: --methods {args.methods!r}: choose from {', '.join(METHODS)}")
+        return 1
+    jobs = args.jobs or default_jobs()
+    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=jobs, methods=methods)
     print(
         f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
     )
-    print(f"{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
-    for p in sw["points"]:
-        print(f"{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
-    print(f"{'FI':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
-    print(f"{'U':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
+    print(f"{'method':>10}{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
+    for m, pts in sw["methods"].items():
+        for p in pts:
+            print(f"{m:>10}{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
+    print(f"{'FI':>10}{'':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
+    print(f"{'U':>10}{'':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
     if args.json:
         Path(args.json).write_text(json.dumps(sw, indent=1))
     if args.plot:
@@ -381,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--lambdas", required=True, help="comma-separated λ₀ values, e.g. 0,0.001,0.004,0.02"
     )
     sw.add_argument("--sims", type=int, default=50)
+    sw.add_argument(
+        "--methods", default=",".join(METHODS), help="encoder methods, one curve each (paper,route)"
+    )
     sw.add_argument("--jobs", type=int, default=0)
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--json")

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from .experiment import FRAMEWORKS  # noqa: E402
 
 COLOURS = {"FI": "#1f77b4", "AS": "#d62728", "U": "#7f7f7f"}
+METHOD_COLOURS = {"paper": "#d62728", "route": "#2ca02c"}
 
 
 def plot_experiment(tb: dict[str, Any], out: Path, title: str) -> list[Path]:
@@ -56,25 +57,27 @@ def plot_experiment(tb: dict[str, Any], out: Path, title: str) -> list[Path]:
 
 
 def plot_sweep(sweep: dict[str, Any], out: Path, title: str) -> Path:
-    """Mean r_oracle against mean r_bits for each λ₀, with FI and U as reference points."""
+    """Mean r_oracle against mean r_bits for each λ₀, one curve per encoder method, with FI
+    and U as reference points."""
     out.mkdir(parents=True, exist_ok=True)
-    pts = sweep["points"]
+    curves = sweep.get("methods") or {"paper": sweep["points"]}
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(
-        [p["r_bits"] for p in pts],
-        [p["r_oracle"] for p in pts],
-        "-o",
-        color=COLOURS["AS"],
-        label="AS, one point per λ₀",
-    )
-    for i, p in enumerate(pts):  # alternate sides so that close points stay readable
-        ax.annotate(
-            f"λ₀={p['lambda0']:g}",
-            (p["r_bits"], p["r_oracle"]),
-            textcoords="offset points",
-            xytext=(6, 6 if i % 2 else -12),
-            fontsize=8,
+    for method, pts in curves.items():
+        ax.plot(
+            [p["r_bits"] for p in pts],
+            [p["r_oracle"] for p in pts],
+            "-o",
+            color=METHOD_COLOURS.get(method, COLOURS["AS"]),
+            label=f"AS ({method} encoder), one point per λ₀",
         )
+        for i, p in enumerate(pts):  # alternate sides so that close points stay readable
+            ax.annotate(
+                f"λ₀={p['lambda0']:g}",
+                (p["r_bits"], p["r_oracle"]),
+                textcoords="offset points",
+                xytext=(6, 6 if i % 2 else -12),
+                fontsize=7,
+            )
     ax.plot(
         [1.0],
         [sweep["FI"]["r_oracle"]],

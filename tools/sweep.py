@@ -1,8 +1,9 @@
 """The λ₀ sweep: the bandwidth/time trade-off of AS, with FI and U as reference points.
 
 For each simulation the variant is drawn as in the experiment; FI and U run once (they do not
-depend on λ₀) and AS once per λ₀. The time axis is ``r_oracle`` (cost over the optimal path on
-the true map), which does not depend on which other frameworks ran.
+depend on λ₀) and AS once per encoder method and λ₀. The time axis is ``r_oracle`` (cost over
+the optimal path on the true map), which does not depend on which other frameworks ran. With
+several methods, each draws its own curve over the same simulations.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from .experiment import variant
 from .inprocess import oracle_cost, run_episode
 
 
-def _task(args: tuple[Scenario, int, int, float | None]) -> dict[str, Any]:
-    scen, seed, s, lam = args
+def _task(args: tuple[Scenario, int, int, float | None, str]) -> dict[str, Any]:
+    scen, seed, s, lam, method = args
     v, _ = variant(scen, seed, s)
     if lam is None:
         fi, u = run_episode(v, "fi"), run_episode(v, "u")
@@ -30,26 +31,49 @@ def _task(args: tuple[Scenario, int, int, float | None]) -> dict[str, Any]:
             "u_cost": u.cost,
             "oracle": oracle_cost(v),
         }
-    ep = run_episode(v.replace(lambda0=lam), "as")
-    return {"s": s, "lambda0": lam, "cost": ep.cost, "bits": ep.paper_bits}
+    ep = run_episode(v.replace(lambda0=lam, method=method), "as")
+    return {"s": s, "lambda0": lam, "method": method, "cost": ep.cost, "bits": ep.paper_bits}
 
 
 def run_sweep(
-    scen: Scenario, lambdas: list[float], sims: int, seed: int = 0, jobs: int = 1
+    scen: Scenario,
+    lambdas: list[float],
+    sims: int,
+    seed: int = 0,
+    jobs: int = 1,
+    methods: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
-    tasks: list[tuple[Scenario, int, int, float | None]] = [
-        (scen, seed, s, None) for s in range(sims)
+    """``points``: the scenario's method; ``methods``: every method's points (``methods``
+    defaults to the scenario's own)."""
+    methods = methods or (scen.method,)
+    tasks: list[tuple[Scenario, int, int, float | None, str]] = [
+        (scen, seed, s, None, "") for s in range(sims)
     ]
-    tasks += [(scen, seed, s, lam) for lam in lambdas for s in range(sims)]
+    tasks += [(scen, seed, s, lam, m) for m in methods for lam in lambdas for s in range(sims)]
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             results = list(pool.map(_task, tasks))
     else:
         results = [_task(t) for t in tasks]
     base = {r["s"]: r for r in results if "lambda0" not in r}
+    curves = {m: _points(results, base, lambdas, m) for m in methods}
+    return {
+        "scenario": scen.name,
+        "sims": sims,
+        "seed": seed,
+        "points": curves.get(scen.method, curves[methods[0]]),
+        "methods": curves,
+        "FI": {"r_oracle": float(np.mean([b["fi_cost"] / b["oracle"] for b in base.values()]))},
+        "U": {"r_oracle": float(np.mean([b["u_cost"] / b["oracle"] for b in base.values()]))},
+    }
+
+
+def _points(
+    results: list[dict[str, Any]], base: dict[int, Any], lambdas: list[float], method: str
+) -> list[dict[str, float]]:
     points = []
     for lam in lambdas:
-        rows = [r for r in results if r.get("lambda0") == lam]
+        rows = [r for r in results if r.get("lambda0") == lam and r.get("method") == method]
         points.append(
             {
                 "lambda0": lam,
@@ -65,11 +89,4 @@ def run_sweep(
                 ),
             }
         )
-    return {
-        "scenario": scen.name,
-        "sims": sims,
-        "seed": seed,
-        "points": points,
-        "FI": {"r_oracle": float(np.mean([b["fi_cost"] / b["oracle"] for b in base.values()]))},
-        "U": {"r_oracle": float(np.mean([b["u_cost"] / b["oracle"] for b in base.values()]))},
-    }
+    return points

@@ -1,0 +1,51 @@
+"""The map suite and the route-step benchmark: their quick modes run and print what they claim."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from tools.suite import FRAMEWORKS, format_suite, run_suite, suite_scenarios
+from world.episode import run_config
+from world.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_the_suite_has_every_scenario_the_issue_lists() -> None:
+    sources = suite_scenarios()
+    names = [load_scenario(s).name for s in sources]
+    assert len(sources) >= 8 and names[:2] == ["realistic", "maze"]
+    assert {"maze-tree", "maze-loops", "arena", "den312d", "den020d", "turtlebot3"} <= set(names)
+    assert sum(n.startswith("realistic-s") for n in names) >= 3
+    for s in sources:  # each one is valid, and its map ships in the repository
+        scen = load_scenario(s)
+        run_config(scen, "as")
+        if scen.map.file is not None:
+            assert Path(scen.map.file).resolve().is_relative_to(REPO / "benchmarks" / "suite")
+        if scen.map.generator == "realistic":
+            assert scen.map.seed != 52 or scen.name == "realistic"
+
+
+def test_suite_quick_runs_every_variant_on_the_same_simulations(capsys) -> None:
+    maze = str(REPO / "benchmarks" / "suite" / "maze-tree.toml")
+    rows = run_suite([maze], 1, max_steps=30, route_len=8)
+    fw = rows[0]["frameworks"]
+    assert set(fw) == set(FRAMEWORKS) and rows[0]["seconds"] > 0
+    assert all(0 <= fw[v]["r_bits"] < 1 for v in FRAMEWORKS if v.startswith("AS"))
+    text = format_suite(rows)
+    assert "maze-tree" in text and "AS:route" in text and "r_oracle" in text
+
+
+@pytest.mark.slow
+def test_route_step_benchmark_quick() -> None:
+    spec = importlib.util.spec_from_file_location(
+        "route_step", REPO / "benchmarks" / "route_step.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    res = mod.main(["--quick"])
+    assert res["ticks"] == 8 and res["ratio"] > 0 and set(res["median_ms"]) == {"paper", "route"}
