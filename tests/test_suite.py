@@ -49,3 +49,20 @@ def test_route_step_benchmark_quick() -> None:
     spec.loader.exec_module(mod)
     res = mod.main(["--quick"])
     assert res["ticks"] == 8 and res["ratio"] > 0 and set(res["median_ms"]) == {"paper", "route"}
+
+
+@pytest.mark.slow
+def test_seed_scan_finds_the_built_in_map_worst_for_u() -> None:
+    """Seed 52 is the built-in map: U's ratio there is the README's r_oracle of U (6.141)."""
+    import numpy as np
+
+    from tools.seeds import on_seed, scan
+    from world.mapsource import build_map
+
+    rows = scan([52, 50])
+    assert [r["seed"] for r in rows] == [52, 50]  # worst first
+    assert rows[0]["u_ratio"] == pytest.approx(6.141, abs=5e-4)
+    v = on_seed(load_scenario("realistic"), 3)  # the built-in start is a wall on seed 3
+    truth = np.asarray(build_map(v.map))
+    assert v.map.seed == 3 and truth[v.seeker_start] <= v.epsilon and truth[v.goal] <= v.epsilon
+    assert v.seeker_start != load_scenario("realistic").seeker_start

@@ -319,6 +319,52 @@ def cmd_suite(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed_range(text: str) -> list[int]:
+    lo, _, hi = text.partition("-")
+    return list(range(int(lo), int(hi or lo) + 1))
+
+
+def cmd_seeds(args: argparse.Namespace) -> int:
+    from .seeds import scan, seed_table
+
+    try:
+        seeds = _seed_range(args.seeds)
+    except ValueError:
+        print(f"commap seeds: error: --seeds {args.seeds!r} must be N or FIRST-LAST, e.g. 40-59")
+        return 1
+    t0 = time.perf_counter()
+    if not args.table:
+        rows = scan(seeds)
+        print(
+            f"U's cost over the optimal path per realistic map seed, worst first ({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}{'U/oracle':>10}  start -> goal")
+        for r in rows:
+            print(f"{r['seed']:>6}{r['u_ratio']:>10.3f}  {r['start']} -> {r['goal']}")
+        out: Any = rows
+    else:
+        frameworks = parse_frameworks(args.frameworks)
+        out = seed_table(seeds, args.sims, frameworks, args.seed, args.jobs or default_jobs())
+        print(
+            f"{len(seeds)} map seeds x {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}" + "".join(f"{f + ' r_or':>15}" for f in frameworks))
+        for p in out["per_seed"]:
+            print(
+                f"{p['seed']:>6}"
+                + "".join(f"{p['frameworks'][f]['r_oracle']:>15.3f}" for f in frameworks)
+            )
+        for k in ("r_time", "r_oracle", "r_bits"):
+            cells = []
+            for f in frameworks:
+                v = out["summary"][f].get(k)
+                cells.append(f"{'-':>15}" if v is None else f"{v['mean']:>8.3f} ±{v['std']:<5.2f}")
+            print(f"{k:>6}" + "".join(f"{c:>15}" for c in cells))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    return 0
+
+
 def add_encoder_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--encoder",
@@ -379,6 +425,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="2 short simulations of the first two scenarios"
     )
     su.set_defaults(func=cmd_suite)
+    se = sub.add_parser(
+        "seeds", help="realistic map seeds: the scan that picked seed 52, or --table over seeds"
+    )
+    se.add_argument("--seeds", default="0-59", help="N or FIRST-LAST (inclusive)")
+    se.add_argument("--table", action="store_true", help="run the experiment on every seed")
+    se.add_argument("--sims", type=int, default=50)
+    se.add_argument("--frameworks", default=",".join(FRAMEWORKS))
+    se.add_argument("--jobs", type=int, default=0)
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--json")
+    se.set_defaults(func=cmd_seeds)
     sw = sub.add_parser(
         "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
     )
