@@ -19,7 +19,13 @@ import numpy as np
 import pytest
 
 from protocol import sim
-from protocol.codebook import Codebook, codebook_from_dict, full_resolution, load_codebook
+from protocol.codebook import (
+    Codebook,
+    codebook_from_dict,
+    full_resolution,
+    load_codebook,
+    with_nothing,
+)
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 from protocol.messages import (
@@ -55,6 +61,8 @@ def payload(case: dict[str, Any]) -> bytes:
 def _codebook(ctx: dict[str, Any]) -> Codebook:
     if ctx["codebook"] == "default":
         return load_codebook("default")
+    if ctx["codebook"] == "default+nothing":  # the route-aware encoder's codebook
+        return with_nothing(load_codebook("default"))
     assert ctx["codebook"] == "full_resolution"
     return full_resolution(ctx["window"])
 
@@ -71,6 +79,11 @@ def test_the_cases_cover_the_protocol() -> None:
     assert {"path_empty", "path_typical", "path_max"} <= names
     sim_types = {CASES[n]["expected"]["t"] for n in _of("sim")}
     assert sim_types == {"hello", "sense", "move", "end", "abort", "report"}
+    nothing = CASES["abstraction_10_nothing_interior"]  # the route-aware encoder's "send nothing"
+    assert nothing["bits"] == 4 and nothing["expected"]["k"] == 0 and len(payload(nothing)) == 1
+    route = sim.decode(payload(CASES["sim_hello_route"]))
+    assert isinstance(route, sim.Hello) and route.config.method == "route"
+    assert route.config.walls == "paper" and route.config.codebook.templates[-1].blocks == ()
 
 
 @pytest.mark.parametrize("name", _of("abstraction") + _of("cells"))
@@ -140,6 +153,7 @@ def _message(doc: dict[str, Any]) -> sim.SimMessage:
             supporter_window=c["supporter_window"], a=c["a"], epsilon=c["epsilon"],
             sigma=c["sigma"], n_m=c["n_m"], lambda0=c["lambda0"],
             codebook=codebook_from_dict(c["codebook"]),
+            walls=c.get("walls", "measured"), method=c.get("method", "paper"),
         )  # fmt: skip
         return sim.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":

@@ -16,6 +16,7 @@ Layout of a file::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ import numpy as np
 
 from protocol import sim
 from protocol.bits import BitWriter
-from protocol.codebook import Codebook, full_resolution, load_codebook
+from protocol.codebook import Codebook, full_resolution, load_codebook, with_nothing
 from protocol.config import RunConfig
 from protocol.messages import (
     MAX_PATH_MOVES,
@@ -209,6 +210,20 @@ def cases() -> list[dict[str, Any]]:
             )
         )
 
+    nothing = with_nothing(cb)
+    out.append(
+        abstraction_case(
+            "abstraction_10_nothing_interior",
+            "the nothing template of the route-aware encoder's codebook (default + nothing): "
+            "no value, n_θ = n_i = 4",
+            nothing,
+            "default+nothing",
+            10,
+            (6, 6),
+            [],
+        )
+    )
+
     def ab(
         name: str, what: str, theta: int, center: tuple[int, int], known: list[list[int]]
     ) -> None:
@@ -318,6 +333,21 @@ def cases() -> list[dict[str, Any]]:
             0,
             (0, 0),
             7,
+        ),
+        sim_case(
+            "sim_hello_route",
+            "hello of a run with the route-aware encoder (its codebook ends with the nothing "
+            "template) and the paper's wall cost: the two optional config fields",
+            sim.Hello(
+                "run-0",
+                "supporter",
+                dataclasses.replace(
+                    hello_config(),
+                    codebook=with_nothing(load_codebook("default")),
+                    walls="paper",
+                    method="route",
+                ),
+            ),
         ),
         sim_case("sim_move", "move RIGHT at tick 7", sim.Move(7, 3)),
         sim_case("sim_end", "the goal reached after 42 steps", sim.End(42, True, 42, 12.375)),
