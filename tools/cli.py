@@ -280,21 +280,91 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print("commap sweep: error: give at least one λ₀ >= 0 with --lambdas")
         return 1
     t0 = time.perf_counter()
-    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=args.jobs or default_jobs())
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not methods or any(m not in METHODS for m in methods):
+        print(f"commap sweep: error: --methods {args.methods!r}: choose from {', '.join(METHODS)}")
+        return 1
+    jobs = args.jobs or default_jobs()
+    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=jobs, methods=methods)
     print(
         f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
     )
-    print(f"{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
-    for p in sw["points"]:
-        print(f"{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
-    print(f"{'FI':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
-    print(f"{'U':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
+    print(f"{'method':>10}{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
+    for m, pts in sw["methods"].items():
+        for p in pts:
+            print(f"{m:>10}{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
+    print(f"{'FI':>10}{'':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
+    print(f"{'U':>10}{'':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
     if args.json:
         Path(args.json).write_text(json.dumps(sw, indent=1))
     if args.plot:
         from .plots import plot_sweep
 
         print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
+    return 0
+
+
+def cmd_suite(args: argparse.Namespace) -> int:
+    from .suite import format_suite, run_suite, suite_scenarios
+
+    sources = args.scenarios or suite_scenarios()
+    sims, steps, route = (2, 60, 12) if args.quick else (args.sims, None, None)
+    if args.quick:
+        sources = sources[:2] if not args.scenarios else sources
+    t0 = time.perf_counter()
+    rows = run_suite(sources, sims, args.seed, args.jobs or default_jobs(), steps, route)
+    print(
+        f"suite: {len(rows)} scenarios, {sims} simulations each, {time.perf_counter() - t0:.1f} s"
+    )
+    print(format_suite(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+def _seed_range(text: str) -> list[int]:
+    lo, _, hi = text.partition("-")
+    return list(range(int(lo), int(hi or lo) + 1))
+
+
+def cmd_seeds(args: argparse.Namespace) -> int:
+    from .seeds import scan, seed_table
+
+    try:
+        seeds = _seed_range(args.seeds)
+    except ValueError:
+        print(f"commap seeds: error: --seeds {args.seeds!r} must be N or FIRST-LAST, e.g. 40-59")
+        return 1
+    t0 = time.perf_counter()
+    if not args.table:
+        rows = scan(seeds)
+        print(
+            f"U's cost over the optimal path per realistic map seed, worst first ({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}{'U/oracle':>10}  start -> goal")
+        for r in rows:
+            print(f"{r['seed']:>6}{r['u_ratio']:>10.3f}  {r['start']} -> {r['goal']}")
+        out: Any = rows
+    else:
+        frameworks = parse_frameworks(args.frameworks)
+        out = seed_table(seeds, args.sims, frameworks, args.seed, args.jobs or default_jobs())
+        print(
+            f"{len(seeds)} map seeds x {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}" + "".join(f"{f + ' r_or':>15}" for f in frameworks))
+        for p in out["per_seed"]:
+            print(
+                f"{p['seed']:>6}"
+                + "".join(f"{p['frameworks'][f]['r_oracle']:>15.3f}" for f in frameworks)
+            )
+        for k in ("r_time", "r_oracle", "r_bits"):
+            cells = []
+            for f in frameworks:
+                v = out["summary"][f].get(k)
+                cells.append(f"{'-':>15}" if v is None else f"{v['mean']:>8.3f} ±{v['std']:<5.2f}")
+            print(f"{k:>6}" + "".join(f"{c:>15}" for c in cells))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
     return 0
 
 
@@ -346,6 +416,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
     )
     e.set_defaults(func=cmd_experiment)
+    su = sub.add_parser(
+        "suite", help="the map suite: FI, every AS encoder method and U, one table per scenario"
+    )
+    su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
+    su.add_argument("--sims", type=int, default=100)
+    su.add_argument("--jobs", type=int, default=0)
+    su.add_argument("--seed", type=int, default=0)
+    su.add_argument("--json")
+    su.add_argument(
+        "--quick", action="store_true", help="2 short simulations of the first two scenarios"
+    )
+    su.set_defaults(func=cmd_suite)
+    se = sub.add_parser(
+        "seeds", help="realistic map seeds: the scan that picked seed 52, or --table over seeds"
+    )
+    se.add_argument("--seeds", default="0-59", help="N or FIRST-LAST (inclusive)")
+    se.add_argument("--table", action="store_true", help="run the experiment on every seed")
+    se.add_argument("--sims", type=int, default=50)
+    se.add_argument("--frameworks", default=",".join(FRAMEWORKS))
+    se.add_argument("--jobs", type=int, default=0)
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--json")
+    se.set_defaults(func=cmd_seeds)
     sw = sub.add_parser(
         "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
     )
@@ -354,6 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--lambdas", required=True, help="comma-separated λ₀ values, e.g. 0,0.001,0.004,0.02"
     )
     sw.add_argument("--sims", type=int, default=50)
+    sw.add_argument(
+        "--methods", default=",".join(METHODS), help="encoder methods, one curve each (paper,route)"
+    )
     sw.add_argument("--jobs", type=int, default=0)
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--json")
