@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -51,3 +52,81 @@ def test_experiment_writes_tables(tmp_path: Path) -> None:
     )
     assert "r_bits" in tb["frameworks"]["AS"] and "oracle" in tb
     assert len(cs.read_text().splitlines()) == 3
+
+
+# ---- the command line itself ------------------------------------------------------------------
+
+
+def test_help_imports_no_heavy_module() -> None:
+    code = (
+        "import sys\nfrom tools.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "heavy = [m for m in ('numpy', 'scipy', 'zenoh', 'matplotlib', 'mcap', 'seeker.agent')"
+        " if m in sys.modules]\nprint('HEAVY', heavy)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert "HEAVY []" in r.stdout, r.stdout[-300:] + r.stderr
+    assert "fi  Fully-Informed" in r.stdout and "examples:" in r.stdout and "64" in r.stdout
+
+
+def test_version_and_every_option_has_help() -> None:
+    from tools.cli import build_parser
+
+    r = commap("--version")
+    assert r.returncode == 0 and r.stdout.startswith("commap ")
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    undocumented = [
+        f"{name} {'/'.join(a.option_strings) or a.dest}"
+        for name, p in sub.choices.items()
+        for a in p._actions
+        if not a.help
+    ]
+    assert not undocumented
+    r = commap("experiment", "--help")
+    assert "(default: 500)" in r.stdout and "Uninformed" in r.stdout
+
+
+def test_usage_errors_exit_64_in_one_line(tmp_path: Path) -> None:
+    for args, why in [
+        (["run", "--mode", "x"], "invalid choice"),
+        (["experiment", "--sims", "0"], "--sims 0"),
+        (["sweep", "--lambdas", "a,b"], "comma-separated"),
+        (["cat", str(tmp_path / "x.mcap"), "--ticks", "x"], None),
+    ]:
+        r = commap(*args)
+        if why is None:
+            assert r.returncode == 1 and "Traceback" not in r.stderr
+            continue
+        assert r.returncode == 64, (args, r.stderr)
+        assert why in r.stderr and "Traceback" not in r.stderr
+
+
+def test_outputs_are_checked_before_the_work(tmp_path: Path) -> None:
+    taken = tmp_path / "taken.json"
+    taken.write_text("{}")
+    r = commap("experiment", "--scenario", "maze", "--sims", "400", "--json", str(taken))
+    assert r.returncode == 64 and "exists" in r.stderr and "--force" in r.stderr
+    assert taken.read_text() == "{}" and "simulations" not in r.stdout  # refused, not computed
+    r = commap("run", "--scenario", "maze", "--json", str(tmp_path))
+    assert r.returncode == 64 and "is a directory" in r.stderr
+    r = commap("render", "x.mcap", "--out", str(taken))
+    assert r.returncode == 64 and "not a directory" in r.stderr
+
+
+def test_a_closed_pipe_ends_quietly() -> None:
+    r = subprocess.run(
+        f"{sys.executable} -m tools.cli run --scenario maze --mode fi | head -c 10",
+        shell=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+
+
+def test_run_ids_are_unique() -> None:
+    from tools.cliutil import new_run_id
+
+    ids = {new_run_id("demo") for _ in range(200)}
+    assert len(ids) == 200 and all(len(i) <= 64 for i in ids)

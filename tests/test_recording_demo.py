@@ -18,10 +18,10 @@ from PIL import Image
 
 from tools.demo import run_demo
 from tools.net import free_port
-from tools.recording.cli import summary_lines
 from tools.recording.info import info
 from tools.recording.mcapio import scan
 from tools.recording.model import open_recording
+from tools.recording.show import summary_lines
 
 from .procs import Procs
 from .recording_helpers import SMALL
@@ -169,14 +169,41 @@ def test_a_world_killed_mid_run_is_recovered(tmp_path: Path) -> None:
     flushed = stream_count(rec)  # the messages up to the file's last complete record
     assert flushed >= 60 and not scan(rec).complete
     r = commap("recover", str(rec), str(tmp_path / "fixed.mcap"))
-    assert r.returncode == 3, r.stdout + r.stderr
+    # the recorder writes whole chunks: killed between two, the file lacks only its summary
+    ended_cleanly = scan(rec).readable_bytes == rec.stat().st_size
+    assert r.returncode == (0 if ended_cleanly else 3), r.stdout + r.stderr
     with open(tmp_path / "fixed.mcap", "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
         n = sum(1 for _ in reader.iter_messages())
     assert summary is not None and summary.statistics.message_count == n >= flushed
-    assert f"recovered {n} messages" in r.stdout
+    assert (
+        f"copied {n} messages" in r.stdout
+        if ended_cleanly
+        else f"recovered {n} messages" in r.stdout
+    )
     r = commap("replay", str(tmp_path / "fixed.mcap"), "--verify")
     assert r.returncode == 0 and "no End recorded" in r.stdout, r.stdout + r.stderr
     r = commap("info", str(tmp_path / "fixed.mcap"))
     assert r.returncode == 0 and "the writer did not finish" in r.stdout, r.stderr
+
+
+def test_two_demos_started_at_once_make_two_whole_recordings(tmp_path: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from tools.recording.doctor import diagnose
+
+    (tmp_path / "small.toml").write_text(SMALL)
+    old = Path.cwd()
+    os.chdir(tmp_path)  # both demos write runs/<run-id>.mcap here
+    try:
+        with ThreadPoolExecutor(2) as pool:
+            runs = list(pool.map(lambda _: run_demo("small.toml", "as", 240), range(2)))
+    finally:
+        os.chdir(old)
+    assert [code for code, _, _ in runs] == [0, 0], [text for _, text, _ in runs]
+    records = {tmp_path / s["record"] for _, _, s in runs}
+    assert len(records) == 2 and len(list((tmp_path / "runs").iterdir())) == 2
+    for path in records:
+        d = diagnose(path)
+        assert d.ok, d.problems

@@ -79,8 +79,10 @@ def test_recover_at_every_cut(recorded: tuple[Path, Episode], tmp_path: Path) ->
             with pytest.raises(RecordingError, match="nothing to recover"):
                 recover(broken, fixed)
             continue
-        res = recover(broken, fixed)
-        assert not res.complete and res.exit_code == 3 and res.stop
+        res = recover(broken, fixed, overwrite=True)
+        sc = scan(broken)
+        cut_in_data = sc.readable_bytes < cut and not sc.data_complete
+        assert res.exit_code == (3 if cut_in_data else 0) and bool(res.lost) == cut_in_data, cut
         assert res.messages >= stream_count(broken), cut
         with open(fixed, "rb") as fh:
             reader = make_reader(fh)
@@ -103,7 +105,12 @@ def test_recover_exit_codes(recorded: tuple[Path, Episode], tmp_path: Path) -> N
     r = commap("recover", str(tmp_path / "junk.mcap"), str(tmp_path / "out2.mcap"))
     assert r.returncode == 1 and "nothing to recover" in r.stderr
     r = commap("recover", str(path), str(path))
-    assert r.returncode == 1 and "another path" in r.stderr
+    assert r.returncode == 64 and "this command's input" in r.stderr
+    (tmp_path / "whole.mcap").write_bytes(path.read_bytes()[: scan(path).chunks[-1].offset])
+    r = commap("recover", str(tmp_path / "whole.mcap"), str(tmp_path / "out3.mcap"))
+    assert r.returncode == 0 and "lacked only its summary" in r.stdout, r.stdout + r.stderr
+    r = commap("recover", str(tmp_path / "whole.mcap"), str(tmp_path / "out3.mcap"))
+    assert r.returncode == 64 and "exists" in r.stderr and "--force" in r.stderr
 
 
 def test_a_recovered_run_still_verifies(recorded: tuple[Path, Episode], tmp_path: Path) -> None:

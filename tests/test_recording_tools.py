@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from protocol import sim
-from tools.cli import format_summary
+from tools.commands.network import format_summary
 from tools.recording.cat import lines
-from tools.recording.cli import summary_lines
 from tools.recording.info import info
 from tools.recording.model import RecordingError, open_recording, ticks
 from tools.recording.replay import verify
+from tools.recording.show import summary_lines
 from tools.summary import ZENOH_FRAMING_BYTES
 from world.episode import Episode
 from world.node import WorldResult

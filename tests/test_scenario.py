@@ -103,3 +103,31 @@ def test_not_toml_and_unknown_name(tmp_path: Path) -> None:
         load_scenario(bad)
     with pytest.raises(ScenarioError, match="neither a built-in"):
         load_scenario("no-such-scenario")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            ("[encoder]", "[encoder]\nlamda0 = 0.004"),
+            "unknown key encoder.lamda0: did you mean lambda0?",
+        ),
+        (("[planner]", "[planer]"), "unknown section [planer]: did you mean planner?"),
+        (("[map]", "max_step = 5\n[map]"), "unknown key max_step: did you mean max_steps?"),
+        (
+            ("[encoder]", "[encoder]\nlambda0 = nan"),
+            "encoder.lambda0 = nan must be a finite number",
+        ),
+        (("[planner]", "[planner]\na = inf"), "planner.a = inf must be a finite number"),
+    ],
+)
+def test_typos_and_non_finite_numbers_are_errors(
+    edit: tuple[str, str], message: str, tmp_path: Path
+) -> None:
+    text = (Path(__file__).parents[1] / "world" / "data" / "maze.toml").read_text()
+    text = "\n".join(line for line in text.splitlines() if not line.startswith(("lambda0", "a =")))
+    p = tmp_path / "typo.toml"
+    p.write_text(text.replace(*edit, 1))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(p)
+    assert message in str(exc.value) and str(p) in str(exc.value)

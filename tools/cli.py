@@ -1,367 +1,137 @@
-"""The ``commap`` command line. Only this module prints; everything it calls returns data."""
+"""The ``commap`` command line: the parser, the registry of commands, the error handling.
+
+A command lives in a module with a ``register(sub)`` function that adds its subparser (with
+``tools.cliutil.command``) and sets ``func``; adding one is a line in :data:`COMMANDS`. Those
+modules import only argparse-level code at the top, so ``commap --help`` stays instant; each
+command imports what it needs when it runs. Only the command modules print.
+"""
 
 from __future__ import annotations
 
 import argparse
-import csv
-import functools
-import json
+import importlib
 import logging
-import signal
+import os
 import sys
-import time
-from collections.abc import Callable, Iterator
-from pathlib import Path
-from typing import Any
 
-from protocol.config import RunConfig
-from protocol.errors import ProtocolError
-from protocol.keys import check_run_id
-from tools.inprocess import run_episode
-from world.episode import Episode
-from world.errors import PeerLost, WorldError
-from world.node import WorldResult, serve_world
-from world.scenario import load_scenario
+from .cliutil import EXIT_ERROR, EXIT_USAGE, Formatter, Parser, UsageError
 
-from .demo import cmd_demo
-from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
-from .latency import LatencyError, add_latency_arg, cpu_latency
-from .net import add_network_args, zenoh_config
-from .recording.cli import register_recording_commands
-from .robot import Node, run_robot
-from .summary import summary_lines
+# The modules whose register(sub) adds commands, in the order `commap --help` lists them.
+COMMANDS = (
+    "tools.commands.network",  # demo, world, seeker, supporter
+    "tools.commands.episodes",  # run, experiment, sweep
+    "tools.recording.cli",  # info, doctor, replay, cat, filter, render, recover, export
+)
 
-log = logging.getLogger("commap")
+DESCRIPTION = """\
+Communication-aware map compression for online path-planning (Psomiadis, Maity & Tsiotras).
+A Seeker robot plans on a map it has never seen; a Supporter flies ahead and sends it, each
+step, a compressed abstraction of what it senses, chosen against the Seeker's path.
 
+modes (--mode):
+  as  Abstraction Selection: the paper's framework, the best abstraction each step
+  fi  Fully-Informed: the Supporter sends its whole window (the most bits)
+  u   Uninformed: no Supporter; the Seeker senses only its own window
 
-def _episode_dict(ep: Episode) -> dict[str, Any]:
-    return {
-        "mode": ep.mode,
-        "reached": ep.reached,
-        "steps": ep.steps,
-        "cost": ep.cost,
-        "oracle_cost": ep.oracle_cost,
-        "paper_bits": ep.paper_bits,
-        "payload_bytes": ep.payload_bytes,
-        "path_bits": ep.path_bits,
-        "path_bytes": ep.path_bytes,
-        "messages": ep.messages,
-        "thetas": ep.thetas,
-        "trail": [list(c) for c in ep.trail],
-    }
+examples:
+  commap demo                                  world, seeker, supporter on this machine
+  commap run --scenario maze --mode fi         one episode in one process
+  commap experiment --sims 500 --plot figs/    the paper's Table I and figures
+  commap info runs/RUN.mcap                    what a recording holds, recomputed from its bytes
+  commap doctor runs/RUN.mcap                  is the file whole (structure, every CRC)?
+"""
+
+EPILOG = """\
+exit codes: 0 done; 1 error (one line saying what and how to fix it); 2 a peer was lost or
+the run was interrupted; 3 not the hoped-for result (step cap, replay diverged, records lost,
+doctor found problems); 64 usage error (bad option, output exists without --force).
+Each command has its own --help."""
+
+OUR_LOGGERS = ("world", "tools", "seeker", "supporter", "protocol")
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    scen = load_scenario(args.scenario)
-    t0 = time.perf_counter()
-    ep = run_episode(scen, args.mode)
-    dt = time.perf_counter() - t0
-    outcome = "reached the goal" if ep.reached else f"stopped at the step cap ({scen.max_steps})"
-    print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
-    print(
-        f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   ratio {ep.cost / ep.oracle_cost:.3f}"
-    )
-    print(
-        f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
-        f"{ep.payload_bytes} payload bytes"
-    )
-    print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
-    if args.json:
-        Path(args.json).write_text(json.dumps(_episode_dict(ep), indent=1))
-    return 0 if ep.reached else 3
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
 
-
-def _progress(it: Iterator[SimResult], total: int) -> Iterator[SimResult]:
     try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return it
-    return iter(tqdm(it, total=total, unit="sim", file=sys.stderr, disable=not sys.stderr.isatty()))
+        return version("commap")
+    except PackageNotFoundError:
+        return "unknown"
 
 
-def format_table(tb: dict[str, Any]) -> str:
-    """The paper's Table I/II layout, plus our extra rows."""
-    fw = tb["frameworks"]
-    head = f"{'':>14}" + "".join(
-        f"{n:>18}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
-    )
-    lines = [head]
+class _Version(argparse.Action):
+    """``--version`` that reads the installed version only when asked."""
 
-    def row(label: str, key: str, fmt: str) -> None:
-        cells = []
-        for f in FRAMEWORKS:
-            v = fw[f].get(key)
-            cells.append(f"{'-':>18}" if v is None else f"{v:>18{fmt}}")
-        lines.append(f"{label:>14}" + "".join(cells))
+    def __init__(self, option_strings: list[str], dest: str, **kw: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="print the version and exit")
 
-    row("failures", "failures", "d")
-    row("neutral", "neutral", "d")
-    row("r_time", "r_time", ".3f")
-    row("r_bits", "r_bits", ".3f")
-    row("r_oracle", "r_oracle", ".3f")
-    row("reached", "reached", "d")
-    row("mean steps", "mean_steps", ".1f")
-    row("paper bits", "paper_bits", "d")
-    row("payload bytes", "payload_bytes", "d")
-    return "\n".join(lines)
+    def __call__(self, parser: argparse.ArgumentParser, *args: object, **kw: object) -> None:
+        print(f"commap {_version()}")
+        parser.exit()
 
 
-def cmd_experiment(args: argparse.Namespace) -> int:
-    scen = load_scenario(args.scenario)
-    jobs = args.jobs or default_jobs()
-    t0 = time.perf_counter()
-    results = run_experiment(scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress)
-    dt = time.perf_counter() - t0
-    tb = tables(results)
-    tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
-    print(
-        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
-        f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)"
-    )
-    print(format_table(tb))
-    print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(tb, indent=1))
-    if args.plot:
-        from .plots import plot_experiment  # matplotlib only when asked for
-
-        for path in plot_experiment(tb, Path(args.plot), scen.name):
-            print(f"figure: {path}")
-    if args.csv:
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                ["sim", "oracle"]
-                + [
-                    f"{f}_{k}"
-                    for f in FRAMEWORKS
-                    for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
-                ]
-            )
-            for r in results:
-                w.writerow(
-                    [r.index, r.oracle]
-                    + [
-                        r.runs[f][k]
-                        for f in FRAMEWORKS
-                        for k in ("cost", "steps", "reached", "paper_bits", "payload_bytes")
-                    ]
-                )
-    return 0
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
-def format_summary(res: WorldResult) -> list[str]:
-    ep = res.episode
-    outcome = "reached the goal" if ep.reached else "stopped at the step cap"
-    lines = summary_lines(
-        f"{outcome} in {ep.steps} steps",
-        ep.cost,
-        ep.messages,
-        ep.paper_bits,
-        ep.payload_bytes,
-        ep.path_bits,
-        ep.path_bytes,
-        res.fi_bits,
-        ep.steps,
-        res.reports,
-    )
-    if res.record:
-        lines.append(f"recording: {res.record}")
-    return lines
-
-
-def cmd_world(args: argparse.Namespace) -> int:
-    scen = load_scenario(args.scenario)
-    run_id = check_run_id(args.run_id or time.strftime("run-%Y%m%d-%H%M%S"))
-    record = args.record if args.record is not None else f"runs/{run_id}.mcap"
-    signal.signal(signal.SIGTERM, _on_sigterm)
-    try:
-        res = serve_world(
-            scen,
-            args.mode,
-            zenoh_config(args, router=True),
-            run_id,
-            record or None,
-            args.pace,
-            args.join_timeout,
-        )
-    except PeerLost as exn:
-        print(f"commap world: peer lost: {exn}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"commap world: interrupted; recording finished at {record}", file=sys.stderr)
-        return 2
-    print(f"run {run_id}: " + "\n  ".join(format_summary(res)), flush=True)
-    if args.summary:
-        ep = res.episode
-        Path(args.summary).write_text(
-            json.dumps(
-                {
-                    "run_id": run_id,
-                    "fi_bits": res.fi_bits,
-                    "reports": res.reports,
-                    "record": res.record,
-                    **_episode_dict(ep),
-                    "payloads": [p.hex() for p in ep.payloads],
-                    "tick_seconds": ep.tick_seconds,
-                },
-                indent=1,
-            )
-        )
-    return 0
-
-
-def cmd_robot(args: argparse.Namespace) -> int:
-    from seeker.node import SeekerNode
-    from supporter.node import SupporterNode
-
-    make: Callable[[RunConfig], Node] = SeekerNode
-    if args.command == "supporter":
-        make = functools.partial(SupporterNode, speculate=not args.no_speculate)
-    signal.signal(signal.SIGTERM, _on_sigterm)
-    try:
-        return run_robot(
-            args.command, make, zenoh_config(args, router=False), args.run_id, args.join_timeout
-        )
-    except KeyboardInterrupt:
-        return 2
-
-
-def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import run_sweep
-
-    scen = load_scenario(args.scenario)
-    try:
-        lambdas = [float(x) for x in args.lambdas.split(",") if x.strip()]
-    except ValueError:
-        print(
-            f"commap sweep: error: --lambdas {args.lambdas!r} must be comma-separated numbers, e.g. 0,0.002,0.01"
-        )
-        return 1
-    if not lambdas or min(lambdas) < 0:
-        print("commap sweep: error: give at least one λ₀ >= 0 with --lambdas")
-        return 1
-    t0 = time.perf_counter()
-    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=args.jobs or default_jobs())
-    print(
-        f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
-    )
-    print(f"{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
-    for p in sw["points"]:
-        print(f"{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
-    print(f"{'FI':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
-    print(f"{'U':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(sw, indent=1))
-    if args.plot:
-        from .plots import plot_sweep
-
-        print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
-    return 0
-
-
-def add_speculate_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--no-speculate",
-        action="store_true",
-        help="the Supporter does no work ahead of the Seeker's path (same bytes, slower ticks)",
-    )
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="commap", description=__doc__)
+def build_parser() -> Parser:
+    p = Parser(prog="commap", description=DESCRIPTION, epilog=EPILOG, formatter_class=Formatter)
+    p.add_argument("--version", action=_Version)
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="one episode in one process")
-    r.add_argument(
-        "--scenario", default="realistic", help="realistic | maze | a scenario TOML file"
+    p.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress or status lines (for scripts)"
     )
-    r.add_argument("--mode", choices=("as", "fi", "u"), default="as")
-    r.add_argument("--json", help="write the episode to this JSON file")
-    r.set_defaults(func=cmd_run)
-    e = sub.add_parser(
-        "experiment", help="the paper's experiment: FI, AS and U over many simulations"
-    )
-    e.add_argument("--scenario", default="realistic")
-    e.add_argument("--sims", type=int, default=500)
-    e.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--json")
-    e.add_argument("--csv")
-    e.add_argument(
-        "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
-    )
-    e.set_defaults(func=cmd_experiment)
-    sw = sub.add_parser(
-        "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
-    )
-    sw.add_argument("--scenario", default="realistic")
-    sw.add_argument(
-        "--lambdas", required=True, help="comma-separated λ₀ values, e.g. 0,0.001,0.004,0.02"
-    )
-    sw.add_argument("--sims", type=int, default=50)
-    sw.add_argument("--jobs", type=int, default=0)
-    sw.add_argument("--seed", type=int, default=0)
-    sw.add_argument("--json")
-    sw.add_argument("--plot", metavar="DIR")
-    sw.set_defaults(func=cmd_sweep)
-
-    w = sub.add_parser("world", help="the world: truth, clock, sensing, Zenoh router and recorder")
-    w.add_argument("--scenario", default="realistic")
-    w.add_argument("--mode", choices=("as", "fi", "u"), default="as")
-    w.add_argument("--record", help="MCAP file (default runs/<run-id>.mcap; '' to disable)")
-    w.add_argument(
-        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
-    )
-    w.add_argument(
-        "--join-timeout", type=float, default=30.0, help="seconds to wait for the robots"
-    )
-    w.add_argument("--summary", help="write the run's summary to this JSON file")
-    add_network_args(w, router=True)
-    add_latency_arg(w)
-    w.set_defaults(func=cmd_world)
-    for role in ("seeker", "supporter"):
-        r = sub.add_parser(role, help=f"the {role} robot (needs only the world's endpoint)")
-        r.add_argument(
-            "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
-        )
-        if role == "supporter":
-            add_speculate_arg(r)
-        add_network_args(r, router=False)
-        add_latency_arg(r)
-        r.set_defaults(func=cmd_robot)
-    d = sub.add_parser(
-        "demo", help="world, seeker and supporter as three processes on this machine"
-    )
-    d.add_argument("--scenario", default="realistic")
-    d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
-    d.add_argument("--timeout", type=float, default=600.0)
-    add_speculate_arg(d)
-    add_latency_arg(d)
-    d.set_defaults(func=cmd_demo)
-    register_recording_commands(sub)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
     return p
 
 
+def _logging(verbose: bool, quiet: bool) -> None:
+    if verbose:
+        logging.basicConfig(level=logging.DEBUG, format="%(levelname)s %(name)s: %(message)s")
+        return
+    logging.basicConfig(level=logging.WARNING, format="commap: %(message)s")
+    for name in OUR_LOGGERS:  # our status lines (INFO), not every library's
+        logging.getLogger(name).setLevel(logging.WARNING if quiet else logging.INFO)
+
+
+def _quiet_pipe() -> None:
+    """stdout's reader went away (``commap cat ... | head``): exit without a traceback."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except OSError:
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _logging(args.verbose, args.quiet)
+    from protocol.errors import ProtocolError
+    from world.errors import WorldError
+
+    from .latency import LatencyError, cpu_latency
+
+    name = f"commap {args.command}"
     try:
         with cpu_latency(getattr(args, "cpu_latency", None)):
-            return int(args.func(args))
+            code = int(args.func(args))
+        sys.stdout.flush()
+        return code
+    except UsageError as exn:
+        print(f"{name}: error: {exn}", file=sys.stderr)
+        return EXIT_USAGE
     except (WorldError, ProtocolError, LatencyError) as exn:
-        print(f"commap: error: {exn}", file=sys.stderr)
-        return 1
+        print(f"{name}: error: {exn}", file=sys.stderr)
+        return EXIT_ERROR
+    except OSError as exn:
+        if isinstance(exn, BrokenPipeError):
+            _quiet_pipe()
+            return 0
+        where = f"{exn.filename}: " if exn.filename else ""
+        print(f"{name}: error: {where}{exn.strerror or exn}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
-        print("commap: interrupted", file=sys.stderr)
-        return 130
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -11,12 +10,13 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from .cliutil import new_run_id
 from .net import free_port
 
 
 def launch(role: str, *args: str, prefix: Sequence[str] = ()) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [*prefix, sys.executable, "-m", "tools.cli", role, *args],
+        [*prefix, sys.executable, "-m", "tools.cli", "--quiet", role, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -37,7 +37,7 @@ def run_demo(
     ``speculate=False`` runs the Supporter with ``--no-speculate``."""
     pre = prefix or {}
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    run_id = run_id or time.strftime("demo-%Y%m%d-%H%M%S")
+    run_id = run_id or new_run_id("demo")
     with tempfile.TemporaryDirectory() as tmp:
         summary = Path(tmp) / "summary.json"
         procs = {
@@ -94,13 +94,3 @@ def run_demo(
             )
             return 1, text, {}
         return 0, text, json.loads(summary.read_text())
-
-
-def cmd_demo(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    code, text, _ = run_demo(
-        args.scenario, args.mode, args.timeout, speculate=not args.no_speculate
-    )
-    print(text)
-    print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
-    return code

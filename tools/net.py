@@ -10,8 +10,10 @@ from __future__ import annotations
 import argparse
 import json
 import socket
+from typing import TYPE_CHECKING
 
-import zenoh
+if TYPE_CHECKING:  # zenoh is imported when a config is built, not by `commap --help`
+    import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 CONNECT_TIMEOUT_MS = 10_000
@@ -28,24 +30,25 @@ def add_network_args(p: argparse.ArgumentParser, *, router: bool) -> None:
         p.add_argument(
             "--listen",
             default=DEFAULT_ENDPOINT,
-            help=f"endpoint to listen on (default {DEFAULT_ENDPOINT}; "
-            "tcp/0.0.0.0:7447 across machines)",
+            help="endpoint to listen on (tcp/0.0.0.0:7447 across machines)",
         )
     else:
         p.add_argument(
             "--connect",
             default=DEFAULT_ENDPOINT,
-            help=f"the world's endpoint (default {DEFAULT_ENDPOINT})",
+            help="the world's endpoint",
         )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
     p.add_argument(
         "--run-id",
-        default=None if not router else None,
-        help="run id (keys live under commap/<run-id>/)",
+        help="run id (keys live under commap/<run-id>/); a robot without one joins the first "
+        "world that says hello to it; the world's default is a new unique id",
     )
 
 
 def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
+    import zenoh
+
     conf = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
     conf.insert_json5("mode", json.dumps("router" if router else "client"))
     if router:

@@ -125,6 +125,7 @@ def run_robot(
             print(f"commap {role}: the world's hello was invalid: {hello}", flush=True)
             return EXIT_ERROR
         run = hello.run_id
+        log.info("%s: joined run %s (mode %s)", role, run, hello.config.mode.upper())
         node = make_node(hello.config)
         pubs: dict[str, zenoh.Publisher] = {}
 
@@ -208,6 +209,7 @@ def _serve(
             print(f"commap {role}: run aborted: {_reason(payload)}", flush=True)
             return EXIT_PEER_LOST
         if topic == "end":
+            log.info("%s: the run ended: %s", role, _ending(payload))
             publish(f"report/{role}", sim.encode(sim.Report(role, tcp_counters())))
             time.sleep(0.05)  # let the report leave before the session closes
             return EXIT_OK
@@ -227,6 +229,17 @@ def _abort(publish: Callable[[str, bytes], None], reason: str) -> int:
     publish("abort", sim.encode(sim.Abort(reason)))
     time.sleep(0.05)  # let the abort leave before the session closes
     return EXIT_ERROR
+
+
+def _ending(payload: bytes) -> str:
+    try:
+        m = sim.decode(payload)
+    except DecodeError:
+        return repr(payload[:80])
+    if not isinstance(m, sim.End):
+        return str(m)
+    how = "reached the goal" if m.reached else "stopped at the step cap"
+    return f"{how} in {m.steps} steps, cost {m.cost:.3f}"
 
 
 def _reason(payload: bytes) -> str:

@@ -7,6 +7,7 @@ the true map), which does not depend on which other frameworks ran.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -35,17 +36,25 @@ def _task(args: tuple[Scenario, int, int, float | None]) -> dict[str, Any]:
 
 
 def run_sweep(
-    scen: Scenario, lambdas: list[float], sims: int, seed: int = 0, jobs: int = 1
+    scen: Scenario,
+    lambdas: list[float],
+    sims: int,
+    seed: int = 0,
+    jobs: int = 1,
+    progress: Callable[[Iterator[dict[str, Any]], int], Iterator[dict[str, Any]]] | None = None,
 ) -> dict[str, Any]:
+    """The baseline (FI, U, oracle) and AS at each λ₀, over ``sims`` simulations; ``progress``
+    wraps the stream of finished episodes (a progress bar)."""
     tasks: list[tuple[Scenario, int, int, float | None]] = [
         (scen, seed, s, None) for s in range(sims)
     ]
     tasks += [(scen, seed, s, lam) for lam in lambdas for s in range(sims)]
+    wrap = progress or (lambda it, n: it)
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_task, tasks))
+            results = list(wrap(pool.map(_task, tasks), len(tasks)))
     else:
-        results = [_task(t) for t in tasks]
+        results = list(wrap((_task(t) for t in tasks), len(tasks)))
     base = {r["s"]: r for r in results if "lambda0" not in r}
     points = []
     for lam in lambdas:

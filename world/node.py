@@ -39,6 +39,7 @@ from .scenario import Scenario
 log = logging.getLogger(__name__)
 TICK_TIMEOUT_S = 120.0  # a robot silent this long in the middle of a tick is treated as lost
 REPORT_TIMEOUT_S = 3.0
+STATUS_PERIOD_S = 5.0  # the world logs the tick this often (INFO: what `commap world` prints)
 
 
 @dataclass
@@ -75,6 +76,7 @@ class ZenohRobots:
         self.alive: set[str] = set()
         self.reports: dict[str, dict[str, int]] = {}
         self.tick = -1
+        self._status_at = time.monotonic() + STATUS_PERIOD_S
         block = zenoh.CongestionControl.BLOCK
         self._pub = {
             k: session.declare_publisher(k, congestion_control=block)
@@ -114,6 +116,12 @@ class ZenohRobots:
         """Hello every robot until it answers, then wait for its token (both bounded)."""
         deadline = time.monotonic() + join_timeout_s
         answered: set[str] = set()
+        log.info(
+            "run %s: waiting for the %s (at most %.0f s)",
+            self.run,
+            " and the ".join(self.roles),
+            join_timeout_s,
+        )
         while set(self.roles) - self.alive:
             for role in self.roles:
                 if role in answered:
@@ -124,6 +132,7 @@ class ZenohRobots:
                 ):
                     if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok":
                         answered.add(role)
+                        log.info("run %s: the %s joined", self.run, role)
                         if self.rec:
                             self.rec.record(keys.hello(self.run, role), hello)
             self._drain_liveliness(0.05)
@@ -214,6 +223,9 @@ class ZenohRobots:
     ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
+        if t0 >= self._status_at:
+            self._status_at = t0 + STATUS_PERIOD_S
+            log.info("run %s: tick %d", self.run, tick)
         self._publish(
             keys.sense(self.run, "seeker"),
             sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values))),
@@ -300,6 +312,7 @@ def serve_world(
     record: str | None,
     pace_s: float = 0.0,
     join_timeout_s: float = 30.0,
+    overwrite: bool = False,
 ) -> WorldResult:
     """Run one distributed episode as the world; raises PeerLost / JoinTimeout / DecodeError."""
     cfg = run_config(scen, mode)
@@ -313,7 +326,7 @@ def serve_world(
         "eclipse-zenoh": _version("eclipse-zenoh"),
         "mcap": _version("mcap"),
     }
-    rec = Recorder(record, meta, truth) if record else None
+    rec = Recorder(record, meta, truth, overwrite) if record else None
     try:
         with zenoh.open(conf) as session:
             token = session.liveliness().declare_token(keys.alive(run_id, "world"))

@@ -4,9 +4,12 @@ One file per run. Topic = the Zenoh key; payload = the bytes that travelled; bit
 declare ``x-commap-bits/1`` and msgpack channels ``x-commap-sim/1`` (schema id 0, no schema).
 The scenario and versions go in a metadata record, the true map in an attachment (``.npy``).
 
-Records are written unchunked and the file is flushed at least once a second from a background
-thread, so a writer killed with SIGKILL loses at most the last second; ``finish`` writes the
-summary and index. ``commap recover`` streams what a killed writer left into an indexed file.
+The file is chunked, zstd-compressed, with chunk, attachment, data-section and summary CRCs, and
+indexed on ``finish``, so indexed readers (Foxglove's ``@mcap/core``) see every message and any
+damage is detected (``commap doctor``). A background thread closes the current chunk and flushes
+the file every :data:`FLUSH_PERIOD_S`, so a writer killed with SIGKILL loses at most that much;
+``commap recover`` turns what it left into a finished file. The file is created exclusively: a
+recording is never written over (``overwrite`` replaces an existing file, for ``--force``).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 from protocol.keys import encoding_of
 
 FLUSH_PERIOD_S = 0.5
+CHUNK_BYTES = 256 * 1024  # a chunk is also cut at every flush: this bounds only a burst
 PROFILE = "commap"
 
 
@@ -31,16 +35,29 @@ class Recorder:
     """Append-only MCAP recording of one run; thread-safe."""
 
     def __init__(
-        self, path: str | Path, metadata: dict[str, str], truth: npt.NDArray[np.float64]
+        self,
+        path: str | Path,
+        metadata: dict[str, str],
+        truth: npt.NDArray[np.float64],
+        overwrite: bool = False,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
-        self._writer = Writer(self._fh, use_chunking=False, compression=CompressionType.NONE)
+        if overwrite:
+            self.path.unlink(missing_ok=True)
+        self._fh = open(self.path, "xb")  # noqa: SIM115 - closed in finish(); never overwrites
+        self._writer = Writer(
+            self._fh,
+            chunk_size=CHUNK_BYTES,
+            compression=CompressionType.ZSTD,
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.messages = 0
+        self._unflushed = 0
         self._closed = False
         self._writer.start(profile=PROFILE, library="commap")
         now = time.time_ns()
@@ -67,18 +84,23 @@ class Recorder:
             self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
             self._seq[key] += 1
             self.messages += 1
+            self._unflushed += 1
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         with self._lock:
             if not self._closed:
                 self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
 
+    def flush(self) -> None:
+        """Close the chunk in progress and push the file to the OS (what the thread does)."""
+        with self._lock:
+            if not self._closed and self._unflushed:
+                self._writer.flush()
+                self._unflushed = 0
+
     def _flush_loop(self) -> None:
         while not self._stop.wait(FLUSH_PERIOD_S):
-            with self._lock:
-                if self._closed:
-                    return
-                self._fh.flush()
+            self.flush()
 
     def finish(self) -> None:
         """Write the summary and close the file (idempotent)."""

@@ -9,6 +9,8 @@ fix. The map a scenario describes is built by :func:`world.mapsource.build_map`.
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,6 +26,17 @@ Cell = tuple[int, int]
 BUILTIN = ("realistic", "maze")
 MAX_STEPS_LIMIT = 1_000_000
 VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints")
+MAP_GENERATOR_OPTIONS = ("loops", "min_room", "extra_doors", "clutter")  # maps.maze, realistic
+# Every key a scenario may hold, by section ("" = the top level, beside the sections). A key not
+# listed is an error that names it and the nearest valid one: adding a key is one line here.
+KEYS: dict[str, tuple[str, ...]] = {
+    "": ("name", "seed", "max_steps", "vary"),
+    "map": ("generator", "file", "size", "seed", *MAP_GENERATOR_OPTIONS),
+    "seeker": ("start", "goal", "window"),
+    "supporter": ("start", "window", "t_max", "route"),
+    "planner": ("a", "epsilon"),
+    "encoder": ("sigma", "n_m", "codebook", "lambda0"),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,11 +101,41 @@ def _get(
     return v
 
 
+def _near(word: str, valid: list[str]) -> str:
+    near = difflib.get_close_matches(word, valid, n=1, cutoff=0.6)
+    return f": did you mean {near[0]}?" if near else f"; valid: {', '.join(valid)}"
+
+
+def check_keys(doc: dict[str, Any]) -> None:
+    """Unknown sections and keys, and numbers that are NaN or infinite, are errors (:data:`KEYS`)."""
+    sections = [k for k in KEYS if k]
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            if key not in KEYS or not key:
+                raise ScenarioError(f"unknown section [{key}]{_near(key, sections)}")
+            for k, v in value.items():
+                if k not in KEYS[key]:
+                    raise ScenarioError(f"unknown key {key}.{k}{_near(k, list(KEYS[key]))}")
+                _finite(v, f"{key}.{k}")
+        elif key not in KEYS[""]:
+            raise ScenarioError(f"unknown key {key}{_near(key, [*KEYS[''], *sections])}")
+        else:
+            _finite(value, key)
+
+
+def _finite(v: Any, where: str) -> None:
+    values = v if isinstance(v, list) else [v]
+    for x in values:
+        if isinstance(x, float) and not math.isfinite(x):
+            raise ScenarioError(f"{where} = {x} must be a finite number")
+
+
 def scenario_from_dict(
     doc: dict[str, Any], source: str = "<dict>", base: Path | None = None
 ) -> Scenario:
     """Build and validate a scenario from its TOML document (paths relative to ``base``)."""
     try:
+        check_keys(doc)
         m = doc.get("map", {})
         sk = doc.get("seeker", {})
         sp = doc.get("supporter", {})

@@ -6,7 +6,7 @@ Each object: ``index`` (position in the file), ``tick`` (null for the Hello, End
 JSON message) and ``fields`` (the decoded message). An Abstraction is decoded with the Seeker's
 knowledge at its tick (:class:`protocol.link.SeekerModel`): θ, its template, the levels, their
 values and the map cells of each block sent. ``--raw`` prints the bytes in hex instead and needs
-only a readable MCAP file.
+only a readable MCAP file (a damaged one too: its first line is then ``{"damaged": [...]}``).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import fnmatch
 import json
-from collections.abc import Iterator
+from collections.abc import Container, Iterator
 from typing import Any
 
 from mcap.records import Metadata
@@ -80,14 +80,19 @@ def _link_fields(rec: Recording, m: Msg, lt: LinkTick) -> tuple[str, dict[str, A
     return "abstraction", doc, got.bits
 
 
-def lines(rec: Recording, topics: list[str] | None = None) -> Iterator[dict[str, Any]]:
-    """The decoded messages of ``rec`` in file order (module docstring)."""
+def lines(
+    rec: Recording, topics: list[str] | None = None, span: Container[int] | None = None
+) -> Iterator[dict[str, Any]]:
+    """The decoded messages of ``rec`` in file order (module docstring); ``span``: only the
+    messages of these ticks (``--ticks A:B``)."""
     run = ticks(rec)
     link = {lt.tick: lt for lt in decode_run(rec, run).link}
     for m in rec.messages:
         if not matches(m.topic, m.suffix, topics):
             continue
         tick = run.tick_of.get(m.index)
+        if span is not None and (tick is None or tick not in span):
+            continue
         bits = 8 * len(m.data)
         if m.suffix in ("path", "abstraction") and tick is not None and tick in link:
             kind, fields, bits = _link_fields(rec, m, link[tick])
@@ -118,6 +123,8 @@ def raw_lines(path: str, topics: list[str] | None = None) -> Iterator[dict[str, 
         sc = scan(path)
     except McapFileError as exn:
         raise RecordingError(str(exn)) from None
+    if sc.damaged:  # --raw shows a damaged file, saying so first
+        yield {"damaged": sc.problems}
     run_id = next(
         (md.metadata.get("run_id", "") for md in sc.of(Metadata) if md.name == "commap"), ""
     )

@@ -1,10 +1,12 @@
-"""The commands over recorded runs: info, replay, cat, render, recover, export.
+"""The commands over recorded runs: info, doctor, replay, cat, filter, render, recover, export.
 
-:func:`register_recording_commands` adds them to ``commap``'s subparsers. Like ``tools.cli``,
-this module prints; the modules it calls return data. Every bad input (not MCAP, empty, another
-protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`, printed as
-one line (``commap <command>: error: ...``) with exit code 1. Other exit codes: ``replay
---verify`` 3 when the replay diverges; ``recover`` 3 when records were lost.
+:func:`register` adds them to ``commap``'s subparsers (``tools.cli.COMMANDS``). Like the other
+command modules, this one prints; what it calls returns data, and is imported only when the
+command runs (``commap --help`` imports none of it). Every bad input (not MCAP, empty, damaged,
+another protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`,
+printed as one line (``commap <command>: error: ...``) with exit code 1. Other exit codes:
+``replay --verify`` 3 when the replay diverges; ``recover`` 3 when records were lost;
+``doctor`` 3 when it found a problem; 64 an output that exists without ``--force``.
 """
 
 from __future__ import annotations
@@ -12,182 +14,96 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from functools import wraps
-from typing import Any, TypeVar
+from typing import Any
 
-import zenoh
-from tqdm import tqdm
+from ..cliutil import (
+    EXIT_ERROR,
+    EXIT_NOT_AS_HOPED,
+    EXIT_OK,
+    add_force_arg,
+    check_output,
+    check_output_dir,
+    command,
+    progress,
+)
+from ..net import DEFAULT_ENDPOINT
 
-from protocol.errors import ProtocolError
-
-from .. import summary
-from ..net import DEFAULT_ENDPOINT, zenoh_config
-from .cat import lines, raw_lines
-from .foxglove import export
-from .info import Info, info
-from .model import RecordingError, open_recording
-from .recover import EXIT_NOTHING_READ, recover
-from .replay import republish, verify
-
-EXIT_OK, EXIT_ERROR, EXIT_DIVERGED = 0, 1, 3
-T = TypeVar("T")
 Command = Callable[[argparse.Namespace], int]
+EXIT_NOTHING_READ = 1
 
 
 def _guarded(name: str, fail: int = EXIT_ERROR) -> Callable[[Command], Command]:
     def wrap(fn: Command) -> Command:
         @wraps(fn)
         def run(args: argparse.Namespace) -> int:
+            from protocol.errors import ProtocolError
+
+            from .model import RecordingError
+
             try:
                 return fn(args)
             except (RecordingError, ProtocolError) as exn:
                 print(f"commap {name}: error: {exn}", file=sys.stderr)
                 return fail
-            except BrokenPipeError:  # `commap cat ... | head`
-                sys.stderr.close()
-                return EXIT_OK
 
         return run
 
     return wrap
 
 
-def _progress(it: Iterable[T], total: int, unit: str) -> Iterator[T]:
-    return iter(tqdm(it, total=total, unit=unit, file=sys.stderr, disable=not sys.stderr.isatty()))
-
-
-# ---- info ------------------------------------------------------------------------------------
-
-
-def summary_lines(i: Info) -> list[str]:
-    """The lines ``commap demo`` prints for a run (``tools.cli.format_summary``), from ``i``."""
-    if i.reached or i.outcome == "stopped at the step cap":
-        outcome = "reached the goal" if i.reached else "stopped at the step cap"
-        head = f"{outcome} in {i.steps} steps"
-    else:  # aborted or cut off: not a line the demo prints
-        head = f"{i.outcome}, after {i.steps} steps"
-    return summary.summary_lines(
-        head,
-        i.cost,
-        i.abstractions,
-        i.paper_bits,
-        i.payload_bytes,
-        i.path_bits,
-        i.path_bytes,
-        i.fi_bits,
-        i.steps,
-        i.tcp,
-    )
-
-
-def _framework_rows(i: Info) -> list[str]:
-    """Σ n_θ, padded payload bits and r_bits of this run's framework, of FI and of U."""
-
-    def row(name: str, msgs: int, bits: int, nbytes: int) -> str:
-        r = f"{bits / i.fi_route_bits:.3f}" if i.fi_route_bits else "-"
-        return f"  {name:<18}{msgs:>9}{bits:>9}{8 * nbytes:>14}{8 * nbytes - bits:>9}{r:>8}"
-
-    head = f"  {'framework':<18}{'messages':>9}{'Σ n_θ':>9}{'payload bits':>14}{'padding':>9}"
-    rows = [
-        head + f"{'r_bits':>8}",
-        row(f"{i.mode.upper()} (recorded)", i.abstractions, i.paper_bits, i.payload_bytes),
-    ]
-    if i.mode != "fi":
-        rows.append(row("FI (same trail)", i.fi_route_messages, i.fi_route_bits, i.fi_route_bytes))
-    if i.mode != "u":
-        rows.append(row("U", 0, 0, 0))
-    return rows
-
-
-def _robot_rows(i: Info) -> list[str]:
-    sends = {
-        "world": "hello, sense, end",
-        "seeker": "path, move, report",
-        "supporter": "abstraction, report",
-    }
-    link = {
-        "seeker": f"{i.path_bits} (paths)",
-        "supporter": f"{i.paper_bits} (Σ n_θ)",
-        "world": "-",
-    }
-    rows = [
-        f"  {'robot':<10}{'publishes':<21}{'messages':>9}{'bytes':>9}  {'link bits':<16}"
-        f"{'TCP sent':>9}{'received':>10}"
-    ]
-    for role, r in i.robots.items():
-        tcp = i.tcp.get(role, {})
-        sent, got = tcp.get("bytes_sent"), tcp.get("bytes_received")
-        rows.append(
-            f"  {role:<10}{sends[role]:<21}{r['messages']:>9}{r['bytes']:>9}  {link[role]:<16}"
-            f"{'-' if sent is None else sent:>9}{'-' if got is None else got:>10}"
-        )
-    return rows
-
-
-def format_info(i: Info) -> list[str]:
-    versions = ", ".join(f"{k} {v}" for k, v in i.versions.items())
-    state = "finished by its writer" if i.complete else f"NOT finished: {i.stop}"
-    out = [
-        f"run {i.run_id} · scenario {i.scenario} · mode {i.mode.upper()} · protocol "
-        f"{i.protocol_version} · {versions}",
-        f"file {i.file}: {i.file_bytes} B, {state}",
-        f"duration {i.duration_s:.3f} s · {i.ticks} ticks · {i.outcome}",
-        "",
-        "summary (as `commap demo` prints it; recomputed from the recorded bytes):",
-        *(f"  {line}" for line in summary_lines(i)),
-    ]
-    if i.summary_agrees is not None:
-        out.append(
-            "  the writer's summary metadata agrees"
-            if i.summary_agrees
-            else "  WARNING: the writer's summary metadata differs from these figures"
-        )
-    out += ["", "topics:", f"  {'topic':<44}{'messages':>9}{'bytes':>9}  encoding"]
-    out += [f"  {t.topic:<44}{t.messages:>9}{t.bytes:>9}  {t.encoding}" for t in i.topics]
-    out += ["", "supporter → seeker bits by framework, on this run's trail:", *_framework_rows(i)]
-    if i.theta_histogram:
-        top = max(i.theta_histogram.values())
-        out += ["", f"θ histogram ({i.abstractions} abstractions):"]
-        out += [
-            f"  {k:<16}{v:>5}  {'█' * max(1, round(30 * v / top))}"
-            for k, v in i.theta_histogram.items()
-        ]
-    out += ["", "by robot (payloads published; TCP bytes as the robot's kernel counted them):"]
-    out += _robot_rows(i)
-    out += [
-        "",
-        f"Path messages: {i.paths}, {i.path_bits} bits, {i.path_bytes} B "
-        f"({8 * i.path_bytes - i.path_bits} padding bits)",
-    ]
-    return out
+def _bar(
+    args: argparse.Namespace, unit: str, desc: str
+) -> Callable[[Iterator[Any], int], Iterator[Any]]:
+    return lambda it, n: progress(it, n, unit, args.quiet, desc)
 
 
 @_guarded("info")
 def cmd_info(args: argparse.Namespace) -> int:
+    from .info import info
+    from .model import open_recording
+    from .show import format_info
+
     i = info(open_recording(args.recording))
     if args.json:
         print(json.dumps(i.to_dict(), indent=1))
     else:
         print("\n".join(format_info(i)))
+        for w in i.warnings:
+            print(f"commap info: warning: {w} (see `commap doctor`)", file=sys.stderr)
     return EXIT_OK
 
 
-# ---- replay ----------------------------------------------------------------------------------
+def cmd_doctor(args: argparse.Namespace) -> int:
+    from .doctor import diagnose
+
+    d = diagnose(args.recording)
+    for line in d.problems:
+        print(f"{args.recording}: {line}" if not line.startswith(str(args.recording)) else line)
+    if d.ok and not args.quiet:
+        print(
+            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
+            f"{d.crcs_checked} CRCs match, every tick whole, the summary agrees"
+        )
+    return EXIT_OK if d.ok else EXIT_NOT_AS_HOPED
 
 
 @_guarded("replay")
 def cmd_replay(args: argparse.Namespace) -> int:
+    from .model import RecordingError, open_recording
+    from .replay import republish, verify
+
     rec = open_recording(args.recording)
     if args.verify:
-        v = verify(rec)
+        v = verify(rec, _bar(args, "tick", "verify"))
         if v.divergence is not None:
             print(
                 f"commap replay: {rec.path}: DIVERGED at {v.divergence} "
                 f"(after {v.ticks} identical ticks, {v.messages} messages)",
                 file=sys.stderr,
             )
-            return EXIT_DIVERGED
+            return EXIT_NOT_AS_HOPED
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )
@@ -196,43 +112,80 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"{v.estimates} estimates exactly{note}"
         )
         return EXIT_OK
+    import zenoh
+
+    from ..net import zenoh_config
+
+    if args.listen is not None:  # the router itself: it joins no other router
+        args.connect = []
+    else:
+        args.connect = args.connect or DEFAULT_ENDPOINT
     conf = zenoh_config(args, router=args.listen is not None)
     n = sum(1 for m in rec.messages if m.suffix)
-    with zenoh.open(conf) as session:
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exn:
+        where = f"listen on {args.listen}" if args.listen else f"reach a router at {args.connect}"
+        raise RecordingError(
+            f"cannot {where} ({exn}); start `commap world` or a zenohd there, or give --listen"
+        ) from None
+    with session:
         while True:
-            sent = sum(
-                1
-                for _ in _progress(
-                    republish(rec, session, args.rate, args.run_id, args.wait), n, "msg"
-                )
-            )
+            it = republish(rec, session, args.rate, args.run_id, args.wait)
+            sent = sum(1 for _ in progress(it, n, "msg", args.quiet, "republish"))
             print(f"republished {sent} messages of {rec.path}", file=sys.stderr)
             if not args.loop:
                 return EXIT_OK
 
 
-# ---- cat, render, recover, export ------------------------------------------------------------
-
-
 @_guarded("cat")
 def cmd_cat(args: argparse.Namespace) -> int:
+    from .cat import lines, raw_lines
+    from .filter import parse_ticks
+    from .model import RecordingError, open_recording
+
+    try:
+        span = parse_ticks(args.ticks) if args.ticks else None
+    except ValueError as exn:
+        raise RecordingError(str(exn)) from None
     docs: Iterator[dict[str, Any]] = (
         raw_lines(args.recording, args.topics)
         if args.raw
-        else lines(open_recording(args.recording), args.topics)
+        else lines(open_recording(args.recording), args.topics, span)
     )
     for doc in docs:
+        if "damaged" in doc:
+            for p in doc["damaged"]:
+                print(f"commap cat: warning: {args.recording}: damaged: {p}", file=sys.stderr)
         sys.stdout.write(json.dumps(doc, ensure_ascii=False) + "\n")
+    return EXIT_OK
+
+
+@_guarded("filter")
+def cmd_filter(args: argparse.Namespace) -> int:
+    check_output(args.out, args.force, inputs=[args.recording])
+    from .filter import filter_recording, parse_ticks
+    from .model import RecordingError, open_recording
+
+    try:
+        span = parse_ticks(args.ticks) if args.ticks else None
+    except ValueError as exn:
+        raise RecordingError(str(exn)) from None
+    f = filter_recording(open_recording(args.recording), args.out, args.topics, span, args.force)
+    print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}")
     return EXIT_OK
 
 
 @_guarded("render")
 def cmd_render(args: argparse.Namespace) -> int:
-    # imported here, not at the top: every commap process (the robots too) imports this module,
-    # and only `render` needs matplotlib, whose import costs about half a second
-    from .render import render
+    check_output_dir(args.out)
+    from .model import open_recording
+    from .render import render  # matplotlib: only this command imports it
 
-    res = render(open_recording(args.recording), args.out, args.tick, args.gif, args.dpi)
+    rec = open_recording(args.recording)
+    res = render(
+        rec, args.out, args.tick, args.gif, args.dpi, args.force, _bar(args, "tick", "render")
+    )
     what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
     print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
     return EXIT_OK
@@ -240,34 +193,64 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 @_guarded("recover", fail=EXIT_NOTHING_READ)
 def cmd_recover(args: argparse.Namespace) -> int:
-    r = recover(args.broken, args.fixed)
+    check_output(args.fixed, args.force, inputs=[args.broken])
+    from .recover import recover
+
+    if not args.quiet and sys.stderr.isatty():
+        print(f"commap recover: reading {args.broken}…", file=sys.stderr, flush=True)
+    r = recover(args.broken, args.fixed, args.force)
     if r.complete:
-        print(f"{r.source} was complete: copied {r.messages} messages to {r.target}; nothing lost")
+        how = "was complete" if r.finished else "lacked only its summary"
+        print(f"{r.source} {how}: copied {r.messages} messages to {r.target}; nothing lost")
     else:
         print(
             f"recovered {r.messages} messages ({r.records} records, {r.readable_bytes} of "
-            f"{r.source_bytes} B) from {r.source} into {r.target}; reading stopped: {r.stop}"
+            f"{r.source_bytes} B) from {r.source} into {r.target}; lost: " + "; ".join(r.lost)
         )
     return r.exit_code
 
 
 @_guarded("export")
 def cmd_export(args: argparse.Namespace) -> int:
-    e = export(open_recording(args.recording), args.out)
+    check_output(args.out, args.force, inputs=[args.recording])
+    from .foxglove import export
+    from .model import open_recording
+
+    e = export(open_recording(args.recording), args.out, args.force, _bar(args, "tick", "export"))
     views = ", ".join(f"{t} ({n})" for t, n in e.added.items())
     print(f"{e.path}: {e.copied} recorded messages and Foxglove views {views}")
     return EXIT_OK
 
 
-def register_recording_commands(sub: Any) -> None:
-    """Add info, replay, cat, render, recover and export to ``commap``'s subparsers."""
-    p = sub.add_parser("info", help="a recording's run, topics and bit accounting")
-    p.add_argument("recording", help="an MCAP file written by commap world / demo")
+def _topics_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--topics",
+        nargs="+",
+        metavar="PATTERN",
+        help="keys or suffixes to keep (shell patterns: path, 'sense/*', ...)",
+    )
+
+
+def _ticks_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--ticks", metavar="A:B", help=f"only the {what} of ticks A to B-1 (A:, :B, T)")
+
+
+def register(sub: Any) -> None:
+    """Add the recording commands to ``commap``'s subparsers."""
+    rec_help = "an MCAP file written by commap world / demo"
+    p = command(sub, "info", "a recording's run, topics, file and bit accounting")
+    p.add_argument("recording", help=rec_help)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("replay", help="verify a recording with fresh agents, or republish it")
-    p.add_argument("recording")
+    p = command(
+        sub, "doctor", "is a recording whole? structure, every CRC, every tick; a line per problem"
+    )
+    p.add_argument("recording", help="an MCAP file")
+    p.set_defaults(func=cmd_doctor)
+
+    p = command(sub, "replay", "verify a recording with fresh agents, or republish it")
+    p.add_argument("recording", help=rec_help)
     how = p.add_mutually_exclusive_group(required=True)
     how.add_argument(
         "--verify",
@@ -277,47 +260,57 @@ def register_recording_commands(sub: Any) -> None:
     how.add_argument("--republish", action="store_true", help="publish it on its Zenoh keys")
     p.add_argument(
         "--connect",
-        default=DEFAULT_ENDPOINT,
-        help=f"a Zenoh router to publish through (default {DEFAULT_ENDPOINT})",
+        metavar="ENDPOINT",
+        help=f"a Zenoh router to publish through ({DEFAULT_ENDPOINT} if no --listen)",
     )
-    p.add_argument("--listen", help="be the router instead, listening here (subscribers connect)")
+    p.add_argument(
+        "--listen",
+        metavar="ENDPOINT",
+        help="be the router instead, listening here (subscribers connect)",
+    )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
-    p.add_argument("--rate", type=float, default=1.0, help="pace × R (default 1: as recorded)")
+    p.add_argument("--rate", type=float, default=1.0, help="pace × RATE (1: as recorded)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
-        "--wait",
-        type=float,
-        default=5.0,
-        help="seconds to wait for a subscriber before starting (default 5)",
+        "--wait", type=float, default=5.0, help="seconds to wait for a subscriber before starting"
     )
     p.set_defaults(func=cmd_replay)
 
-    p = sub.add_parser("cat", help="every message decoded, one JSON object per line")
-    p.add_argument("recording")
+    p = command(sub, "cat", "every message decoded, one JSON object per line")
+    p.add_argument("recording", help=rec_help)
+    _topics_arg(p)
+    _ticks_arg(p, "messages")
     p.add_argument(
-        "--topics",
-        nargs="+",
-        metavar="PATTERN",
-        help="keys or suffixes to keep (shell patterns: path, 'sense/*', ...)",
+        "--raw", action="store_true", help="bytes in hex, no decoding (reads damaged files)"
     )
-    p.add_argument("--raw", action="store_true", help="bytes in hex, no decoding")
     p.set_defaults(func=cmd_cat)
 
-    p = sub.add_parser("render", help="pictures of a run (the paper's Fig. 5): PNGs and a GIF")
-    p.add_argument("recording")
-    p.add_argument("--out", required=True, help="directory for the images")
+    p = command(sub, "filter", "a copy of a recording with only some topics and ticks")
+    p.add_argument("recording", help=rec_help)
+    p.add_argument("out", help="the new MCAP file")
+    _topics_arg(p)
+    _ticks_arg(p, "messages")
+    add_force_arg(p)
+    p.set_defaults(func=cmd_filter)
+
+    p = command(sub, "render", "pictures of a run (the paper's Fig. 5): PNGs and a GIF")
+    p.add_argument("recording", help=rec_help)
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for the images")
     p.add_argument("--tick", type=int, help="only this tick (default: one PNG per tick)")
     p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick")
-    p.add_argument("--dpi", type=int, default=90)
+    p.add_argument("--dpi", type=int, default=90, help="resolution of the images")
+    add_force_arg(p)
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("recover", help="a finished, indexed copy of a truncated recording")
-    p.add_argument("broken")
-    p.add_argument("fixed")
+    p = command(sub, "recover", "a finished, indexed copy of a truncated recording")
+    p.add_argument("broken", help="an MCAP file, however it ends")
+    p.add_argument("fixed", help="the new MCAP file")
+    add_force_arg(p)
     p.set_defaults(func=cmd_recover)
 
-    p = sub.add_parser("export", help="a copy with Foxglove views (foxglove.Grid, PosesInFrame)")
-    p.add_argument("recording")
-    p.add_argument("out")
+    p = command(sub, "export", "a copy with Foxglove views (foxglove.Grid, PosesInFrame)")
+    p.add_argument("recording", help=rec_help)
+    p.add_argument("out", help="the new MCAP file")
+    add_force_arg(p)
     p.set_defaults(func=cmd_export)

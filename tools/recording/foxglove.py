@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -124,8 +125,11 @@ class Exported:
     added: dict[str, int]  # messages per view topic
 
 
-def views(rec: Recording) -> list[tuple[str, int, dict[str, Any]]]:
-    """Every view message of ``rec``: (topic, log time, JSON document), in time order."""
+def views(
+    rec: Recording, progress: Callable[[Iterator[Any], int], Iterator[Any]] | None = None
+) -> list[tuple[str, int, dict[str, Any]]]:
+    """Every view message of ``rec``: (topic, log time, JSON document), in time order;
+    ``progress`` wraps the replay of the ticks (a progress bar)."""
     cfg, rows = rec.config, rec.config.shape[0]
     run = ticks(rec)
     t0 = rec.messages[0].log_time if rec.messages else 0
@@ -133,7 +137,8 @@ def views(rec: Recording) -> list[tuple[str, int, dict[str, Any]]]:
     if cfg.mode != "u":
         out.append(("/viz/supporter_route", t0, poses(list(cfg.supporter_route), rows, t0)))
     trail = decode_run(rec, run).trail
-    for t, step in replay_steps(rec, run):
+    wrap = progress or (lambda it, n: it)
+    for t, step in wrap(replay_steps(rec, run), len(run.ticks)):
         at = (t.move_msg or t.seeker_msg).log_time
         out.append(("/viz/estimate", at, grid(step.estimate.reshape(cfg.shape), at)))
         out.append(("/viz/trail", at, poses(trail[: t.tick + 2], rows, at)))
@@ -144,9 +149,15 @@ def views(rec: Recording) -> list[tuple[str, int, dict[str, Any]]]:
     return out
 
 
-def export(rec: Recording, target: str | Path) -> Exported:
-    """Copy ``rec`` into ``target`` with the view channels added (module docstring)."""
-    w = RecordWriter(target, rec.scan.header)
+def export(
+    rec: Recording,
+    target: str | Path,
+    overwrite: bool = False,
+    progress: Callable[[Iterator[Any], int], Iterator[Any]] | None = None,
+) -> Exported:
+    """Copy ``rec`` into ``target`` with the view channels added (module docstring); the copy
+    is chunked and zstd-compressed like a live recording. ``progress`` wraps the view messages."""
+    w = RecordWriter(target, rec.scan.header, overwrite)
     try:
         msgs = []
         for loc in rec.scan.records[1:]:
@@ -160,7 +171,7 @@ def export(rec: Recording, target: str | Path) -> Exported:
         }
         chans = {topic: w.channel(topic, "json", ids[kind]) for topic, kind in TOPICS.items()}
         added = dict.fromkeys(TOPICS, 0)
-        viz = views(rec)
+        viz = views(rec, progress)
         merged = sorted(
             [(m.log_time, 0, i) for i, m in enumerate(msgs)]
             + [(t, 1, i) for i, (_, t, _) in enumerate(viz)]
@@ -173,6 +184,8 @@ def export(rec: Recording, target: str | Path) -> Exported:
                 data = json.dumps(doc, separators=(",", ":")).encode()
                 w.writer.add_message(chans[topic], t, data, t, added[topic])
                 added[topic] += 1
-    finally:
-        w.finish()
+    except BaseException:
+        w.abandon()
+        raise
+    w.finish()
     return Exported(Path(target), len(msgs), {k: v for k, v in added.items() if v})

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
 from typing import Any
+
+from mcap.records import Attachment, Metadata
 
 from protocol.errors import DecodeError
 from protocol.grid import MOVE_NAMES, MOVES, cell_cost
@@ -102,6 +105,7 @@ class TopicStats:
     messages: int
     bytes: int
     encoding: str
+    rate_hz: float = 0.0  # messages per second over the recording's duration
 
 
 @dataclass
@@ -143,6 +147,13 @@ class Info:
     robots: dict[str, dict[str, int]]
     per_tick: list[dict[str, Any]] = field(default_factory=list)
     summary_agrees: bool | None = None  # the writer's summary metadata vs these figures
+    start: str = ""  # the first and last messages' log times, ISO 8601 UTC
+    end: str = ""
+    attachments: list[dict[str, Any]] = field(default_factory=list)
+    metadata: dict[str, int] = field(default_factory=dict)  # record name -> number of keys
+    chunks: dict[str, Any] = field(default_factory=dict)
+    crcs_checked: int = 0
+    warnings: list[str] = field(default_factory=list)  # what `commap doctor` would report
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -250,7 +261,43 @@ def info(rec: Recording) -> Info:
         per_tick=per_tick,
     )
     out.summary_agrees = _agrees(rec, out)
+    _file_facts(rec, run, out)
     return out
+
+
+def _iso(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, UTC).isoformat(timespec="milliseconds")
+
+
+def _file_facts(rec: Recording, run: Run, out: Info) -> None:
+    """Dates, rates, attachments, metadata, chunks; the warnings `commap doctor` would give."""
+    from .doctor import summary_problems
+
+    sc = rec.scan
+    times = [m.log_time for m in rec.messages]
+    if times:
+        out.start, out.end = _iso(min(times)), _iso(max(times))
+    for t in out.topics:
+        t.rate_hz = t.messages / out.duration_s if out.duration_s > 0 else 0.0
+    out.attachments = [
+        {"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
+        for a in sc.of(Attachment)
+    ]
+    out.metadata = {m.name: len(m.metadata) for m in sc.of(Metadata)}
+    out.chunks = {
+        "count": len(sc.chunks),
+        "compression": sorted({c.compression or "none" for c in sc.chunks}),
+        "compressed_bytes": sum(c.compressed for c in sc.chunks),
+        "uncompressed_bytes": sum(c.uncompressed for c in sc.chunks),
+    }
+    out.crcs_checked = sc.crcs_checked
+    out.warnings = list(sc.notes) + summary_problems(sc)
+    if not sc.complete:
+        out.warnings.append(f"not finished: {sc.stop}")
+    if any(t.move is None for t in run.ticks):
+        out.warnings.append(f"tick {run.ticks[-1].tick} is not whole (no Move recorded)")
+    if out.summary_agrees is False:
+        out.warnings.append("the writer's summary metadata differs from the recorded bytes")
 
 
 def _tick_row(t: Tick, lt: LinkTick, fi: list[int], names: list[str]) -> dict[str, Any]:

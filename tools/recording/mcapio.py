@@ -1,24 +1,27 @@
-"""MCAP at the record level: scan a file, however it ends, and write records into a new one.
+"""MCAP at the record level: read a file however it ends, check every CRC, write a new one.
 
-The standard reader wants a finished file (summary, index) or raises at the first short record.
-A recording whose writer was killed ends anywhere, so :func:`scan` frames the records itself
-(``opcode u8 | length u64 LE | body``, after the 8-byte magic), parses each body with the
-``mcap`` record classes, and stops at the first record that is cut off or does not parse, saying
-where and why. Chunked files are read too (chunks are expanded in place).
+:func:`scan` reads the records with ``mcap.stream_reader.StreamReader`` (chunks emitted whole, so
+each record has its byte offset), stops at the first record that is cut off or does not parse,
+saying where and why, and checks what the stream reader leaves to its caller: each chunk's CRC
+(of its uncompressed records), each attachment's CRC, the data-section CRC (in DataEnd), the
+summary CRC (in the Footer), the closing magic and trailing bytes, and that no summary-only
+record sits in the data section. A mismatch is a *problem* (the file is damaged: the tools refuse
+it); a CRC field left at 0 by its writer is a *note* (the file cannot be checked there).
 
 Only the data section counts as content: header, schemas, channels, messages, attachments and
-metadata, in file order. The summary section (repeated schemas and channels, indexes,
-statistics) is skipped; a ``Footer`` followed by the closing magic makes the file *complete*.
+metadata, in file order (messages of a chunk whose CRC fails are dropped, and it is a problem).
+:class:`RecordWriter` writes what live recordings are: chunked, zstd, every CRC, indexed.
 """
 
 from __future__ import annotations
 
 import io
+import os
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
@@ -29,27 +32,21 @@ from mcap.records import (
     Header,
     McapRecord,
     Message,
+    MessageIndex,
     Metadata,
     Schema,
 )
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER_BYTES = 9  # opcode (1) + length (8)
+FOOTER_BYTES = RECORD_HEADER_BYTES + 20  # summary_start, summary_offset_start (8 + 8), crc (4)
 GIVE = "give a recording written by `commap world` or `commap demo`"
 MAX_FILE_BYTES = 1 << 31  # a recording is read whole; runs are far smaller than this
-_PARSERS: dict[int, Any] = {
-    Opcode.HEADER: Header.read,
-    Opcode.SCHEMA: Schema.read,
-    Opcode.CHANNEL: Channel.read,
-    Opcode.ATTACHMENT: Attachment.read,
-    Opcode.METADATA: Metadata.read,
-    Opcode.CHUNK: Chunk.read,
-    Opcode.DATA_END: DataEnd.read,
-    Opcode.FOOTER: Footer.read,
-}
+CHUNK_BYTES = 64 * 1024  # written files: small chunks (a live recording also cuts one per flush)
 CONTENT = (Header, Schema, Channel, Message, Attachment, Metadata)
+DATA_SECTION = (*CONTENT, Chunk, MessageIndex, DataEnd)
 
 
 class McapFileError(Exception):
@@ -64,9 +61,18 @@ class Located:
     record: McapRecord
 
 
+@dataclass(frozen=True, slots=True)
+class ChunkStat:
+    offset: int
+    compression: str
+    compressed: int  # bytes stored
+    uncompressed: int
+    messages: int
+
+
 @dataclass
 class Scan:
-    """What :func:`scan` could read: the content records in order, and how the file ended."""
+    """What :func:`scan` could read: content records in order, how the file ended, its CRCs."""
 
     path: Path
     size: int
@@ -74,12 +80,28 @@ class Scan:
     complete: bool = False  # a footer and the closing magic were read
     stop: str | None = None  # why reading stopped early (None when complete)
     readable_bytes: int = 0  # bytes up to the end of the last record read
+    problems: list[str] = field(default_factory=list)  # damage: a CRC fails, bytes after the end
+    notes: list[str] = field(default_factory=list)  # what cannot be checked (a CRC left at 0)
+    chunks: list[ChunkStat] = field(default_factory=list)
+    summary: list[McapRecord] = field(default_factory=list)  # records after DataEnd
+    footer: Footer | None = None
+    crcs_checked: int = 0
+    data_complete: bool = False  # the DataEnd was read: every content record was seen
 
     @property
     def header(self) -> Header:
         first = self.records[0].record
         assert isinstance(first, Header)
         return first
+
+    @property
+    def damaged(self) -> bool:
+        return bool(self.problems)
+
+    @property
+    def cut(self) -> bool:
+        """Some bytes were not read as whole records (a cut-off or unparsable record)."""
+        return self.stop is not None and self.readable_bytes < self.size
 
     def of(self, kind: type[McapRecord]) -> list[Any]:
         return [r.record for r in self.records if isinstance(r.record, kind)]
@@ -92,22 +114,7 @@ def _name(op: int) -> str:
         return f"opcode 0x{op:02x}"
 
 
-def _parse(op: int, body: bytes) -> McapRecord | None:
-    stream = ReadDataStream(io.BytesIO(body))
-    if op == Opcode.MESSAGE:
-        if len(body) < 22:
-            raise ValueError(f"a message record needs at least 22 bytes, has {len(body)}")
-        return Message.read(stream, len(body))
-    parse = _PARSERS.get(op)
-    rec: McapRecord | None = parse(stream) if parse else None
-    if rec is not None and stream.count > len(body):
-        raise ValueError(f"the body is {len(body)} bytes but its fields need {stream.count}")
-    return rec
-
-
-def scan(path: str | Path) -> Scan:
-    """Every readable content record of ``path``; raises :class:`McapFileError` if none can be."""
-    p = Path(path)
+def _read(p: Path) -> bytes:
     try:
         size = p.stat().st_size
         if size > MAX_FILE_BYTES:
@@ -123,59 +130,177 @@ def scan(path: str | Path) -> Scan:
         raise McapFileError(
             f"{p}: not an MCAP file (it does not start with the MCAP magic {MAGIC!r}); {GIVE}"
         )
+    return data
+
+
+def _crc(out: Scan, what: str, stored: int, actual: int) -> None:
+    if stored == 0:
+        out.notes.append(f"{what} has no CRC (0): its bytes cannot be checked")
+        return
+    out.crcs_checked += 1
+    if stored != actual:
+        out.problems.append(
+            f"{what}: CRC mismatch (stored {stored:#010x}, computed {actual:#010x})"
+        )
+
+
+def _chunk(out: Scan, data: bytes, start: int, c: Chunk) -> None:
+    where = f"chunk at byte {start}"
+    try:
+        stream, length = get_chunk_data_stream(c)
+        raw = stream.read(length)
+    except Exception as exn:  # zstd/lz4 raise their own types on damaged data
+        out.problems.append(f"{where}: does not decompress ({exn}); its messages are lost")
+        return
+    before = len(out.problems)
+    _crc(out, where, c.uncompressed_crc, zlib.crc32(raw))
+    if len(out.problems) > before:
+        out.problems[-1] += "; its messages are lost"
+        return
+    try:
+        inner = breakup_chunk(c)
+    except Exception as exn:  # records that do not parse inside a chunk whose CRC matches
+        out.problems.append(f"{where}: its records do not parse ({exn!r}); its messages are lost")
+        return
+    n = 0
+    for r in inner:
+        if isinstance(r, Message):
+            n += 1
+            if not c.message_start_time <= r.log_time <= c.message_end_time:
+                out.problems.append(
+                    f"{where}: a message's log time {r.log_time} is outside the chunk's "
+                    f"[{c.message_start_time}, {c.message_end_time}]"
+                )
+        if isinstance(r, CONTENT):
+            out.records.append(Located(start, r))
+    out.chunks.append(ChunkStat(start, c.compression, len(c.data), c.uncompressed_size, n))
+
+
+def scan(path: str | Path) -> Scan:
+    """Every readable content record of ``path`` and its CRC checks (module docstring); raises
+    :class:`McapFileError` if nothing can be read."""
+    p = Path(path)
+    data = _read(p)
     out = Scan(p, len(data), readable_bytes=len(MAGIC))
-    pos, in_data = len(MAGIC), True
-    while pos < len(data):
-        if len(data) - pos < RECORD_HEADER_BYTES:
-            out.stop = f"the record header at byte {pos} is cut off"
-            break
-        op = data[pos]
-        length = int.from_bytes(data[pos + 1 : pos + RECORD_HEADER_BYTES], "little")
-        end = pos + RECORD_HEADER_BYTES + length
-        if end > len(data):
-            out.stop = (
-                f"the {_name(op)} record at byte {pos} declares {length} bytes but only "
-                f"{len(data) - pos - RECORD_HEADER_BYTES} are in the file (cut off)"
-            )
-            break
+    bio = io.BytesIO(data)
+    records = iter(StreamReader(bio, emit_chunks=True, record_size_limit=len(data)).records)
+    in_data, start = True, len(MAGIC)
+    while True:
+        start = max(bio.tell(), len(MAGIC))
         try:
-            rec = _parse(op, data[pos + RECORD_HEADER_BYTES : end])
-            inner = breakup_chunk(rec) if isinstance(rec, Chunk) else [rec]
-        except Exception as exn:  # mcap's readers raise several types on malformed bodies
-            out.stop = f"the {_name(op)} record at byte {pos} does not parse: {exn}"
+            rec = next(records)
+        except StopIteration:
             break
+        except Exception as exn:  # mcap raises several types on cut or malformed records
+            op = data[start] if start < len(data) else -1
+            if out.footer is not None:
+                out.stop = "the footer is not followed by the closing magic"
+            elif len(data) - start < RECORD_HEADER_BYTES:
+                out.stop = f"the record header at byte {start} is cut off"
+            else:
+                length = int.from_bytes(data[start + 1 : start + RECORD_HEADER_BYTES], "little")
+                have = len(data) - start - RECORD_HEADER_BYTES
+                out.stop = (
+                    f"the {_name(op)} record at byte {start} declares {length} bytes but only "
+                    f"{have} are in the file (cut off)"
+                    if length > have
+                    else f"the {_name(op)} record at byte {start} does not parse: {exn!r}"
+                )
+            break
+        end = bio.tell() if not isinstance(rec, Footer) else start + FOOTER_BYTES
         if not out.records and not isinstance(rec, Header):
-            raise McapFileError(
-                f"{p}: the first record is a {_name(op)}, not the MCAP header; {GIVE}"
+            raise McapFileError(f"{p}: the first record is not the MCAP header; {GIVE}")
+        if in_data and not isinstance(rec, DATA_SECTION):
+            out.problems.append(
+                f"{type(rec).__name__} record at byte {start}: a summary record in the data "
+                "section (the record order is wrong)"
             )
-        if isinstance(rec, DataEnd):
-            in_data = False
-        if in_data:
-            out.records += [Located(pos, r) for r in inner if isinstance(r, CONTENT)]
-        pos = out.readable_bytes = end
-        if isinstance(rec, Footer):
-            out.complete = data[pos : pos + len(MAGIC)] == MAGIC
-            out.stop = None if out.complete else "the footer is not followed by the closing magic"
-            break
-    else:
+        if isinstance(rec, Chunk):
+            _chunk(out, data, start, rec)
+        elif isinstance(rec, Attachment):
+            stored = int.from_bytes(data[end - 4 : end], "little")
+            actual = zlib.crc32(data[start + RECORD_HEADER_BYTES : end - 4])
+            _crc(out, f"attachment {rec.name!r} at byte {start}", stored, actual)
+        elif isinstance(rec, DataEnd):
+            in_data, out.data_complete = False, True
+            _crc(
+                out,
+                f"data section (DataEnd at byte {start})",
+                rec.data_section_crc,
+                zlib.crc32(data[:start]),
+            )
+        elif isinstance(rec, Footer):
+            out.footer = rec
+            begin = rec.summary_start or start
+            _crc(
+                out,
+                f"summary section (Footer at byte {start})",
+                rec.summary_crc,
+                zlib.crc32(data[begin : end - 4]),
+            )
+        if in_data and isinstance(rec, CONTENT):
+            out.records.append(Located(start, rec))
+        elif not in_data and not isinstance(rec, DataEnd | Footer):
+            out.summary.append(rec)
+        out.readable_bytes = end
+    if out.footer is not None and out.stop is None:
+        out.complete = True
+        out.readable_bytes = out.readable_bytes + len(MAGIC)
+        if out.readable_bytes < len(data):
+            out.problems.append(
+                f"{len(data) - out.readable_bytes} trailing bytes after the closing magic "
+                f"(from byte {out.readable_bytes}): another writer wrote over this file?"
+            )
+    elif out.stop is None:
         out.stop = "the file ends without a footer (the writer did not finish)"
+    if in_data:
+        out.notes.append("no DataEnd (the writer did not finish): the data-section CRC is unknown")
     if not out.records:
         raise McapFileError(f"{p}: no MCAP header could be read ({out.stop}); {GIVE}")
     return out
 
 
+def create(path: str | Path, overwrite: bool = False) -> io.BufferedWriter:
+    """Open ``path`` for writing, created exclusively: an existing file is an error
+    (``FileExistsError``) unless ``overwrite``, and even then it is replaced only once this
+    process has the new file (written beside it, renamed over it by :func:`commit`)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if not overwrite:
+        return open(p, "xb")  # noqa: SIM115 - the caller closes it
+    return open(p.with_name(f".{p.name}.{os.getpid()}.tmp"), "xb")  # noqa: SIM115
+
+
+def commit(fh: io.BufferedWriter, path: str | Path) -> None:
+    """Close ``fh`` (from :func:`create`); a replacement is renamed over ``path`` now."""
+    fh.close()
+    tmp = Path(fh.name) if isinstance(fh.name, str) else None
+    if tmp is not None and tmp != Path(path) and tmp.name.endswith(".tmp"):
+        os.replace(tmp, path)
+
+
+def writer(fh: Any, chunk_size: int = CHUNK_BYTES) -> Writer:
+    """The writer of every file commap writes: chunked, zstd, chunk and data CRCs, indexed."""
+    return Writer(
+        fh,
+        chunk_size=chunk_size,
+        compression=CompressionType.ZSTD,
+        enable_crcs=True,
+        enable_data_crcs=True,
+    )
+
+
 class RecordWriter:
-    """A new, chunked and indexed MCAP file that content records are copied into.
+    """A new MCAP file (chunked, zstd, CRCs, indexed) that content records are copied into.
 
     Schema and channel ids are renumbered as they are registered; messages refer to the ids of
-    the source. Uncompressed, so it needs no codec beyond ``mcap`` itself.
+    the source. The file is created exclusively (:func:`create`).
     """
 
-    def __init__(self, path: str | Path, header: Header) -> None:
+    def __init__(self, path: str | Path, header: Header, overwrite: bool = False) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
-        self.writer = Writer(self._fh, compression=CompressionType.NONE)
+        self._fh = create(self.path, overwrite)
+        self.writer = writer(self._fh)
         self.writer.start(profile=header.profile, library=header.library)
         self._schemas: dict[int, int] = {0: 0}
         self._channels: dict[int, int] = {}
@@ -212,4 +337,9 @@ class RecordWriter:
 
     def finish(self) -> None:
         self.writer.finish()
+        commit(self._fh, self.path)
+
+    def abandon(self) -> None:
+        """Close and delete the unfinished output (after an error: no half-written file)."""
         self._fh.close()
+        Path(self._fh.name).unlink(missing_ok=True)

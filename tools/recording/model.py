@@ -1,9 +1,10 @@
 """A commap recording, opened and validated: its run, its messages, and the messages by tick.
 
 :func:`open_recording` reads an MCAP file written by ``commap world`` (DESIGN.md §6) with
-:func:`tools.recording.mcapio.scan`, so a truncated file (a killed writer) opens too, up to its last whole
-record. It checks what every tool relies on — the ``commap`` metadata, the protocol version, the
-Hello that carries the run's :class:`~protocol.config.RunConfig`, the true map — and raises
+:func:`tools.recording.mcapio.scan`, so a truncated file (a killed writer) opens too, up to its
+last whole record; a file whose CRCs fail does not (its bytes are not the ones recorded). It
+checks what every tool relies on — the ``commap`` metadata, the protocol version, the Hello that
+carries the run's :class:`~protocol.config.RunConfig`, the true map — and raises
 :class:`RecordingError` with a one-line message naming the file, the record and the fix.
 
 :func:`ticks` groups the messages of the lockstep by tick (Sense and Move carry their tick; the
@@ -183,13 +184,24 @@ def _config(msgs: list[Msg], path: Path, where: Any) -> RunConfig:
     return configs[0]
 
 
-def open_recording(path: str | Path) -> Recording:
-    """Open and validate a commap recording; raises :class:`RecordingError`."""
+def damaged(sc: Scan) -> RecordingError:
+    more = f" (and {len(sc.problems) - 1} more)" if len(sc.problems) > 1 else ""
+    return RecordingError(
+        f"{sc.path}: damaged: {sc.problems[0]}{more}; its figures cannot be trusted: see "
+        f"`commap doctor {sc.path}`; `commap recover` keeps what is intact"
+    )
+
+
+def open_recording(path: str | Path, allow_damaged: bool = False) -> Recording:
+    """Open and validate a commap recording; raises :class:`RecordingError`, also when a CRC
+    fails (unless ``allow_damaged``: ``commap doctor`` reads on to name every problem)."""
     p = Path(path)
     try:
         sc = scan(p)
     except McapFileError as exn:
         raise RecordingError(str(exn)) from None
+    if sc.damaged and not allow_damaged:
+        raise damaged(sc)
     meta, summary = _metadata(sc, p)
     _check_version(meta, p)
     run_id = meta.get("run_id", "")

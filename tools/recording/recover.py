@@ -1,9 +1,13 @@
-"""``commap recover``: copy every readable record of a truncated MCAP file into a finished one.
+"""``commap recover``: copy every readable record of an MCAP file into a new, finished one.
 
 A writer killed with SIGKILL leaves the records it had flushed, the last one possibly cut off,
-and no summary or index. :func:`tools.recording.mcapio.scan` reads up to the last whole record; the
-records are streamed in order into a new chunked, indexed file that any MCAP reader opens.
-Works on any MCAP file, not only commap recordings.
+and no summary or index. :func:`tools.recording.mcapio.scan` reads them with ``mcap``'s stream
+reader up to the last whole record; they are streamed in order into a new chunked, compressed,
+indexed file (what live recordings are), which any MCAP reader opens. Works on any MCAP file.
+
+Nothing was lost when every byte of the input was read as whole records and no CRC failed (a
+file that only lacks its summary, as ``mcap recover`` counts it); records were lost when a record
+was cut off or unreadable, or a chunk failed its CRC (its messages are not copied).
 """
 
 from __future__ import annotations
@@ -25,17 +29,21 @@ class Recovery:
     target: Path
     messages: int  # messages copied
     records: int  # content records copied (header, schemas, channels, messages, ...)
-    complete: bool  # the source was a finished file: nothing was lost
-    stop: str | None  # where and why reading the source stopped
+    finished: bool  # the source had its footer (it was a finished file)
+    lost: list[str]  # what could not be copied, one line each (empty: nothing lost)
     readable_bytes: int
     source_bytes: int
+
+    @property
+    def complete(self) -> bool:
+        return not self.lost
 
     @property
     def exit_code(self) -> int:
         return EXIT_COMPLETE if self.complete else EXIT_SOME_LOST
 
 
-def recover(source: str | Path, target: str | Path) -> Recovery:
+def recover(source: str | Path, target: str | Path, overwrite: bool = False) -> Recovery:
     """Stream the readable records of ``source`` into ``target``; raises :class:`RecordingError`
     when nothing can be read (not MCAP, empty) or ``target`` is ``source``."""
     src, dst = Path(source), Path(target)
@@ -45,23 +53,20 @@ def recover(source: str | Path, target: str | Path) -> Recovery:
         sc = scan(src)
     except McapFileError as exn:
         raise RecordingError(f"{exn}; nothing to recover") from None
-    w = RecordWriter(dst, sc.header)
+    w = RecordWriter(dst, sc.header, overwrite)
     try:
         for loc in sc.records[1:]:
             w.copy(loc.record)
-    finally:
-        w.finish()
+    except BaseException:
+        w.abandon()
+        raise
+    w.finish()
+    lost = list(sc.problems)
+    if sc.cut and not sc.data_complete:  # a cut in the summary loses no content
+        lost.append(f"reading stopped: {sc.stop} ({sc.size - sc.readable_bytes} B not read)")
     n_msgs = sum(isinstance(loc.record, Message) for loc in sc.records)
-    stop = sc.stop
     if w.messages != n_msgs:  # messages of a channel no record defines cannot be attributed
-        stop = f"{n_msgs - w.messages} messages name a channel no record defines; not copied"
+        lost.append(f"{n_msgs - w.messages} messages name a channel no record defines")
     return Recovery(
-        src,
-        dst,
-        w.messages,
-        len(sc.records),
-        sc.complete and w.messages == n_msgs,
-        stop,
-        sc.readable_bytes,
-        sc.size,
+        src, dst, w.messages, len(sc.records), sc.complete, lost, sc.readable_bytes, sc.size
     )

@@ -11,6 +11,7 @@ decode to ½. Matplotlib's object API with the Agg canvas: no global pyplot stat
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -157,9 +158,18 @@ class _Frame:
 
 
 def render(
-    rec: Recording, out: str | Path, tick: int | None = None, gif: bool = False, dpi: int = 90
+    rec: Recording,
+    out: str | Path,
+    tick: int | None = None,
+    gif: bool = False,
+    dpi: int = 90,
+    overwrite: bool = False,
+    progress: Callable[[Iterator[Any], int], Iterator[Any]] | None = None,
 ) -> Rendered:
-    """PNGs (one per tick, or only ``tick``) and optionally an animated GIF of every tick."""
+    """PNGs (one per tick, or only ``tick``) and optionally an animated GIF of every tick.
+
+    Files that exist are refused before any drawing unless ``overwrite``; ``progress`` wraps
+    the replay of the ticks (a progress bar)."""
     run = ticks(rec)
     n = len(run.ticks)
     if n == 0:
@@ -167,6 +177,19 @@ def render(
     if tick is not None and not 0 <= tick < n:
         raise RecordingError(f"{rec.path}: --tick {tick} is outside the recorded ticks 0..{n - 1}")
     out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise RecordingError(f"--out {out_dir} is a file, not a directory; give a directory")
+    wanted_files = [
+        out_dir / f"{rec.run_id}-tick{t:04d}.png"
+        for t in ([tick] if tick is not None else range(n))
+    ]
+    wanted_files += [out_dir / f"{rec.run_id}.gif"] if gif else []
+    there = [f for f in wanted_files if f.exists()]
+    if there and not overwrite:
+        raise RecordingError(
+            f"{there[0]} exists ({len(there)} of the files to draw do); give another --out, or "
+            "--force to replace them"
+        )
     out_dir.mkdir(parents=True, exist_ok=True)
     frame, res = _Frame(rec, dpi), Rendered(ticks=n)
     dec = decode_run(rec, run)
@@ -177,7 +200,8 @@ def render(
     title = (
         f"run {rec.run_id} · scenario {rec.scenario.get('name', '?')} · {rec.config.mode.upper()}"
     )
-    for t, step in replay_steps(rec, run):
+    wrap = progress or (lambda it, n: it)
+    for t, step in wrap(replay_steps(rec, run), len(run.ticks)):
         if tick is not None and t.tick > tick and not gif:
             break
         got = dec.link[t.tick].received if t.tick < len(dec.link) else None

@@ -19,12 +19,12 @@ The first difference stops the replay and is reported as a :class:`Divergence`.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import zenoh
 
 from protocol import sim
 from protocol.config import RunConfig
@@ -186,8 +186,11 @@ def _check_tick(rp: Replayer, t: Tick, helped: bool, cols: int) -> tuple[int, Di
     return n, d
 
 
-def verify(rec: Recording) -> Verification:
-    """Replay ``rec`` with fresh agents and compare everything they produce (module docstring)."""
+def verify(
+    rec: Recording, progress: Callable[[Iterator[Tick], int], Iterator[Tick]] | None = None
+) -> Verification:
+    """Replay ``rec`` with fresh agents and compare everything they produce (module docstring);
+    ``progress`` wraps the ticks (a progress bar)."""
     run = ticks(rec)
     for t in run.ticks:  # undecodable bytes are bad input (RecordingError), not a divergence
         if t.path is not None:
@@ -198,7 +201,7 @@ def verify(rec: Recording) -> Verification:
     rp = Replayer(rec.config, check=True)
     cols, ended = rec.config.shape[1], run.end is not None or run.abort is not None
     done = n_msgs = 0
-    for t in run.ticks:
+    for t in (progress or (lambda it, n: it))(iter(run.ticks), len(run.ticks)):
         try:
             n, d = _check_tick(rp, t, run.helped(rec.config, t.tick), cols)
         except ProtocolError as exn:  # a recorded abstraction equal to the one made, yet bad
@@ -223,7 +226,7 @@ def replay_steps(rec: Recording, run: Run | None = None) -> Iterator[tuple[Tick,
 
 def republish(
     rec: Recording,
-    session: zenoh.Session,
+    session: Any,  # a zenoh.Session (zenoh is imported by the command that opens it)
     rate: float = 1.0,
     run_id: str | None = None,
     wait_s: float = 5.0,
@@ -241,6 +244,8 @@ def republish(
     msgs = [m for m in rec.messages if m.suffix]
     if not msgs:
         return
+    import zenoh
+
     block = zenoh.CongestionControl.BLOCK
     run = run_id or rec.run_id
     pubs = {
@@ -263,6 +268,6 @@ def republish(
         p.undeclare()
 
 
-def _matched(pub: zenoh.Publisher) -> bool:
+def _matched(pub: Any) -> bool:
     status: object = pub.matching_status  # a MatchingStatus at run time (a bool in the stubs)
     return bool(getattr(status, "matching", status))

@@ -1,0 +1,255 @@
+"""``commap run``, ``experiment`` and ``sweep``: episodes in this process, one or many.
+
+Every output path is checked before the computation starts (a 500-run table is never lost to a
+bad ``--json``); the heavy modules (agents, scipy) are imported by the commands, not at the top.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..cliutil import (
+    EXIT_NOT_AS_HOPED,
+    EXIT_OK,
+    UsageError,
+    add_force_arg,
+    add_mode_arg,
+    add_scenario_arg,
+    check_output,
+    check_output_dir,
+    command,
+    progress,
+)
+
+if TYPE_CHECKING:
+    from world.episode import Episode
+
+ROWS = ("cost", "steps", "reached", "paper_bits", "payload_bytes")
+
+
+def episode_dict(ep: Episode) -> dict[str, Any]:
+    return {
+        "mode": ep.mode,
+        "reached": ep.reached,
+        "steps": ep.steps,
+        "cost": ep.cost,
+        "oracle_cost": ep.oracle_cost,
+        "paper_bits": ep.paper_bits,
+        "payload_bytes": ep.payload_bytes,
+        "path_bits": ep.path_bits,
+        "path_bytes": ep.path_bytes,
+        "messages": ep.messages,
+        "thetas": ep.thetas,
+        "trail": [list(c) for c in ep.trail],
+    }
+
+
+def _write_json(path: str, doc: Any, force: bool) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w" if force else "x") as fh:
+        json.dump(doc, fh, indent=1)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    check_output(args.json, args.force)
+    from tools.inprocess import run_episode
+    from world.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    ep = run_episode(scen, args.mode)
+    dt = time.perf_counter() - t0
+    outcome = "reached the goal" if ep.reached else f"stopped at the step cap ({scen.max_steps})"
+    print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
+    print(
+        f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   "
+        f"ratio {ep.cost / ep.oracle_cost:.3f}"
+    )
+    print(
+        f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
+        f"{ep.payload_bytes} payload bytes"
+    )
+    print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
+    if args.json:
+        _write_json(args.json, episode_dict(ep), args.force)
+    return EXIT_OK if ep.reached else EXIT_NOT_AS_HOPED
+
+
+def format_table(tb: dict[str, Any]) -> str:
+    """The paper's Table I/II layout, plus our extra rows."""
+    from tools.experiment import FRAMEWORKS
+
+    fw = tb["frameworks"]
+    head = f"{'':>14}" + "".join(
+        f"{n:>18}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
+    )
+    lines = [head]
+
+    def row(label: str, key: str, fmt: str) -> None:
+        cells = []
+        for f in FRAMEWORKS:
+            v = fw[f].get(key)
+            cells.append(f"{'-':>18}" if v is None else f"{v:>18{fmt}}")
+        lines.append(f"{label:>14}" + "".join(cells))
+
+    row("failures", "failures", "d")
+    row("neutral", "neutral", "d")
+    row("r_time", "r_time", ".3f")
+    row("r_bits", "r_bits", ".3f")
+    row("r_oracle", "r_oracle", ".3f")
+    row("reached", "reached", "d")
+    row("mean steps", "mean_steps", ".1f")
+    row("paper bits", "paper_bits", "d")
+    row("payload bytes", "payload_bytes", "d")
+    return "\n".join(lines)
+
+
+def _check_counts(args: argparse.Namespace) -> None:
+    if args.sims < 1:
+        raise UsageError(f"--sims {args.sims}: give at least 1 simulation")
+    if args.jobs < 0:
+        raise UsageError(f"--jobs {args.jobs}: give 0 (all cores) or a positive number")
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    _check_counts(args)
+    for out in (args.json, args.csv):
+        check_output(out, args.force)
+    if args.plot:
+        check_output_dir(args.plot)
+    from tools.experiment import FRAMEWORKS, default_jobs, run_experiment, tables
+    from world.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    jobs = args.jobs or default_jobs()
+    t0 = time.perf_counter()
+    results = run_experiment(
+        scen,
+        args.sims,
+        seed=args.seed,
+        jobs=jobs,
+        progress=lambda it, n: progress(it, n, "sim", args.quiet),
+    )
+    dt = time.perf_counter() - t0
+    tb = tables(results)
+    tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
+    print(
+        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
+        f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)"
+    )
+    print(format_table(tb))
+    print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
+    if args.json:
+        _write_json(args.json, tb, args.force)
+    if args.plot:
+        from tools.plots import plot_experiment  # matplotlib only when asked for
+
+        for path in plot_experiment(tb, Path(args.plot), scen.name):
+            print(f"figure: {path}")
+    if args.csv:
+        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.csv, "w" if args.force else "x", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["sim", "oracle"] + [f"{f}_{k}" for f in FRAMEWORKS for k in ROWS])
+            for r in results:
+                w.writerow([r.index, r.oracle] + [r.runs[f][k] for f in FRAMEWORKS for k in ROWS])
+    return EXIT_OK
+
+
+def _lambdas(text: str) -> list[float]:
+    try:
+        lambdas = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError(
+            f"--lambdas {text!r} must be comma-separated numbers, e.g. 0,0.002,0.01"
+        ) from None
+    if not lambdas or min(lambdas) < 0 or any(x != x or x == float("inf") for x in lambdas):
+        raise UsageError("give at least one finite λ₀ >= 0 with --lambdas")
+    return lambdas
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    _check_counts(args)
+    lambdas = _lambdas(args.lambdas)
+    check_output(args.json, args.force)
+    if args.plot:
+        check_output_dir(args.plot)
+    from tools.experiment import default_jobs
+    from tools.sweep import run_sweep
+    from world.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    if not args.quiet:
+        n = args.sims * (len(lambdas) + 1)
+        print(
+            f"sweep: {n} episodes ({len(lambdas)} λ₀ values + FI/U, {args.sims} each)…",
+            file=sys.stderr,
+            flush=True,
+        )
+    sw = run_sweep(
+        scen,
+        lambdas,
+        args.sims,
+        seed=args.seed,
+        jobs=args.jobs or default_jobs(),
+        progress=lambda it, n: progress(it, n, "episode", args.quiet),
+    )
+    print(
+        f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
+    print(f"{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
+    for p in sw["points"]:
+        print(f"{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
+    print(f"{'FI':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
+    print(f"{'U':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
+    if args.json:
+        _write_json(args.json, sw, args.force)
+    if args.plot:
+        from tools.plots import plot_sweep
+
+        print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
+    return EXIT_OK
+
+
+def _add_many(p: argparse.ArgumentParser, sims: int) -> None:
+    add_scenario_arg(p)
+    p.add_argument("--sims", type=int, default=sims, help="number of simulations (random routes)")
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="simulation s draws from default_rng([seed, s])"
+    )
+
+
+def register(sub: Any) -> None:
+    r = command(sub, "run", "one episode in one process (no Zenoh)")
+    add_scenario_arg(r)
+    add_mode_arg(r)
+    r.add_argument("--json", metavar="PATH", help="also write the episode to this JSON file")
+    add_force_arg(r)
+    r.set_defaults(func=cmd_run)
+
+    e = command(sub, "experiment", "the paper's experiment: FI, AS and U over many simulations")
+    _add_many(e, 500)
+    e.add_argument("--json", metavar="PATH", help="write the tables to this JSON file")
+    e.add_argument("--csv", metavar="PATH", help="write one row per simulation to this CSV file")
+    e.add_argument("--plot", metavar="DIR", help="write the figures (r_time, r_bits) to DIR")
+    add_force_arg(e)
+    e.set_defaults(func=cmd_experiment)
+
+    s = command(sub, "sweep", "the λ₀ trade-off: AS bits against time, FI and U as references")
+    _add_many(s, 50)
+    s.add_argument(
+        "--lambdas", required=True, help="comma-separated λ₀ values, e.g. 0,0.001,0.004,0.02"
+    )
+    s.add_argument("--json", metavar="PATH", help="write the points to this JSON file")
+    s.add_argument("--plot", metavar="DIR", help="write the trade-off figure to DIR")
+    add_force_arg(s)
+    s.set_defaults(func=cmd_sweep)

@@ -1,0 +1,207 @@
+"""``commap world``, ``seeker``, ``supporter`` and ``demo``: a run as processes over Zenoh.
+
+The world and the robots log what they are doing (INFO, printed unless ``--quiet``): where the
+world listens, whom it waits for, the tick every few seconds; when a robot joined and how the run
+ended. Zenoh and the agents are imported by the commands, not at the top (``--help`` is instant).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import signal
+import sys
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from ..cliutil import (
+    EXIT_OK,
+    EXIT_PEER_LOST,
+    UsageError,
+    add_force_arg,
+    add_mode_arg,
+    add_scenario_arg,
+    check_output,
+    command,
+    new_run_id,
+)
+from ..latency import add_latency_arg
+from ..net import add_network_args
+
+if TYPE_CHECKING:
+    from protocol.config import RunConfig
+    from world.node import WorldResult
+
+    from ..robot import Node
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def format_summary(res: WorldResult) -> list[str]:
+    from ..summary import summary_lines
+
+    ep = res.episode
+    outcome = "reached the goal" if ep.reached else "stopped at the step cap"
+    lines = summary_lines(
+        f"{outcome} in {ep.steps} steps",
+        ep.cost,
+        ep.messages,
+        ep.paper_bits,
+        ep.payload_bytes,
+        ep.path_bits,
+        ep.path_bytes,
+        res.fi_bits,
+        ep.steps,
+        res.reports,
+    )
+    if res.record:
+        lines.append(f"recording: {res.record}")
+    return lines
+
+
+def cmd_world(args: argparse.Namespace) -> int:
+    from protocol.keys import check_run_id
+
+    try:
+        run_id = check_run_id(args.run_id or new_run_id("run"))
+    except ValueError as exn:
+        raise UsageError(f"--run-id: {exn}") from None
+    record = args.record if args.record is not None else f"runs/{run_id}.mcap"
+    check_output(record or None, args.force)
+    check_output(args.summary, args.force)
+    from world.errors import PeerLost
+    from world.node import serve_world
+    from world.scenario import load_scenario
+
+    from ..net import zenoh_config
+    from .episodes import episode_dict
+
+    scen = load_scenario(args.scenario)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    if not args.quiet:
+        where = f"recording to {record}" if record else "not recording"
+        print(
+            f"commap world: run {run_id}, listening on {args.listen}, {where}",
+            file=sys.stderr,
+            flush=True,
+        )
+    try:
+        res = serve_world(
+            scen,
+            args.mode,
+            zenoh_config(args, router=True),
+            run_id,
+            record or None,
+            args.pace,
+            args.join_timeout,
+            overwrite=args.force,
+        )
+    except PeerLost as exn:
+        print(f"commap world: peer lost: {exn}", file=sys.stderr)
+        return EXIT_PEER_LOST
+    except KeyboardInterrupt:
+        print(f"commap world: interrupted; recording finished at {record}", file=sys.stderr)
+        return EXIT_PEER_LOST
+    print(f"run {run_id}: " + "\n  ".join(format_summary(res)), flush=True)
+    if args.summary:
+        ep = res.episode
+        doc = {
+            "run_id": run_id,
+            "fi_bits": res.fi_bits,
+            "reports": res.reports,
+            "record": res.record,
+            **episode_dict(ep),
+            "payloads": [p.hex() for p in ep.payloads],
+            "tick_seconds": ep.tick_seconds,
+        }
+        with open(args.summary, "w" if args.force else "x") as fh:
+            json.dump(doc, fh, indent=1)
+    return EXIT_OK
+
+
+def cmd_robot(args: argparse.Namespace) -> int:
+    from seeker.node import SeekerNode
+    from supporter.node import SupporterNode
+
+    from ..net import zenoh_config
+    from ..robot import run_robot
+
+    make: Callable[[RunConfig], Node] = SeekerNode
+    if args.command == "supporter":
+        make = functools.partial(SupporterNode, speculate=not args.no_speculate)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    if not args.quiet:
+        print(
+            f"commap {args.command}: waiting for a world's hello at {args.connect}",
+            file=sys.stderr,
+            flush=True,
+        )
+    try:
+        return run_robot(
+            args.command, make, zenoh_config(args, router=False), args.run_id, args.join_timeout
+        )
+    except KeyboardInterrupt:
+        return EXIT_PEER_LOST
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from ..demo import run_demo
+
+    t0 = time.perf_counter()
+    code, text, _ = run_demo(
+        args.scenario, args.mode, args.timeout, speculate=not args.no_speculate
+    )
+    print(text)
+    print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
+    return code
+
+
+def add_speculate_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-speculate",
+        action="store_true",
+        help="the Supporter does no work ahead of the Seeker's path (same bytes, slower ticks)",
+    )
+
+
+def register(sub: Any) -> None:
+    w = command(sub, "world", "the world: truth, clock, sensing, Zenoh router and recorder")
+    add_scenario_arg(w)
+    add_mode_arg(w)
+    w.add_argument(
+        "--record",
+        metavar="FILE",
+        help="the MCAP recording (default runs/<run-id>.mcap; '' for none)",
+    )
+    w.add_argument(
+        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
+    )
+    w.add_argument(
+        "--join-timeout", type=float, default=30.0, help="seconds to wait for the robots"
+    )
+    w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
+    add_force_arg(w)
+    add_network_args(w, router=True)
+    add_latency_arg(w)
+    w.set_defaults(func=cmd_world)
+    for role in ("seeker", "supporter"):
+        r = command(sub, role, f"the {role} robot (needs only the world's endpoint)")
+        r.add_argument(
+            "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
+        )
+        if role == "supporter":
+            add_speculate_arg(r)
+        add_network_args(r, router=False)
+        add_latency_arg(r)
+        r.set_defaults(func=cmd_robot)
+    d = command(sub, "demo", "world, seeker and supporter as three processes on this machine")
+    add_scenario_arg(d)
+    add_mode_arg(d)
+    d.add_argument("--timeout", type=float, default=600.0, help="seconds before the demo gives up")
+    add_speculate_arg(d)
+    add_latency_arg(d)
+    d.set_defaults(func=cmd_demo)

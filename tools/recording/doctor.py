@@ -1,0 +1,123 @@
+"""``commap doctor``: is a recording whole? One line per problem (the ``mcap doctor`` habit).
+
+MCAP level (:func:`tools.recording.mcapio.scan`): the structure (magic, header first, records
+that parse, footer and closing magic, no trailing bytes, no summary record in the data section),
+every CRC (each chunk's, each attachment's, the data section's, the summary's; a CRC left at 0
+cannot be checked, which is a problem too), and the summary against the data: the Statistics
+record's counts and time range, one chunk index per chunk at its offset, one attachment index
+per attachment. commap level: the file opens as a recording, every tick is whole (it has its
+Move, and while the Supporter flies its Sense, Path and Abstraction), the run has its End, and
+the writer's summary metadata agrees with the figures recomputed from the bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.records import Attachment, AttachmentIndex, Channel, ChunkIndex, Message, Metadata
+from mcap.records import Statistics as McapStatistics
+
+from protocol.errors import ProtocolError
+
+from .mcapio import McapFileError, Scan, scan
+from .model import RecordingError, open_recording, ticks
+
+
+@dataclass
+class Diagnosis:
+    path: Path
+    problems: list[str] = field(default_factory=list)
+    messages: int = 0
+    chunks: int = 0
+    crcs_checked: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def summary_problems(sc: Scan) -> list[str]:
+    """The summary section against the data section (only for a finished file)."""
+    if not sc.complete:
+        return []
+    out: list[str] = []
+    stats = [r for r in sc.summary if isinstance(r, McapStatistics)]
+    msgs = [r.record for r in sc.records if isinstance(r.record, Message)]
+    counts = {
+        "message_count": len(msgs),
+        "channel_count": len({r.id for r in sc.of(Channel)}),
+        "attachment_count": len(sc.of(Attachment)),
+        "metadata_count": len(sc.of(Metadata)),
+        "chunk_count": len(sc.chunks),
+    }
+    if len(stats) != 1:
+        out.append(f"the summary has {len(stats)} Statistics records, not 1")
+    else:
+        st = stats[0]
+        for k, v in counts.items():
+            if getattr(st, k) != v:
+                out.append(f"summary Statistics: {k} is {getattr(st, k)}, the data section has {v}")
+        if msgs and (st.message_start_time, st.message_end_time) != (
+            min(m.log_time for m in msgs),
+            max(m.log_time for m in msgs),
+        ):
+            out.append("summary Statistics: the message time range differs from the messages'")
+    offsets = sorted(r.chunk_start_offset for r in sc.summary if isinstance(r, ChunkIndex))
+    if offsets != [c.offset for c in sc.chunks]:
+        out.append(
+            f"summary chunk indexes point at {len(offsets)} offsets that are not the "
+            f"{len(sc.chunks)} chunks' offsets"
+        )
+    n_att = sum(isinstance(r, AttachmentIndex) for r in sc.summary)
+    if n_att != counts["attachment_count"]:
+        out.append(
+            f"the summary indexes {n_att} attachments, the file has {counts['attachment_count']}"
+        )
+    return out
+
+
+def diagnose(path: str | Path) -> Diagnosis:
+    """Every problem of ``path``, one line each (module docstring)."""
+    d = Diagnosis(Path(path))
+    try:
+        sc = scan(path)
+    except McapFileError as exn:
+        d.problems.append(str(exn))
+        return d
+    d.messages = sum(isinstance(r.record, Message) for r in sc.records)
+    d.chunks, d.crcs_checked = len(sc.chunks), sc.crcs_checked
+    d.problems += sc.problems + sc.notes
+    if not sc.complete:
+        d.problems.append(f"not finished: {sc.stop}")
+    d.problems += summary_problems(sc)
+    if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
+        d.problems.append("the commap-level checks were skipped: the file is damaged")
+    else:
+        d.problems += commap_problems(sc.path)
+    return d
+
+
+def commap_problems(path: Path) -> list[str]:
+    """The commap-level checks; the lines name the record (see :class:`RecordingError`)."""
+    from .info import info  # the agents' decoding: only once the file itself is sound
+
+    try:
+        rec = open_recording(path, allow_damaged=True)
+        run = ticks(rec)
+        out = []
+        for t in run.ticks:
+            if t.move is None:
+                out.append(
+                    f"{rec.where(t.seeker_msg, t.tick)}: tick {t.tick} is not whole (no Move)"
+                )
+        if run.end is None and run.abort is None:
+            out.append(f"{path}: no End or Abort recorded: the run did not finish")
+        i = info(rec)
+        if i.summary_agrees is False:
+            out.append(f"{path}: the writer's summary metadata differs from the recorded bytes")
+        elif i.summary_agrees is None:
+            out.append(f"{path}: no summary metadata (the writer did not finish the run)")
+        return out
+    except (RecordingError, ProtocolError) as exn:
+        return [str(exn)]
