@@ -115,12 +115,3 @@ def cmd_map(args: argparse.Namespace) -> int:
         print(f"commap map: this scenario cannot run yet: {exn}", file=sys.stderr)
         return 1
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``commap map`` to the command line."""
-    m = sub.add_parser("map", help="draw a scenario's map as loaded, with starts, goal and route")
-    m.add_argument("scenario", help="realistic | maze | a scenario TOML file")
-    m.add_argument("--out", help="write a PNG picture here")
-    m.add_argument("--ascii", action="store_true", help="print the map in the terminal")
-    m.set_defaults(func=cmd_map)

@@ -168,18 +168,3 @@ def cmd_scenario_new(args: argparse.Namespace) -> int:
     out.write_text(text)
     print(f"scenario: {out} (check it with: commap map {out} --out {out.with_suffix('.png')})")
     return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``commap scenario new`` to the command line."""
-    s = sub.add_parser("scenario", help="make scenarios")
-    ssub = s.add_subparsers(dest="scenario_command", required=True)
-    n = ssub.add_parser("new", help="write an annotated scenario for a map file")
-    n.add_argument("map_file", help="a ROS map_server YAML, a Moving AI .map or a .npy")
-    n.add_argument("--size", type=int, default=64, help="cells on the longer side (default 64)")
-    n.add_argument("--out", required=True, help="the scenario TOML to write")
-    n.add_argument("--resample", choices=("mean", "max"), default="max")
-    n.add_argument("--unknown", choices=("prior", "free", "occupied"), default="prior")
-    n.add_argument("--crop", choices=("known",), help="crop to the known cells first")
-    n.add_argument("--force", action="store_true", help="overwrite --out")
-    n.set_defaults(func=cmd_scenario_new)

@@ -8,6 +8,7 @@ several methods, each draws its own curve over the same simulations.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -42,19 +43,22 @@ def run_sweep(
     seed: int = 0,
     jobs: int = 1,
     methods: tuple[str, ...] | None = None,
+    progress: Callable[[Iterator[dict[str, Any]], int], Iterator[dict[str, Any]]] | None = None,
 ) -> dict[str, Any]:
-    """``points``: the scenario's method; ``methods``: every method's points (``methods``
-    defaults to the scenario's own)."""
+    """The baseline (FI, U, oracle) and AS at each λ₀, over ``sims`` simulations: ``points`` for
+    the scenario's method, ``methods`` every method's points (``methods`` defaults to the
+    scenario's own); ``progress`` wraps the stream of finished episodes (a progress bar)."""
     methods = methods or (scen.method,)
     tasks: list[tuple[Scenario, int, int, float | None, str]] = [
         (scen, seed, s, None, "") for s in range(sims)
     ]
     tasks += [(scen, seed, s, lam, m) for m in methods for lam in lambdas for s in range(sims)]
+    wrap = progress or (lambda it, n: it)
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_task, tasks))
+            results = list(wrap(pool.map(_task, tasks), len(tasks)))
     else:
-        results = [_task(t) for t in tasks]
+        results = list(wrap((_task(t) for t in tasks), len(tasks)))
     base = {r["s"]: r for r in results if "lambda0" not in r}
     curves = {m: _points(results, base, lambdas, m) for m in methods}
     return {

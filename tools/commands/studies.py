@@ -1,0 +1,111 @@
+"""``commap suite`` and ``commap seeds``: the map suite, and the realistic map-seed scan.
+
+Both run many in-process episodes; like ``experiment``, they import the agents only when run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from ..cliutil import EXIT_OK, UsageError, add_force_arg, check_output, command
+from .episodes import FRAMEWORKS_HELP, _write_json
+
+
+def cmd_suite(args: argparse.Namespace) -> int:
+    check_output(args.json, args.force)
+    from tools.experiment import default_jobs
+    from tools.suite import format_suite, run_suite, suite_scenarios
+
+    sources = args.scenarios or suite_scenarios()
+    sims, steps, route = (2, 60, 12) if args.quick else (args.sims, None, None)
+    if args.quick and not args.scenarios:
+        sources = sources[:2]
+    t0 = time.perf_counter()
+    rows = run_suite(sources, sims, args.seed, args.jobs or default_jobs(), steps, route)
+    print(
+        f"suite: {len(rows)} scenarios, {sims} simulations each, {time.perf_counter() - t0:.1f} s"
+    )
+    print(format_suite(rows))
+    if args.json:
+        _write_json(args.json, rows, args.force)
+    return EXIT_OK
+
+
+def _seed_range(text: str) -> list[int]:
+    lo, _, hi = text.partition("-")
+    try:
+        return list(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise UsageError(f"--seeds {text!r} must be N or FIRST-LAST, e.g. 40-59") from None
+
+
+def cmd_seeds(args: argparse.Namespace) -> int:
+    seeds = _seed_range(args.seeds)
+    check_output(args.json, args.force)
+    from tools.experiment import default_jobs, parse_frameworks
+    from tools.seeds import scan, seed_table
+
+    t0 = time.perf_counter()
+    out: Any
+    if not args.table:
+        rows = scan(seeds)
+        print(
+            "U's cost over the optimal path per realistic map seed, worst first "
+            f"({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}{'U/oracle':>10}  start -> goal")
+        for r in rows:
+            print(f"{r['seed']:>6}{r['u_ratio']:>10.3f}  {r['start']} -> {r['goal']}")
+        out = rows
+    else:
+        frameworks = parse_frameworks(args.frameworks)
+        out = seed_table(seeds, args.sims, frameworks, args.seed, args.jobs or default_jobs())
+        print(
+            f"{len(seeds)} map seeds x {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
+        )
+        print(f"{'seed':>6}" + "".join(f"{f + ' r_or':>15}" for f in frameworks))
+        for p in out["per_seed"]:
+            print(
+                f"{p['seed']:>6}"
+                + "".join(f"{p['frameworks'][f]['r_oracle']:>15.3f}" for f in frameworks)
+            )
+        for k in ("r_time", "r_oracle", "r_bits"):
+            cells = []
+            for f in frameworks:
+                v = out["summary"][f].get(k)
+                cells.append(f"{'-':>15}" if v is None else f"{v['mean']:>8.3f} ±{v['std']:<5.2f}")
+            print(f"{k:>6}" + "".join(f"{c:>15}" for c in cells))
+    if args.json:
+        _write_json(args.json, out, args.force)
+    return EXIT_OK
+
+
+def register(sub: Any) -> None:
+    su = command(
+        sub, "suite", "the map suite: FI, every AS encoder method and U, one table per scenario"
+    )
+    su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
+    su.add_argument("--sims", type=int, default=100, help="simulations per scenario")
+    su.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
+    su.add_argument("--seed", type=int, default=0, help="the experiment seed")
+    su.add_argument("--json", metavar="PATH", help="write the rows to this JSON file")
+    su.add_argument(
+        "--quick", action="store_true", help="2 short simulations of the first two scenarios"
+    )
+    add_force_arg(su)
+    su.set_defaults(func=cmd_suite)
+
+    se = command(
+        sub, "seeds", "realistic map seeds: the scan that picked seed 52, or --table over seeds"
+    )
+    se.add_argument("--seeds", default="0-59", help="N or FIRST-LAST (inclusive)")
+    se.add_argument("--table", action="store_true", help="run the experiment on every seed")
+    se.add_argument("--sims", type=int, default=50, help="simulations per seed (--table)")
+    se.add_argument("--frameworks", default="FI,AS,U", help=FRAMEWORKS_HELP)
+    se.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
+    se.add_argument("--seed", type=int, default=0, help="the experiment seed")
+    se.add_argument("--json", metavar="PATH", help="write the results to this JSON file")
+    add_force_arg(se)
+    se.set_defaults(func=cmd_seeds)
