@@ -6,12 +6,17 @@ with the project's decoder (components, closed forms, class merging, cache), and
 choose the same θ. Prints the median step time of each, their ratio, and the experiment's
 throughput (simulations per second, FI + AS + U per simulation) measured in the same run.
 
-    python benchmarks/encoder_step.py [--every 6] [--sims 6] [--jobs 2]
+    python benchmarks/encoder_step.py [--every 6] [--sims 6] [--jobs 2] [--quick]
+
+It patches ``supporter.agent.candidates`` and ``choose_from`` (what ``on_path`` calls): the
+project's step is both calls; the naive one reruns the choice on the same candidates with every
+decode replaced by ``decode_reference``. Exits non-zero if a θ differs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 from typing import Any
@@ -19,7 +24,7 @@ from typing import Any
 import supporter.agent as agent_mod
 from protocol.decoder import Estimate, Partial, decode_reference
 from protocol.knowledge import Knowledge, Rows
-from supporter.encoder import choose
+from supporter.encoder import Candidates, Choice, candidates, choose_from
 from tools.experiment import run_experiment
 from tools.inprocess import run_episode
 from world.scenario import load_scenario
@@ -46,51 +51,73 @@ class NaiveDecoder:
             return Partial(decode_reference(self.k, extra), [], 0, 0, 0.0)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--scenario", default="realistic")
+    p.add_argument("--max-ticks", type=int, default=0, help="measure at most N ticks (0: all)")
     p.add_argument("--every", type=int, default=6, help="measure the naive encoder every N ticks")
     p.add_argument("--sims", type=int, default=6, help="simulations for the throughput figure")
     p.add_argument("--jobs", type=int, default=2)
-    args = p.parse_args()
+    p.add_argument("--quick", action="store_true", help="2 measured ticks, 1 simulation (tests)")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.every, args.max_ticks, args.sims, args.jobs = max(args.every, 10), 2, 1, 1
 
-    scen = load_scenario("realistic")
+    scen = load_scenario(args.scenario)
     fast: list[float] = []
     naive: list[float] = []
     agree = 0
-    tick = [0]
+    tick = 0
+    pending_candidates = [0.0]  # time of the last candidates() call, part of the step
 
-    def timed_choose(*a: Any, **kw: Any):  # same signature as supporter.encoder.choose
+    def timed_candidates(*a: Any, **kw: Any) -> Candidates:
         t0 = time.perf_counter()
-        got = choose(*a, **kw)
-        fast_t = time.perf_counter() - t0
-        if tick[0] % args.every == 0:
-            fast.append(fast_t)
-            cb, center, mirror, _dec, sensed, w, lam = a
-            t0 = time.perf_counter()
-            ref = choose(cb, center, mirror, NaiveDecoder(), sensed, w, lam)
-            naive.append(time.perf_counter() - t0)
-            nonlocal_agree(ref.theta == got.theta)
-        tick[0] += 1
+        got = candidates(*a, **kw)
+        pending_candidates[0] = time.perf_counter() - t0
         return got
 
-    def nonlocal_agree(same: bool) -> None:
-        nonlocal agree
-        agree += same
+    def timed_choose_from(
+        ready: Candidates, decoder: Any, sensed: Any, weights: Any, lambda0: float
+    ) -> Choice:
+        nonlocal agree, tick
+        t0 = time.perf_counter()
+        got = choose_from(ready, decoder, sensed, weights, lambda0)
+        fast_t = time.perf_counter() - t0 + pending_candidates[0]
+        room = not args.max_ticks or len(fast) < args.max_ticks
+        if tick % args.every == 0 and ready.base is not None and room:
+            fast.append(fast_t)
+            t0 = time.perf_counter()
+            ref_ready = dataclasses.replace(ready, base=NaiveDecoder._Base(ready.mirror))
+            ref = choose_from(ref_ready, NaiveDecoder(), sensed, weights, lambda0)  # type: ignore[arg-type]
+            naive.append(time.perf_counter() - t0)
+            agree += ref.theta == got.theta
+        tick += 1
+        return got
 
-    agent_mod.choose = timed_choose  # type: ignore[assignment]
-    t0 = time.perf_counter()
-    ep = run_episode(scen, "as")
-    episode_s = time.perf_counter() - t0
-    agent_mod.choose = choose  # type: ignore[assignment]
+    # the Supporter calls these two per tick (on_path); the patch times them in place
+    agent_mod.candidates = timed_candidates  # type: ignore[assignment]
+    agent_mod.choose_from = timed_choose_from  # type: ignore[assignment]
+    try:
+        t0 = time.perf_counter()
+        ep = run_episode(scen, "as")
+        episode_s = time.perf_counter() - t0
+    finally:
+        agent_mod.candidates = candidates  # type: ignore[assignment]
+        agent_mod.choose_from = choose_from  # type: ignore[assignment]
+    if not fast:
+        raise SystemExit("encoder_step: no encoder step was measured (the Supporter never chose)")
 
     mf, mn = statistics.median(fast), statistics.median(naive)
     print(
-        f"realistic AS episode: {ep.steps} steps, {ep.messages} abstractions ({episode_s:.1f} s incl. naive runs)"
+        f"{args.scenario} AS episode: {ep.steps} steps, {ep.messages} abstractions "
+        f"({episode_s:.1f} s incl. naive runs)"
     )
-    print(f"encoder step, median over {len(fast)} ticks:")
+    print(f"encoder step (candidates + choice), median over {len(fast)} ticks:")
     print(f"  naive reference (one QP over all unknown cells per candidate): {mn * 1e3:9.1f} ms")
     print(f"  project decoder path:                                          {mf * 1e3:9.1f} ms")
     print(f"  speed-up: {mn / mf:.1f}x   same θ chosen on {agree}/{len(fast)} ticks")
+    if agree != len(fast):
+        raise SystemExit(f"encoder_step: θ differs from the reference on {len(fast) - agree} ticks")
 
     t0 = time.perf_counter()
     run_experiment(scen, args.sims, seed=0, jobs=args.jobs)
