@@ -17,7 +17,7 @@ hits every way alike. The overhead of distribution is distributed minus the per-
 baseline; the gap to the shared-decoder runner is printed too. ``docs/performance.md`` explains
 the figures.
 
-    python benchmarks/distributed_overhead.py [--scenario realistic] [--mode as] [--repeat 3]
+    python benchmarks/distributed_overhead.py [--scenario realistic] [--mode as] [--repeat 3] [--quick]
 """
 
 from __future__ import annotations
@@ -43,12 +43,17 @@ PINNED = {
 }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--scenario", default="realistic")
     p.add_argument("--mode", default="as", choices=("as", "fi", "u"))
     p.add_argument("--repeat", type=int, default=3, help="rounds; each figure is the best median")
-    args = p.parse_args()
+    p.add_argument(
+        "--quick", action="store_true", help="one round, FI, no tuned/pinned variants (tests)"
+    )
+    args = p.parse_args(argv)
+    if args.quick:
+        args.repeat, args.mode = 1, "fi"
     scen = load_scenario(args.scenario)
     ref = run_episode(scen, args.mode)
     want = [b.hex() for b in ref.payloads]
@@ -72,8 +77,10 @@ def main() -> None:
         "distributed": distributed,
         "no-speculate": lambda: distributed(speculate=False),
     }
-    tuned: dict[str, Callable[[], list[float]]] = {"tuned": distributed}
-    if shutil.which("taskset") and len(os.sched_getaffinity(0)) >= 2:
+    if args.quick:
+        del runs["no-speculate"]
+    tuned: dict[str, Callable[[], list[float]]] = {} if args.quick else {"tuned": distributed}
+    if not args.quick and shutil.which("taskset") and len(os.sched_getaffinity(0)) >= 2:
         tuned["pinned"] = lambda: distributed(pin=True)
     medians: dict[str, list[float]] = {}
     for _ in range(args.repeat):  # rounds, so that a slow spell of the machine hits every way

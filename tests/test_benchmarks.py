@@ -1,0 +1,54 @@
+"""Every script under benchmarks/ runs in its ``--quick`` mode: exit 0 and its figures printed.
+
+No assertion on time (the machine is shared); the point is that a benchmark cannot rot. A new
+benchmark adds one line to ``BENCHMARKS``; ``test_every_benchmark_is_listed`` fails until it does.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# script, extra arguments, a pattern every figure line of its output must show
+BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
+    ("encoder_step.py", (), r"speed-up: [0-9.]+x\s+same θ chosen on (\d+)/\1 ticks"),
+    ("distributed_overhead.py", (), r"distributed \(default\):\s+[0-9.]+ ms\s+added"),
+    ("experiment_speedup.py", (), r"speed-up: [0-9.]+x"),
+]
+
+
+def test_every_benchmark_is_listed() -> None:
+    scripts = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py"))
+    listed = sorted(name for name, _, _ in BENCHMARKS)
+    # scale.py belongs to another branch and brings its own line
+    assert [s for s in scripts if s not in listed and s != "scale.py"] == []
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+@pytest.mark.parametrize(("script", "extra", "pattern"), BENCHMARKS, ids=[b[0] for b in BENCHMARKS])
+def test_quick_mode_runs_and_prints_its_figures(
+    script: str, extra: tuple[str, ...], pattern: str
+) -> None:
+    path = ROOT / "benchmarks" / script
+    if not path.exists():
+        pytest.fail(f"{script} is listed but missing")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, str(path), "--quick", *extra],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert re.search(pattern, proc.stdout), proc.stdout
