@@ -201,3 +201,30 @@ def test_bad_scen(tmp_path: Path, text: str, needle: str) -> None:
     (tmp_path / "b.scen").write_text(text)
     with pytest.raises(MapError, match=needle):
         read_scen(tmp_path / "b.scen")
+
+
+def test_scen_experiment_runs_the_files_pairs(tmp_path: Path) -> None:
+    from tools.experiment import run_experiment
+
+    scen = FIXTURES / "walls.map.scen"
+    path = scenario(
+        tmp_path,
+        WALLS + f'\nsize = 16\nresample = "max"\nscen = "{scen}"',
+        goal="[13, 13]",
+        top='vary = "scen"',
+    )
+    (res,) = run_experiment(load_scenario(path), 1, jobs=1)
+    assert res.drawn == {"start": [0, 0], "goal": [14, 14], "scen_problem": 0}
+    assert all(run["reached"] for run in res.runs.values())
+
+
+@needs_shared
+def test_scen_on_the_shared_arena_map_at_full_and_half_resolution(tmp_path: Path) -> None:
+    arena = f'file = "{SHARED_MAPS / "movingai" / "arena.map"}"'
+    scen = FIXTURES / "arena.map.scen"  # 3 problems; x is the column
+    for size, expected in (("", ((3, 3), (45, 45))), ("\nsize = 25", ((1, 1), (22, 22)))):
+        path = scenario(tmp_path, arena + size + f'\nscen = "{scen}"', top='vary = "scen"')
+        s = load_scenario(path)
+        pairs = scen_pairs(s.map, s.epsilon)
+        assert (pairs[0].start, pairs[0].goal) == expected
+        assert [p.index for p in pairs] == [0, 1, 2]

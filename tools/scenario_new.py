@@ -153,6 +153,8 @@ def scenario_text(
 
 def cmd_scenario_new(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if not Path(args.map_file).is_file():
+        raise ScenarioError(f"map file {args.map_file!r} does not exist; check the path")
     if out.exists() and not args.force:
         raise ScenarioError(f"{out} exists; pass --force to overwrite it or choose another --out")
     text = scenario_text(
@@ -178,8 +180,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     n.add_argument("map_file", help="a ROS map_server YAML, a Moving AI .map or a .npy")
     n.add_argument("--size", type=int, default=64, help="cells on the longer side (default 64)")
     n.add_argument("--out", required=True, help="the scenario TOML to write")
-    n.add_argument("--resample", choices=("mean", "max"), default="max")
-    n.add_argument("--unknown", choices=("prior", "free", "occupied"), default="prior")
+    n.add_argument(
+        "--resample", choices=("mean", "max"), default="max", help="max keeps thin walls (default)"
+    )
+    n.add_argument(
+        "--unknown",
+        choices=("prior", "free", "occupied"),
+        default="prior",
+        help="what unknown cells become (default prior: 0.5)",
+    )
     n.add_argument("--crop", choices=("known",), help="crop to the known cells first")
     n.add_argument("--force", action="store_true", help="overwrite --out")
     n.set_defaults(func=cmd_scenario_new)

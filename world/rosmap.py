@@ -161,12 +161,13 @@ def _channels(where: str, im: Image.Image) -> tuple[Grid, Grid | None, int]:
         im = im.convert("RGBA" if "transparency" in im.info else "RGB")
     elif im.mode not in ("L", "LA", "RGB", "RGBA"):
         im = im.convert("RGBA" if "A" in im.mode else "RGB")
-    arr = np.asarray(im).astype(np.float64) / 255.0
+    arr = np.asarray(im)  # uint8; float copies are made per channel, not for all at once
     if arr.ndim == 2:
-        return arr, None, 1
+        return arr / 255.0, None, 1
     has_alpha = im.mode in ("LA", "RGBA")
-    colour = arr[..., :-1] if has_alpha else arr
-    return colour.mean(axis=2), (arr[..., -1] if has_alpha else None), colour.shape[2]
+    n = arr.shape[2] - int(has_alpha)
+    colour = arr[..., :n].sum(axis=2, dtype=np.uint16) / (255.0 * n)
+    return colour, (arr[..., n] / 255.0 if has_alpha else None), n
 
 
 def read_ros_map(yaml_path: str | os.PathLike[str]) -> Grid:
