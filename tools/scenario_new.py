@@ -153,6 +153,8 @@ def scenario_text(
 
 def cmd_scenario_new(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if not Path(args.map_file).is_file():
+        raise ScenarioError(f"map file {args.map_file!r} does not exist; check the path")
     if out.exists() and not args.force:
         raise ScenarioError(f"{out} exists; pass --force to overwrite it or choose another --out")
     text = scenario_text(

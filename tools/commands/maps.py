@@ -36,13 +36,13 @@ def register(sub: Any) -> None:
     n.add_argument("--size", type=int, default=64, help="cells on the longer side")
     n.add_argument("--out", required=True, help="the scenario TOML to write")
     n.add_argument(
-        "--resample", choices=("mean", "max"), default="max", help="how cells are downsampled"
+        "--resample", choices=("mean", "max"), default="max", help="max keeps thin walls"
     )
     n.add_argument(
         "--unknown",
         choices=("prior", "free", "occupied"),
         default="prior",
-        help="what the map's unknown cells become",
+        help="what the map's unknown cells become (prior: 0.5, the decoder's prior)",
     )
     n.add_argument("--crop", choices=("known",), help="crop to the known cells first")
     add_force_arg(n)
