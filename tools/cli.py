@@ -14,7 +14,7 @@ import logging
 import os
 import sys
 
-from .cliutil import EXIT_ERROR, EXIT_USAGE, Formatter, Parser, UsageError
+from .cliutil import EXIT_ERROR, EXIT_USAGE, MODES_TEXT, Formatter, Parser, UsageError
 
 # The modules whose register(sub) adds commands, in the order `commap --help` lists them.
 COMMANDS = (
@@ -23,15 +23,15 @@ COMMANDS = (
     "tools.recording.cli",  # info, doctor, replay, cat, filter, render, recover, export
 )
 
-DESCRIPTION = """\
+DESCRIPTION = (
+    """\
 Communication-aware map compression for online path-planning (Psomiadis, Maity & Tsiotras).
 A Seeker robot plans on a map it has never seen; a Supporter flies ahead and sends it, each
 step, a compressed abstraction of what it senses, chosen against the Seeker's path.
 
-modes (--mode):
-  as  Abstraction Selection: the paper's framework, the best abstraction each step
-  fi  Fully-Informed: the Supporter sends its whole window (the most bits)
-  u   Uninformed: no Supporter; the Seeker senses only its own window
+"""
+    + MODES_TEXT
+    + """
 
 examples:
   commap demo                                  world, seeker, supporter on this machine
@@ -40,6 +40,7 @@ examples:
   commap info runs/RUN.mcap                    what a recording holds, recomputed from its bytes
   commap doctor runs/RUN.mcap                  is the file whole (structure, every CRC)?
 """
+)
 
 EPILOG = """\
 exit codes: 0 done; 1 error (one line saying what and how to fix it); 2 a peer was lost or

@@ -29,6 +29,11 @@ MODES_HELP = (
     "abstraction of its window each step); fi = Fully-Informed (it sends its whole window: the "
     "most bits); u = Uninformed (no Supporter: the Seeker senses only its own window)"
 )
+MODES_TEXT = """\
+frameworks:
+  fi  Fully-Informed: the Supporter sends its whole window each step (the most bits)
+  as  Abstraction Selection: the paper's framework, the best compressed abstraction each step
+  u   Uninformed: no Supporter; the Seeker senses only its own window"""
 SCENARIO_HELP = "a built-in scenario (realistic, maze) or a scenario TOML file"
 T = TypeVar("T")
 
@@ -42,7 +47,8 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionH
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         # no "(default: None)" / "(default: False)" noise on options that have no default
-        if action.default in (None, False, argparse.SUPPRESS) or action.default == []:
+        d = action.default
+        if d is None or d is False or d is argparse.SUPPRESS or d == []:
             return action.help
         return super()._get_help_string(action)
 
@@ -107,11 +113,11 @@ def check_output_dir(path: str | Path) -> None:
 
 
 def new_run_id(prefix: str) -> str:
-    """``PREFIX-YYYYMMDD-HHMMSS-mmm-xxxx``: the time to the millisecond and a random suffix, so
+    """``PREFIX-YYYYMMDD-HHMMSS-mmm-xxxxxxxx``: the time to the millisecond and a random suffix, so
     two runs started in the same millisecond still get two ids (and two recordings)."""
     now = time.time()
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
-    return f"{prefix}-{stamp}-{int(now * 1000) % 1000:03d}-{secrets.token_hex(2)}"
+    return f"{prefix}-{stamp}-{int(now * 1000) % 1000:03d}-{secrets.token_hex(4)}"
 
 
 def suggest(word: str, valid: Iterable[str]) -> str:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from ..cliutil import (
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
+    MODES_TEXT,
     UsageError,
     add_force_arg,
     add_mode_arg,
@@ -236,7 +237,12 @@ def register(sub: Any) -> None:
     add_force_arg(r)
     r.set_defaults(func=cmd_run)
 
-    e = command(sub, "experiment", "the paper's experiment: FI, AS and U over many simulations")
+    e = command(
+        sub,
+        "experiment",
+        "the paper's experiment: FI, AS and U over many simulations",
+        "the paper's experiment: each simulation run under FI, AS and U (Table I)\n\n" + MODES_TEXT,
+    )
     _add_many(e, 500)
     e.add_argument("--json", metavar="PATH", help="write the tables to this JSON file")
     e.add_argument("--csv", metavar="PATH", help="write one row per simulation to this CSV file")
