@@ -68,9 +68,17 @@ def test_distributed_equals_in_process(procs: Procs, scenario: Path, tmp_path: P
     _robots(procs, endpoint)  # robots first: start order does not matter
     time.sleep(0.5)
     _world(procs, scenario, endpoint, tmp_path)
+    outs = {}
     for name in ("world", "seeker", "supporter"):
-        code, out = procs.wait(name)
-        assert code == 0, f"{name}: {out}"
+        code, outs[name] = procs.wait(name)
+        assert code == 0, f"{name}: {outs[name]}"
+    # each process says what it does: where the world listens, whom it waits for, who joined
+    assert f"listening on {endpoint}" in outs["world"]
+    assert "waiting for the seeker and the supporter" in outs["world"]
+    assert "the seeker joined" in outs["world"] and "the supporter joined" in outs["world"]
+    for robot in ("seeker", "supporter"):
+        assert f"commap {robot}: joined run t1 (mode AS)" in outs[robot], outs[robot]
+        assert f"commap {robot}: the run ended: reached the goal in" in outs[robot]
     got = json.loads((tmp_path / "summary.json").read_text())
     ref = run_episode(load_scenario(scenario), "as")
     assert got["thetas"] == ref.thetas

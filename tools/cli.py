@@ -84,11 +84,11 @@ def build_parser() -> Parser:
     return p
 
 
-def _logging(verbose: bool, quiet: bool) -> None:
+def _logging(command: str, verbose: bool, quiet: bool) -> None:
     if verbose:
         logging.basicConfig(level=logging.DEBUG, format="%(levelname)s %(name)s: %(message)s")
         return
-    logging.basicConfig(level=logging.WARNING, format="commap: %(message)s")
+    logging.basicConfig(level=logging.WARNING, format=f"commap {command}: %(message)s")
     for name in OUR_LOGGERS:  # our status lines (INFO), not every library's
         logging.getLogger(name).setLevel(logging.WARNING if quiet else logging.INFO)
 
@@ -105,7 +105,7 @@ def _quiet_pipe() -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    _logging(args.verbose, args.quiet)
+    _logging(args.command, args.verbose, args.quiet)
     from protocol.errors import ProtocolError
     from world.errors import WorldError
 

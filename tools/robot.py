@@ -125,7 +125,7 @@ def run_robot(
             print(f"commap {role}: the world's hello was invalid: {hello}", flush=True)
             return EXIT_ERROR
         run = hello.run_id
-        log.info("%s: joined run %s (mode %s)", role, run, hello.config.mode.upper())
+        log.info("joined run %s (mode %s)", run, hello.config.mode.upper())
         node = make_node(hello.config)
         pubs: dict[str, zenoh.Publisher] = {}
 
@@ -209,7 +209,7 @@ def _serve(
             print(f"commap {role}: run aborted: {_reason(payload)}", flush=True)
             return EXIT_PEER_LOST
         if topic == "end":
-            log.info("%s: the run ended: %s", role, _ending(payload))
+            log.info("the run ended: %s", _ending(payload))
             publish(f"report/{role}", sim.encode(sim.Report(role, tcp_counters())))
             time.sleep(0.05)  # let the report leave before the session closes
             return EXIT_OK
