@@ -18,6 +18,7 @@ from ..cliutil import (
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
     EXIT_THROUGH_WALLS,
+    MODES_TEXT,
     UsageError,
     add_force_arg,
     add_mode_arg,
@@ -302,7 +303,12 @@ def register(sub: Any) -> None:
     add_force_arg(r)
     r.set_defaults(func=cmd_run)
 
-    e = command(sub, "experiment", "the paper's experiment: FI, AS and U over many simulations")
+    e = command(
+        sub,
+        "experiment",
+        "the paper's experiment: FI, AS and U over many simulations",
+        "the paper's experiment: each simulation run under FI, AS and U (Table I)\n\n" + MODES_TEXT,
+    )
     _add_many(e, 500)
     e.add_argument("--json", metavar="PATH", help="write the tables to this JSON file")
     e.add_argument("--csv", metavar="PATH", help="write one row per simulation to this CSV file")
