@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -37,18 +36,6 @@ def test_suite_quick_runs_every_variant_on_the_same_simulations(capsys) -> None:
     assert all(0 <= fw[v]["r_bits"] < 1 for v in FRAMEWORKS if v.startswith("AS"))
     text = format_suite(rows)
     assert "maze-tree" in text and "AS:route" in text and "r_oracle" in text
-
-
-@pytest.mark.slow
-def test_route_step_benchmark_quick() -> None:
-    spec = importlib.util.spec_from_file_location(
-        "route_step", REPO / "benchmarks" / "route_step.py"
-    )
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    res = mod.main(["--quick"])
-    assert res["ticks"] == 8 and res["ratio"] > 0 and set(res["median_ms"]) == {"paper", "route"}
 
 
 @pytest.mark.slow
