@@ -141,7 +141,15 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
         if seen[0] >= n:
             done.set()
 
-    with zenoh.open(zenoh_config(Args(), router=False)) as s:  # type: ignore[arg-type]
+    deadline = time.monotonic() + timeout
+    while True:  # the world may take a while to start listening on a loaded machine
+        try:
+            session = zenoh.open(zenoh_config(Args(), router=False))  # type: ignore[arg-type]
+            break
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+    with session as s:
         sub = s.declare_subscriber(f"commap/{run}/move", on_move)
         ok = done.wait(timeout)
         sub.undeclare()

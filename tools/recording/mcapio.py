@@ -44,7 +44,7 @@ RECORD_HEADER_BYTES = 9  # opcode (1) + length (8)
 FOOTER_BYTES = RECORD_HEADER_BYTES + 20  # summary_start, summary_offset_start (8 + 8), crc (4)
 GIVE = "give a recording written by `commap world` or `commap demo`"
 MAX_FILE_BYTES = 1 << 31  # a recording is read whole; runs are far smaller than this
-CHUNK_BYTES = 64 * 1024  # written files: small chunks (a live recording also cuts one per flush)
+CHUNK_BYTES = 1024 * 1024  # offline outputs: mcap's default; bigger chunks compress better
 CONTENT = (Header, Schema, Channel, Message, Attachment, Metadata)
 DATA_SECTION = (*CONTENT, Chunk, MessageIndex, DataEnd)
 
