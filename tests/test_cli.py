@@ -130,3 +130,14 @@ def test_run_ids_are_unique() -> None:
 
     ids = {new_run_id("demo") for _ in range(200)}
     assert len(ids) == 200 and all(len(i) <= 64 for i in ids)
+
+
+def test_a_recording_or_figure_is_never_written_over(tmp_path: Path) -> None:
+    rec = tmp_path / "run.mcap"
+    rec.write_bytes(b"an earlier run")
+    r = commap("world", "--scenario", "maze", "--record", str(rec), "--join-timeout", "1")
+    assert r.returncode == 64 and "exists" in r.stderr and "--force" in r.stderr
+    assert rec.read_bytes() == b"an earlier run"
+    (tmp_path / "maze-experiment.png").write_bytes(b"a figure")
+    r = commap("experiment", "--scenario", "maze", "--sims", "3", "--plot", str(tmp_path))
+    assert r.returncode == 64 and "maze-experiment.png exists" in r.stderr

@@ -128,6 +128,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
+    if args.plot:  # the figure's name (tools.plots) is known once the scenario is
+        check_output(Path(args.plot) / f"{scen.name}-experiment.png", args.force)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
     results = run_experiment(
@@ -186,6 +188,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
+    if args.plot:
+        check_output(Path(args.plot) / f"{scen.name}-sweep.png", args.force)
     t0 = time.perf_counter()
     if not args.quiet:
         n = args.sims * (len(lambdas) + 1)
