@@ -150,6 +150,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     scen = load_scenario(args.scenario)
     scen = with_encoder(scen, args.encoder)
     frameworks = parse_frameworks(args.frameworks)
+    if args.plot:  # the figure's name (tools.plots) is known once the scenario is
+        check_output(Path(args.plot) / f"{scen.name}-experiment.png", args.force)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
     results = run_experiment(
@@ -221,6 +223,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not methods or any(m not in METHODS for m in methods):
         raise UsageError(f"--methods {args.methods!r}: choose from {', '.join(METHODS)}")
     scen = load_scenario(args.scenario)
+    if args.plot:
+        check_output(Path(args.plot) / f"{scen.name}-sweep.png", args.force)
     t0 = time.perf_counter()
     if not args.quiet:
         n = args.sims * (len(lambdas) * len(methods) + 1)
