@@ -110,7 +110,8 @@ class Decoder:
         t0 = time.perf_counter()
         rows = k.rows if extra is None else _concat(k.rows, extra)
         x = np.full(k.size, PRIOR)
-        x[k.fixed] = k.values[k.fixed]
+        fixed = k.fixed_cells
+        x[fixed] = k.values[fixed]
         if not len(rows):
             return Partial(x, [], 0, 0, t0)
         red = _reduce(k, rows)
@@ -232,8 +233,10 @@ class Base:
         self.decoder, self.k = decoder, k
         self.n_rows = len(k.rows)
         x = np.full(k.size, PRIOR)
-        x[k.fixed] = k.values[k.fixed]
-        self.cell_label = np.full(k.size, -1, dtype=np.int64)  # component of each unknown cell
+        fixed = k.fixed_cells
+        x[fixed] = k.values[fixed]
+        # the component of each unknown cell in a row: ``label_cells`` sorted, ``labels`` beside
+        self.label_cells, self.labels = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
         self.lo, self.hi = empty_f, empty_f
         self.rid, self.cell, self.start = empty_i, empty_i, np.zeros(1, dtype=np.int64)
@@ -253,7 +256,8 @@ class Base:
             one = self.single[red.rid]
             x[red.cell[one]] = (s / u)[red.rid[one]]
             e_lab = label[red.rid]
-            self.cell_label[red.cell] = e_lab
+            self.label_cells, first = np.unique(red.cell, return_index=True)
+            self.labels = e_lab[first]  # every entry of a cell has the cell's one label
             order = np.lexsort((red.cell, red.rid, e_lab))
             self.rid, self.cell, e_lab = red.rid[order], red.cell[order], e_lab[order]
             # entries of label L are rid/cell[start[L]:start[L+1]], sorted by (row, cell)
@@ -263,6 +267,16 @@ class Base:
                 self.multi[lab] = _Component.of(self.rid[a:b], self.cell[a:b], red.lo, red.hi)
         self.x = x
 
+    def label_of(self, cells: IndexArray) -> IndexArray:
+        """The component label of each of ``cells`` (−1 for a cell in no row of the base)."""
+        out = np.full(cells.size, -1, dtype=np.int64)
+        if not self.label_cells.size:
+            return out
+        at = np.minimum(np.searchsorted(self.label_cells, cells), self.label_cells.size - 1)
+        hit = self.label_cells[at] == cells
+        out[hit] = self.labels[at[hit]]
+        return out
+
     def with_rows(self, extra: Rows) -> Partial:
         """``Decoder.prepare(k, extra)``, reusing the components ``extra`` does not touch."""
         t0 = time.perf_counter()
@@ -271,7 +285,7 @@ class Base:
         n_base = self.n_rows
         if red.cell.size == 0:  # no new row holds an unknown cell: nothing merges
             return self._untouched(x, set(), [], 0, self.closed_form, t0)
-        touched_lab = self.cell_label[red.cell]
+        touched_lab = self.label_of(red.cell)
         # group the new rows with the components they touch: nodes are new rows, then the
         # touched components and the new unknown cells that no old row holds
         node = np.where(touched_lab >= 0, touched_lab, n_base + red.cell)
@@ -348,19 +362,27 @@ def _union_find(n: int, a: IndexArray, b: IndexArray) -> list[int]:
 
 
 def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
-    """The component of every row (rows sharing an unknown cell, transitively)."""
-    if red.cell.size == 0 or np.bincount(red.cell).max() <= 1:
+    """The component of every row (rows sharing an unknown cell, transitively).
+
+    The graph holds only the unknown cells some row contains (numbered in cell order, so the
+    components come out in the order a graph over every cell of the map would give them): its
+    size follows the rows, not the map. ``n_cells`` is kept for the callers.
+    """
+    cells, inverse = np.unique(red.cell, return_inverse=True)
+    if cells.size == red.cell.size:
         return np.arange(n_rows)  # no unknown cell in two rows (e.g. FI): one row per component
-    # bipartite graph cells (0..N-1) — rows (N..N+R-1)
-    # CSR built directly: node c < N lists the rows holding cell c
-    order = np.argsort(red.cell, kind="stable")
-    indptr = np.zeros(n_cells + n_rows + 1, dtype=np.int32)
-    np.cumsum(np.bincount(red.cell, minlength=n_cells + n_rows), out=indptr[1:])
+    m = cells.size
+    inverse = inverse.ravel()
+    # bipartite graph cells (0..M-1) — rows (M..M+R-1); CSR built directly: node c < M lists
+    # the rows holding cell c
+    order = np.argsort(inverse, kind="stable")
+    indptr = np.zeros(m + n_rows + 1, dtype=np.int32)
+    np.cumsum(np.bincount(inverse, minlength=m + n_rows), out=indptr[1:])
     g = sp.csr_matrix(
-        (np.ones(red.cell.size), (n_cells + red.rid[order]).astype(np.int32), indptr),
-        shape=(n_cells + n_rows, n_cells + n_rows),
+        (np.ones(red.cell.size), (m + red.rid[order]).astype(np.int32), indptr),
+        shape=(m + n_rows, m + n_rows),
     )
-    label = connected_components(g, directed=False)[1][n_cells:]
+    label = connected_components(g, directed=False)[1][m:]
     return np.unique(label, return_inverse=True)[1].ravel().astype(np.int64)  # 0, 1, ... in order
 
 

@@ -61,6 +61,12 @@ class Knowledge:
     _blocks: list[IndexArray] = field(init=False, default_factory=list)
     _levels: list[int] = field(init=False, default_factory=list)
     _rows: Rows | None = field(init=False, default=None)
+    # flat indices added since the sorted sets below were last formed (kept incrementally, so
+    # a step's work follows the cells it adds, not the map's size)
+    _new_fixed: list[IndexArray] = field(init=False, default_factory=list)
+    _new_touched: list[IndexArray] = field(init=False, default_factory=list)
+    _fixed_cells: IndexArray = field(init=False)
+    _touched: IndexArray = field(init=False)
 
     def __post_init__(self) -> None:
         check_value_bits(self.n_m)
@@ -68,6 +74,7 @@ class Knowledge:
         self.fixed = np.zeros(n, dtype=bool)
         self.values = np.full(n, np.nan)
         self.known = np.zeros(n, dtype=bool)
+        self._fixed_cells = self._touched = np.zeros(0, dtype=np.int64)
 
     @property
     def size(self) -> int:
@@ -75,19 +82,44 @@ class Knowledge:
 
     def measure(self, cells: npt.ArrayLike, values: npt.ArrayLike) -> None:
         """Add exact measurements (flat indices and their true values; NaN = value unknown)."""
-        idx = np.asarray(cells, dtype=np.int64)
+        idx = np.asarray(cells, dtype=np.int64).reshape(-1)
         self.fixed[idx] = True
         self.values[idx] = values
         self.known[idx] = True
+        self._new_fixed.append(idx)
+        self._new_touched.append(idx)
 
-    def fill_values(self, truth: FloatArray) -> None:
+    @property
+    def fixed_cells(self) -> IndexArray:
+        """The flat indices of the fixed cells, sorted (``np.flatnonzero(fixed)``)."""
+        if self._new_fixed:
+            self._fixed_cells = np.union1d(self._fixed_cells, np.concatenate(self._new_fixed))
+            self._new_fixed = []
+        return self._fixed_cells
+
+    @property
+    def touched(self) -> IndexArray:
+        """The flat indices of every cell fixed or in a row, sorted: the only cells whose decoded
+        value can differ from the prior (every other cell keeps ½)."""
+        if self._new_touched:
+            self._touched = np.union1d(self._touched, np.concatenate(self._new_touched))
+            self._new_touched = []
+        return self._touched
+
+    def fill_values(self, truth: FloatArray, cells: IndexArray | None = None) -> None:
         """Fill fixed cells whose value was unknown (NaN) from ``truth`` where it is finite.
 
         The Supporter's mirror learns *which* cells the Seeker measured from its path, and their
-        values only once it senses them itself.
+        values only once it senses them itself. ``cells``: only these flat cells can have got a
+        value since the last call (the newly sensed ones), so only they are looked at.
         """
-        gap = self.fixed & np.isnan(self.values) & np.isfinite(truth)
-        self.values[gap] = truth[gap]
+        if cells is None:
+            gap = self.fixed & np.isnan(self.values) & np.isfinite(truth)
+            self.values[gap] = truth[gap]
+            return
+        idx = np.asarray(cells, dtype=np.int64)
+        at = idx[self.fixed[idx] & np.isnan(self.values[idx]) & np.isfinite(truth[idx])]
+        self.values[at] = truth[at]
 
     def add_rows(self, blocks: list[IndexArray], levels: npt.ArrayLike) -> None:
         """Add one averaging row per block: the mean of its cells quantized to ``levels``."""
@@ -97,6 +129,10 @@ class Knowledge:
             self._levels.append(int(q))
             if b.size == 1:
                 self.known[b] = True
+        if blocks:
+            self._new_touched.append(
+                np.concatenate([np.asarray(b, dtype=np.int64) for b in blocks])
+            )
         self._rows = None
 
     @property
@@ -114,4 +150,5 @@ class Knowledge:
         other._blocks = list(self._blocks)
         other._levels = list(self._levels)
         other._rows = self._rows
+        other._fixed_cells, other._touched = self.fixed_cells, self.touched
         return other

@@ -34,18 +34,26 @@ class SeekerAgent:
         return self.model.knowledge
 
     def _replan(self) -> Plan:
-        """Decode, hand the planner the cells whose cost changed, plan from here."""
+        """Decode, hand the planner the cells whose cost changed, plan from here.
+
+        Only a cell fixed or in a row (``Knowledge.touched``) can have changed its estimate or
+        become fixed since the last replan (every other cell keeps the prior), so only those are
+        compared: the work follows what the Seeker knows, not the map's size.
+        """
         k = self.model.knowledge
         old, self.estimate = self.estimate, self.decoder.decode(k).x
         if self._planner is None:
             cost = planning_cost(self.estimate, k.fixed, self.cfg.a, self.cfg.epsilon)
             self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.cfg.goal)
+            self._fixed = k.fixed.copy()
         else:
-            changed = np.flatnonzero((old != self.estimate) | (self._fixed != k.fixed))
+            t = k.touched
+            fixed = k.fixed[t]
+            changed = t[(old[t] != self.estimate[t]) | (self._fixed[t] != fixed)]
             x = self.estimate[changed]
             cost = planning_cost(x, k.fixed[changed], self.cfg.a, self.cfg.epsilon, k.size)
             self._planner.update(changed, cost)
-        self._fixed = k.fixed.copy()
+            self._fixed[t] = fixed
         self.plan = self._planner.plan(self.position)
         return self.plan
 

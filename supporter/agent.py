@@ -21,7 +21,7 @@ from protocol.messages import Abstraction, decode_path, encode_abstraction
 from protocol.window import window_cells
 
 from .encoder import Candidates, Choice, candidates, choose_from, choose_steps, decode_all
-from .weights import path_weights
+from .weights import path_weights_at
 
 Cell = tuple[int, int]
 _STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
@@ -52,6 +52,7 @@ class SupporterAgent:
         self.codebook = cfg.active_codebook
         n = cfg.shape[0] * cfg.shape[1]
         self.sensed = np.full(n, np.nan)
+        self.sensed_cells = np.zeros(0, dtype=np.int64)  # where ``sensed`` is finite, sorted
         self.mirror = Knowledge(cfg.shape, cfg.n_m)
         self.decoder = Decoder()
         self.position: Cell | None = None
@@ -65,7 +66,9 @@ class SupporterAgent:
         self.position = position
         self._ready = None  # speculation is over the previous window
         self.sensed[cells] = values
-        self.mirror.fill_values(self.sensed)
+        new = np.setdiff1d(cells, self.sensed_cells)
+        self.sensed_cells = np.union1d(self.sensed_cells, new)
+        self.mirror.fill_values(self.sensed, new)
 
     def speculate(self) -> Iterator[None]:
         """Work for the time the Seeker's path is on its way, one unit per step.
@@ -88,9 +91,9 @@ class SupporterAgent:
             ready = candidates(self.codebook, self.position, mirror, self.decoder, self.sensed)
             self._ready = spec = _Speculation(cells, ready)
             yield
-            w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
+            w = path_weights_at(cells, self.sensed_cells, self.cfg.shape, self.cfg.sigma)
             spec.choice = yield from choose_steps(
-                ready, self.decoder, self.sensed, w, self.cfg.active_lambda0
+                ready, self.decoder, self.sensed, w, self.cfg.active_lambda0, self.sensed_cells
             )
             yield from decode_all(ready, self.decoder)
         except SolverError:  # speculative work must never end a run: on_path decides for real
@@ -119,8 +122,10 @@ class SupporterAgent:
         if spec is not None and spec.choice is not None and spec.cells == cells:
             choice = spec.choice  # the same computation, already done
         else:
-            w = path_weights(cells, self.cfg.shape, self.cfg.sigma)
-            choice = choose_from(ready, self.decoder, self.sensed, w, self.cfg.active_lambda0)
+            w = path_weights_at(cells, self.sensed_cells, self.cfg.shape, self.cfg.sigma)
+            choice = choose_from(
+                ready, self.decoder, self.sensed, w, self.cfg.active_lambda0, self.sensed_cells
+            )
         self.mirror.add_rows(choice.blocks, choice.levels)
         payload_out, bits = encode_abstraction(
             Abstraction(choice.theta, tuple(int(q) for q in choice.levels)),

@@ -112,17 +112,29 @@ def choose(
     sensed: FloatArray,
     weights: FloatArray,
     lambda0: float,
+    cells: IndexArray | None = None,
 ) -> Choice:
-    """Lines 4–11 of Algorithm 1: try every θ with the mirrored decoder, keep the cheapest."""
+    """Lines 4–11 of Algorithm 1: try every θ with the mirrored decoder, keep the cheapest.
+
+    ``weights`` is the map of path weights, or, with ``cells`` (the flat indices of every cell
+    sensed so far, sorted), the weights of those cells only: J sums over them, so the error is
+    then formed over them instead of the whole map (same choice, a cost that follows the sensed
+    area rather than the map's size).
+    """
     ready = candidates(codebook, center, mirror, decoder, sensed)
-    return choose_from(ready, decoder, sensed, weights, lambda0)
+    return choose_from(ready, decoder, sensed, weights, lambda0, cells)
 
 
 def choose_from(
-    ready: Candidates, decoder: Decoder, sensed: FloatArray, weights: FloatArray, lambda0: float
+    ready: Candidates,
+    decoder: Decoder,
+    sensed: FloatArray,
+    weights: FloatArray,
+    lambda0: float,
+    cells: IndexArray | None = None,
 ) -> Choice:
     """:func:`choose` over candidates computed beforehand (lines 7–11 of Algorithm 1)."""
-    steps = choose_steps(ready, decoder, sensed, weights, lambda0)
+    steps = choose_steps(ready, decoder, sensed, weights, lambda0, cells)
     while True:
         try:
             next(steps)
@@ -131,15 +143,22 @@ def choose_from(
 
 
 def choose_steps(
-    ready: Candidates, decoder: Decoder, sensed: FloatArray, weights: FloatArray, lambda0: float
+    ready: Candidates,
+    decoder: Decoder,
+    sensed: FloatArray,
+    weights: FloatArray,
+    lambda0: float,
+    cells: IndexArray | None = None,
 ) -> Generator[None, None, Choice]:
     """:func:`choose_from`, yielding after each QP (for speculative work); returns the choice."""
     bits = ready.bits
     if ready.base is None:  # nothing to choose: skip the decode
         return Choice(0, ready.blocks[0], ready.levels[0], bits[0], (0.0,))
-    seen = np.isfinite(sensed)
-    w2 = np.where(seen, weights.ravel() ** 2, 0.0)
-    truth = np.where(seen, sensed, 0.0)
+    if cells is None:
+        cells = np.flatnonzero(np.isfinite(sensed))
+        weights = weights.ravel()[cells]
+    w2 = np.asarray(weights, dtype=np.float64) ** 2
+    truth = sensed[cells]
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))  # (J, θ): lowest J, then lowest θ
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
@@ -152,14 +171,14 @@ def choose_steps(
         key = _rows_key(rows)
         if key not in distortion:
             part = ready.base.with_rows(rows)
-            if part.pending and _bound(part, w2, truth, seen) + lambda0 * bits[theta] > best[0] * (
+            if part.pending and _bound(part, w2, truth, cells) + lambda0 * bits[theta] > best[0] * (
                 1.0 + BOUND_MARGIN
             ):
                 continue  # cannot win even if its unsolved cells were reconstructed exactly
             for comp in part.pending:
                 part.x[comp.var_ids] = decoder.solve(comp)
                 yield
-            err = np.where(seen, truth - np.nan_to_num(part.x, nan=0.0), 0.0)
+            err = truth - np.nan_to_num(part.x[cells], nan=0.0)
             distortion[key] = float(np.dot(w2, err * err))
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
@@ -176,12 +195,13 @@ def _bits(codebook: Codebook, blocks_sent: list[int], n_m: int) -> list[int]:
     return [k * n_m + codebook.index_bits for k in blocks_sent]
 
 
-def _bound(part: Partial, w2: FloatArray, truth: FloatArray, seen: npt.NDArray[np.bool_]) -> float:
-    """A lower bound of the distortion: the exact terms of every cell whose value is known.
+def _bound(part: Partial, w2: FloatArray, truth: FloatArray, cells: IndexArray) -> float:
+    """A lower bound of the distortion over the sensed ``cells``: the exact terms of every cell
+    whose value is known.
 
     The cells of unsolved components count 0, the least a squared error can be, so the bound
     never exceeds the distortion the QPs would give: pruning on it is exact.
     """
-    err = np.where(seen, truth - np.nan_to_num(part.x, nan=0.0), 0.0)
-    err[part.pending_cells()] = 0.0
+    err = truth - np.nan_to_num(part.x[cells], nan=0.0)
+    err[np.isin(cells, part.pending_cells(), assume_unique=False)] = 0.0
     return float(np.dot(w2, err * err))

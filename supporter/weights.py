@@ -7,6 +7,9 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import distance_transform_edt
+from scipy.spatial import cKDTree
+
+IndexArray = npt.NDArray[np.int64]
 
 
 def path_weights(
@@ -15,7 +18,8 @@ def path_weights(
     """``w(p) = max_{q ∈ π} exp(−||p − q||² / 2σ²)`` for every cell ``p`` (2-D array).
 
     The max over path cells of a decreasing function of distance is that function of the distance
-    to the nearest path cell, which the Euclidean distance transform gives exactly.
+    to the nearest path cell, which the Euclidean distance transform gives exactly. The
+    reference for :func:`path_weights_at`, which the Supporter uses.
     """
     off_path = np.ones(shape, dtype=bool)
     for r, c in path:
@@ -23,4 +27,24 @@ def path_weights(
     if off_path.all():
         return np.zeros(shape)
     d = distance_transform_edt(off_path)
+    return np.asarray(np.exp(-(d**2) / (2.0 * sigma**2)), dtype=np.float64)
+
+
+def path_weights_at(
+    path: Sequence[tuple[int, int]], cells: IndexArray, shape: tuple[int, int], sigma: float
+) -> npt.NDArray[np.float64]:
+    """:func:`path_weights` at the flat ``cells`` only (J needs the sensed cells, DESIGN.md §4).
+
+    A k-d tree over the path finds each cell's nearest path cell; the distance is then formed
+    as the transform forms it, ``sqrt(dr² + dc²)`` from integers, so the values are the same to
+    the bit, for the work of the cells asked for instead of the whole map.
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    if not len(path) or not cells.size:
+        return np.zeros(cells.size)
+    pts = np.asarray(path, dtype=np.int64).reshape(-1, 2)
+    r, c = np.divmod(cells, shape[1])
+    _, nearest = cKDTree(pts).query(np.stack((r, c), axis=1), k=1)
+    dr, dc = r - pts[nearest, 0], c - pts[nearest, 1]
+    d = np.sqrt((dr * dr + dc * dc).astype(np.float64))
     return np.asarray(np.exp(-(d**2) / (2.0 * sigma**2)), dtype=np.float64)
