@@ -69,14 +69,23 @@ def choose_route(
     weights: FloatArray,
     lambda0: float,
     ctx: RouteContext,
+    cells: npt.NDArray[np.int64] | None = None,
 ) -> Choice:
-    """The θ of least ``J_route`` (module docstring); ties to the lowest θ."""
+    """The θ of least ``J_route`` (module docstring); ties to the lowest θ.
+
+    ``weights`` is the map of path weights, or, with ``cells`` (the flat indices of every cell
+    sensed so far, sorted), the weights of those cells only, as in ``encoder.choose_steps``.
+    """
     bits = ready.bits
     if ready.base is None:
         return Choice(0, ready.blocks[0], ready.levels[0], bits[0], (0.0,))
     shape = ready.mirror.shape
     seen = np.isfinite(sensed)
-    w2 = np.where(seen, weights.ravel() ** 2, 0.0)
+    if cells is None:
+        cells = np.flatnonzero(seen)
+        weights = weights.ravel()[cells]
+    w2 = np.asarray(weights, dtype=np.float64) ** 2
+    truth_at = sensed[cells]  # J's terms: the sensed cells only
     truth = np.where(seen, sensed, 0.0)
     true_cost = np.where(seen, cell_cost(truth, ctx.a, ctx.epsilon), np.nan)
     on_path = np.zeros(sensed.size, dtype=bool)
@@ -100,19 +109,19 @@ def choose_route(
             if floor + lambda0 * bits[theta] > best[0]:
                 continue
             part = ready.base.with_rows(rows)
-            if part.pending and _bound(part, w2, truth, seen) + floor + lambda0 * bits[
+            if part.pending and _bound(part, w2, truth_at, cells) + floor + lambda0 * bits[
                 theta
             ] > best[0] * (1.0 + BOUND_MARGIN):
                 continue  # cannot win even with an exact reconstruction and the cheapest path
             for comp in part.pending:
                 part.x[comp.var_ids] = decoder.solve(comp)
             x = part.x
-            err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
+            err = truth_at - np.nan_to_num(x[cells], nan=0.0)
             distortion = float(np.dot(w2, err * err))
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
-            cells = _route(plan_cost, start, goal, ctx.path)
-            scored[key] = distortion + float(price[cells].sum())
+            route = _route(plan_cost, start, goal, ctx.path)
+            scored[key] = distortion + float(price[route].sum())
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
