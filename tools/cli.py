@@ -23,6 +23,7 @@ from world.errors import PeerLost, WorldError
 from world.node import WorldResult, serve_world
 from world.scenario import load_scenario
 
+from .cluster import ClusterError, add_cluster_arg
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
 from .latency import LatencyError, add_latency_arg, cpu_latency
@@ -110,12 +111,17 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     scen = load_scenario(args.scenario)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
-    results = run_experiment(scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress)
+    results = run_experiment(
+        scen, args.sims, seed=args.seed, jobs=jobs, progress=_progress, cluster=args.cluster
+    )
     dt = time.perf_counter() - t0
     tb = tables(results)
     tb.update({"scenario": scen.name, "seed": args.seed, "seconds": dt, "jobs": jobs})
+    where = f"{jobs} jobs"
+    if args.cluster:
+        tb["cluster"], where = args.cluster, f"cluster {args.cluster}"
     print(
-        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
+        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {where}, "
         f"{dt:.1f} s ({args.sims / dt:.2f} sims/s)"
     )
     print(format_table(tb))
@@ -246,7 +252,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print("commap sweep: error: give at least one λ₀ >= 0 with --lambdas")
         return 1
     t0 = time.perf_counter()
-    sw = run_sweep(scen, lambdas, args.sims, seed=args.seed, jobs=args.jobs or default_jobs())
+    sw = run_sweep(
+        scen,
+        lambdas,
+        args.sims,
+        seed=args.seed,
+        jobs=args.jobs or default_jobs(),
+        cluster=args.cluster,
+    )
     print(
         f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
     )
@@ -295,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--plot", metavar="DIR", help="write the figures (r_time and r_bits spread) to DIR"
     )
+    add_cluster_arg(e)
     e.set_defaults(func=cmd_experiment)
     sw = sub.add_parser(
         "sweep", help="the λ₀ trade-off: AS bits against time, FI and U as references"
@@ -308,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--json")
     sw.add_argument("--plot", metavar="DIR")
+    add_cluster_arg(sw)
     sw.set_defaults(func=cmd_sweep)
 
     w = sub.add_parser("world", help="the world: truth, clock, sensing, Zenoh router and recorder")
@@ -356,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with cpu_latency(getattr(args, "cpu_latency", None)):
             return int(args.func(args))
-    except (WorldError, ProtocolError, LatencyError) as exn:
+    except (WorldError, ProtocolError, LatencyError, ClusterError) as exn:
         print(f"commap: error: {exn}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -125,11 +125,19 @@ def run_experiment(
     seed: int = 0,
     jobs: int = 1,
     progress: Callable[[Iterator[SimResult], int], Iterator[SimResult]] | None = None,
+    cluster: str | None = None,
 ) -> list[SimResult]:
-    """``sims`` simulations in ``jobs`` processes, returned in simulation order."""
+    """``sims`` simulations in ``jobs`` processes (or on the Dask scheduler at ``cluster``),
+    returned in simulation order."""
     tasks = [(scen, seed, s) for s in range(sims)]
+    it: Iterator[SimResult]
+    if cluster:
+        from .cluster import cluster_map  # Dask only when asked for
+
+        it = cluster_map(cluster, _worker, tasks)
+        return list(progress(it, sims) if progress else it)
     if jobs <= 1:
-        it: Iterator[SimResult] = (simulate(*t) for t in tasks)
+        it = (simulate(*t) for t in tasks)
         return list(progress(it, sims) if progress else it)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         it = pool.map(_worker, tasks, chunksize=1)

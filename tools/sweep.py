@@ -35,13 +35,22 @@ def _task(args: tuple[Scenario, int, int, float | None]) -> dict[str, Any]:
 
 
 def run_sweep(
-    scen: Scenario, lambdas: list[float], sims: int, seed: int = 0, jobs: int = 1
+    scen: Scenario,
+    lambdas: list[float],
+    sims: int,
+    seed: int = 0,
+    jobs: int = 1,
+    cluster: str | None = None,
 ) -> dict[str, Any]:
     tasks: list[tuple[Scenario, int, int, float | None]] = [
         (scen, seed, s, None) for s in range(sims)
     ]
     tasks += [(scen, seed, s, lam) for lam in lambdas for s in range(sims)]
-    if jobs > 1:
+    if cluster:
+        from .cluster import cluster_map  # Dask only when asked for
+
+        results = list(cluster_map(cluster, _task, tasks))
+    elif jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             results = list(pool.map(_task, tasks))
     else:
