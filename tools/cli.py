@@ -112,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     from protocol.errors import ProtocolError
     from world.errors import WorldError
 
+    from .cluster import ClusterError
+
     from .runtime.latency import LatencyError, cpu_latency
 
     name = f"commap {args.command}"
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exn:
         print(f"{name}: error: {exn}", file=sys.stderr)
         return EXIT_USAGE
-    except (WorldError, ProtocolError, LatencyError) as exn:
+    except (WorldError, ProtocolError, LatencyError, ClusterError) as exn:
         print(f"{name}: error: {exn}", file=sys.stderr)
         return EXIT_ERROR
     except OSError as exn:

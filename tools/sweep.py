@@ -44,6 +44,7 @@ def run_sweep(
     jobs: int = 1,
     methods: tuple[str, ...] | None = None,
     progress: Callable[[Iterator[dict[str, Any]], int], Iterator[dict[str, Any]]] | None = None,
+    cluster: str | None = None,
 ) -> dict[str, Any]:
     """The baseline (FI, U, oracle) and AS at each λ₀, over ``sims`` simulations: ``points`` for
     the scenario's method, ``methods`` every method's points (``methods`` defaults to the
@@ -54,7 +55,11 @@ def run_sweep(
     ]
     tasks += [(scen, seed, s, lam, m) for m in methods for lam in lambdas for s in range(sims)]
     wrap = progress or (lambda it, n: it)
-    if jobs > 1:
+    if cluster:
+        from .cluster import cluster_map  # Dask only when asked for
+
+        results = list(wrap(cluster_map(cluster, _task, tasks), len(tasks)))
+    elif jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             results = list(wrap(pool.map(_task, tasks), len(tasks)))
     else:

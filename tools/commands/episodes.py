@@ -29,6 +29,8 @@ from ..cliutil import (
     progress,
 )
 
+from ..cluster import add_cluster_arg
+
 if TYPE_CHECKING:
     from world.episode import Episode
     from world.scenario import Scenario
@@ -161,6 +163,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         jobs=jobs,
         progress=lambda it, n: progress(it, n, "sim", args.quiet),
         frameworks=frameworks,
+        cluster=args.cluster,
     )
     dt = time.perf_counter() - t0
     tb = tables(results, frameworks)
@@ -173,8 +176,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             "method": scen.method,
         }
     )
+    where = f"{jobs} jobs"
+    if args.cluster:
+        tb["cluster"], where = args.cluster, f"cluster {args.cluster}"
     print(
-        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {jobs} jobs, "
+        f"scenario {scen.name}: {args.sims} simulations, seed {args.seed}, {where}, "
         f"{dt:.1f} s ({args.sims / dt:.2f} sims/s); AS = encoder method {scen.method!r}"
     )
     print(format_table(tb))
@@ -242,6 +248,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         jobs=args.jobs or default_jobs(),
         methods=methods,
         progress=lambda it, n: progress(it, n, "episode", args.quiet),
+        cluster=args.cluster,
     )
     print(
         f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations "
@@ -318,6 +325,7 @@ def register(sub: Any) -> None:
     e.add_argument("--csv", metavar="PATH", help="write one row per simulation to this CSV file")
     e.add_argument("--plot", metavar="DIR", help="write the figures (r_time, r_bits) to DIR")
     e.add_argument("--frameworks", default="FI,AS,U", help=FRAMEWORKS_HELP)
+    add_cluster_arg(e)
     add_encoder_arg(e)
     add_force_arg(e)
     e.set_defaults(func=cmd_experiment)
@@ -332,5 +340,6 @@ def register(sub: Any) -> None:
     s.add_argument(
         "--methods", default="paper,route", help="encoder methods, one curve each (paper,route)"
     )
+    add_cluster_arg(s)
     add_force_arg(s)
     s.set_defaults(func=cmd_sweep)
