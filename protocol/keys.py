@@ -7,13 +7,17 @@ commap/<run>/hello/<role>              queryable       msgpack              Hell
 commap/<run>/alive/<role>              liveliness      —                    token while running
 commap/<run>/alive/world               liveliness      —                    token while running
 commap/<run>/sense/<role>              world → robot   msgpack              Sense
-commap/<run>/path                      seeker → sup.   x-commap-bits/1      Path
-commap/<run>/abstraction               sup. → seeker   x-commap-bits/1      Abstraction / Cells
+commap/<run>/path                      seeker → sup.   x-commap-bits/1      Path (tick tag)
+commap/<run>/abstraction               sup. → seeker   x-commap-bits/1      Abstraction (tick tag)
 commap/<run>/move                      seeker → world  msgpack              Move
 commap/<run>/end                       world → robots  msgpack              End
 commap/<run>/abort                     any → all       msgpack              Abort
 commap/<run>/report/<role>             robot → world   msgpack              Report
 =====================================  ==============  ===================  ========================
+
+Paths and abstractions carry no tick, so their publisher attaches one (:func:`tick_tag`, a Zenoh
+attachment outside the payload): a copy sent again after an outage is then told from the next
+tick's message, even when their bytes are equal.
 """
 
 from __future__ import annotations
@@ -26,10 +30,14 @@ SIM_ENCODING = "msgpack"  # MCAP message_encoding of the msgpack channels (DESIG
 _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
+class RunIdError(ValueError):
+    """A run id that cannot name keys (the message says which characters are allowed)."""
+
+
 def check_run_id(run_id: str) -> str:
     """A run id is 1–64 characters of ``A-Z a-z 0-9 _ . -`` (no key-expression wildcards)."""
     if not _RUN_ID.fullmatch(run_id):
-        raise ValueError(
+        raise RunIdError(
             f"run id {run_id!r} must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'"
         )
     return run_id
@@ -77,3 +85,20 @@ BIT_PACKED_TOPICS = ("path", "abstraction")
 def encoding_of(key: str) -> str:
     """The MCAP ``message_encoding`` of the channel recording ``key``."""
     return BITS_ENCODING if key.rsplit("/", 1)[-1] in BIT_PACKED_TOPICS else SIM_ENCODING
+
+
+# ---- the tick tag (a Zenoh attachment on path and abstraction; docs/protocol.md, "Outages") ----
+TAGGED_TOPICS = ("path", "abstraction")
+TICK_TAG_BYTES = 4
+
+
+def tick_tag(tick: int) -> bytes:
+    """The attachment naming the tick of a path or abstraction (4 bytes, big-endian)."""
+    return int(tick).to_bytes(TICK_TAG_BYTES, "big")
+
+
+def read_tick_tag(tag: bytes | None) -> int | None:
+    """The tick of a tag, or None when there is none or it is not 4 bytes (then untagged)."""
+    if tag is None or len(tag) != TICK_TAG_BYTES:
+        return None
+    return int.from_bytes(tag, "big")

@@ -10,6 +10,11 @@ the Supporter's Sense as early as it can) is applied at once, and the agent's sp
 (:meth:`SupporterAgent.speculate`) becomes the node's idle work: the runtime calls :meth:`idle`,
 one bounded unit at a time, whenever its inbox is empty. Speculating only fills caches, so the
 bytes sent are the same however much of it is done (in-process runs do none).
+
+Outages (docs/protocol.md, "Outages"): the runtime passes the tick the Seeker tagged its Path
+with, and tags each abstraction with :attr:`SupporterNode.out_tick`. A Sense or a Path that came
+before is never applied twice: one of the tick last answered gets that abstraction again (the very
+bytes), one already waiting in the queue is dropped.
 """
 
 from __future__ import annotations
@@ -38,16 +43,33 @@ class SupporterNode:
         self.tick = 0
         self.applied = False  # the first queued Sense is already in the agent
         self.work: Iterator[None] | None = None  # speculation while its Path is on its way
+        self.out_tick = -1  # the tick of the abstraction the last call returned
+        self.last: bytes | None = None  # the abstraction of tick self.tick - 1
+        self.repeats = 0
 
-    def on_message(self, topic: str, payload: bytes) -> Output:
+    def _again(self, tick: int) -> Output:
+        """A message of tick ``tick`` that came before: the abstraction again if it answered it."""
+        self.repeats += 1
+        if tick == self.tick - 1 and self.last is not None:
+            self.out_tick = tick
+            return [("abstraction", self.last)]
+        return []
+
+    def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
         if topic == "sense/supporter":
             m = sim.decode(payload)
+            if isinstance(m, sim.Sense) and m.tick < self.tick:
+                return self._again(m.tick)
+            if isinstance(m, sim.Sense) and m.tick < self.tick + len(self.senses):
+                return self._again(m.tick)  # already waiting for its Path
             if not isinstance(m, sim.Sense) or m.tick != self.tick + len(self.senses):
                 raise DecodeError(
                     f"expected the Sense of tick {self.tick + len(self.senses)} on {topic}, got {m}"
                 )
             self.senses.append(m)
         elif topic == "path":
+            if tick is not None and tick < self.tick + len(self.paths):
+                return self._again(tick)
             self.paths.append(payload)
         else:
             raise DecodeError(f"the Supporter does not listen to {topic}")
@@ -65,8 +87,9 @@ class SupporterNode:
             if not self.applied:
                 self.agent.on_sense(s.tick, s.pos, s.values)
             self.applied, self.work = False, None
-            out.append(("abstraction", self.agent.on_path(p).payload))
-            self.tick = s.tick + 1
+            self.last = self.agent.on_path(p).payload
+            out.append(("abstraction", self.last))
+            self.tick, self.out_tick = s.tick + 1, s.tick
         if self.senses and not self.paths and not self.applied:
             s = self.senses[0]
             if s.tick < self.cfg.t_max:  # past the route the Path's arrival raises, above

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 # a small maze run (81 ticks, 16 of them with the Supporter) that the integration tests share
 SMALL_SCENARIO = """
@@ -37,13 +38,14 @@ class Procs:
         self.cwd = cwd
         self.procs: dict[str, subprocess.Popen[str]] = {}
 
-    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
+    def start(self, name: str, *args: str, **popen: Any) -> subprocess.Popen[str]:
         p = subprocess.Popen(
             [sys.executable, "-m", "tools.cli", *args],
             cwd=self.cwd,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
+            **popen,
         )
         self.procs[name] = p
         return p

@@ -119,7 +119,7 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
 
     import zenoh
 
-    from tools.runtime.net import zenoh_config
+    from tools.runtime.net import connect_client, zenoh_config
 
     class Args:
         config = None
@@ -133,7 +133,8 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
         if seen[0] >= n:
             done.set()
 
-    with zenoh.open(zenoh_config(Args(), router=False)) as s:  # type: ignore[arg-type]
+    conf = zenoh_config(Args(), router=False)  # type: ignore[arg-type]
+    with connect_client(conf, "test", endpoint, 30) as s:
         sub = s.declare_subscriber(f"commap/{run}/move", on_move)
         ok = done.wait(timeout)
         sub.undeclare()
@@ -146,8 +147,9 @@ def _messages(path: Path) -> list[str]:
 
 
 def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    """A robot gone is waited for (it may be back) up to --peer-timeout, then named."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1", "--peer-timeout", "3")
     _robots(procs, endpoint)
     wait_for_moves(endpoint, "t1", 10)  # well into the run
     assert procs.procs["supporter"].poll() is None
@@ -155,9 +157,12 @@ def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> N
     t0 = time.monotonic()
     world_code, world_out = procs.wait("world", 30)
     seeker_code, seeker_out = procs.wait("seeker", 30)
-    assert time.monotonic() - t0 < 5.0
+    assert 3.0 <= time.monotonic() - t0 < 10.0
     assert world_code == 2, world_out
+    assert "peer lost: the supporter was gone for 3 s" in world_out, world_out
+    assert "--peer-timeout 3 s" in world_out and "Traceback" not in world_out
     assert seeker_code == 2, seeker_out
+    assert "run aborted: world: the supporter was gone" in seeker_out
     topics = _messages(tmp_path / "run.mcap")  # finished by the world: indexed, readable
     assert topics.count("commap/t1/move") >= 10
 

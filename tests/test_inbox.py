@@ -49,7 +49,12 @@ def test_control_first_then_channels_in_order() -> None:
     inbox, control = inbox_with(a=a, b=b)
     control.put(("abort", b"x"))
     got = [inbox.next(no_idle, 1.0) for _ in range(4)]
-    assert got == [("abort", b"x"), ("a", b"a1"), ("a", b"a2"), ("b", b"b1")]
+    assert got == [
+        ("abort", b"x", None),
+        ("a", b"a1", None),
+        ("a", b"a2", None),
+        ("b", b"b1", None),
+    ]
 
 
 def test_idle_work_runs_until_a_message_comes() -> None:
@@ -65,7 +70,7 @@ def test_idle_work_runs_until_a_message_comes() -> None:
             ch.items.append(b"p")  # arrives during the third unit
         return len(units) < 10
 
-    assert inbox.next(idle, 5.0) == ("path", b"p")
+    assert inbox.next(idle, 5.0) == ("path", b"p", None)
     assert len(units) == 3
     assert inbox.next(lambda: False, 0.01) is None  # nothing left: times out
 
@@ -80,7 +85,11 @@ def test_times_out_when_nothing_comes() -> None:
 class FailingNode:
     role, inputs = "supporter", ("path",)
 
-    def on_message(self, topic: str, payload: bytes) -> list[tuple[str, bytes]]:
+    out_tick = -1
+
+    def on_message(
+        self, topic: str, payload: bytes, tick: int | None = None
+    ) -> list[tuple[str, bytes]]:
         return []
 
     def idle(self) -> bool:
@@ -96,7 +105,7 @@ def test_failing_idle_work_aborts_the_run() -> None:
     """An error in idle work is a bug: the robot publishes an abort naming it and exits 1."""
     inbox, _ = inbox_with(path=Channel())
     sent: list[tuple[str, bytes]] = []
-    code = _serve("supporter", FailingNode(), inbox, lambda k, p: sent.append((k, p)))
+    code = _serve("supporter", FailingNode(), inbox, lambda k, p, t: sent.append((k, p)))
     assert code == EXIT_ERROR
     ((key, payload),) = sent
     abort = sim.decode(payload)
@@ -108,5 +117,5 @@ def test_end_reports_and_exits_0() -> None:
     inbox, control = inbox_with(path=Channel())
     control.put(("end", b""))
     sent: list[tuple[str, bytes]] = []
-    assert _serve("supporter", QuietNode(), inbox, lambda k, p: sent.append((k, p))) == EXIT_OK
+    assert _serve("supporter", QuietNode(), inbox, lambda k, p, t: sent.append((k, p))) == EXIT_OK
     assert [k for k, _ in sent] == ["report/supporter"]

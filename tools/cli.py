@@ -16,7 +16,7 @@ from typing import Any
 
 from protocol.config import RunConfig
 from protocol.errors import ProtocolError
-from protocol.keys import check_run_id
+from protocol.keys import RunIdError, check_run_id
 from tools.inprocess import run_episode
 from world.episode import Episode
 from world.errors import PeerLost, WorldError
@@ -27,7 +27,7 @@ from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
 from .recording_cli import register_recording_commands
 from .runtime.latency import LatencyError, add_latency_arg, cpu_latency
-from .runtime.net import add_network_args, zenoh_config
+from .runtime.net import NetError, add_network_args, open_router, zenoh_config
 from .runtime.robot import Node, run_robot
 from .summary import summary_lines
 
@@ -178,22 +178,25 @@ def cmd_world(args: argparse.Namespace) -> int:
     scen = load_scenario(args.scenario)
     run_id = check_run_id(args.run_id or time.strftime("run-%Y%m%d-%H%M%S"))
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
+    conf = zenoh_config(args, router=True)
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         res = serve_world(
             scen,
             args.mode,
-            zenoh_config(args, router=True),
+            lambda: open_router(conf, args.listen),
             run_id,
             record or None,
             args.pace,
             args.join_timeout,
+            args.peer_timeout,
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"commap world: interrupted; recording finished at {record}", file=sys.stderr)
+        where = f"; recording finished at {record}" if record else ""
+        print(f"commap world: stopped by a signal{where}", file=sys.stderr)
         return 2
     print(f"run {run_id}: " + "\n  ".join(format_summary(res)), flush=True)
     if args.summary:
@@ -222,12 +225,15 @@ def cmd_robot(args: argparse.Namespace) -> int:
     make: Callable[[RunConfig], Node] = SeekerNode
     if args.command == "supporter":
         make = functools.partial(SupporterNode, speculate=not args.no_speculate)
+    run_id = check_run_id(args.run_id) if args.run_id is not None else None
+    conf = zenoh_config(args, router=False)
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return run_robot(
-            args.command, make, zenoh_config(args, router=False), args.run_id, args.join_timeout
+            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
         )
     except KeyboardInterrupt:
+        print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
         return 2
 
 
@@ -317,18 +323,12 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument(
         "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
     )
-    w.add_argument(
-        "--join-timeout", type=float, default=30.0, help="seconds to wait for the robots"
-    )
     w.add_argument("--summary", help="write the run's summary to this JSON file")
     add_network_args(w, router=True)
     add_latency_arg(w)
     w.set_defaults(func=cmd_world)
     for role in ("seeker", "supporter"):
         r = sub.add_parser(role, help=f"the {role} robot (needs only the world's endpoint)")
-        r.add_argument(
-            "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
-        )
         if role == "supporter":
             add_speculate_arg(r)
         add_network_args(r, router=False)
@@ -356,8 +356,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with cpu_latency(getattr(args, "cpu_latency", None)):
             return int(args.func(args))
-    except (WorldError, ProtocolError, LatencyError) as exn:
-        print(f"commap: error: {exn}", file=sys.stderr)
+    except (WorldError, ProtocolError, LatencyError, NetError, RunIdError) as exn:
+        print(f"commap {args.command}: error: {exn}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("commap: interrupted", file=sys.stderr)

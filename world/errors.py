@@ -21,3 +21,7 @@ class PeerLost(WorldError):
 
 class JoinTimeout(WorldError):
     """A robot did not join within the start-up bound; the message names it and the fix."""
+
+
+class RecordingFailed(WorldError):
+    """The recording cannot be created or written (a directory, no permission, a full disk)."""

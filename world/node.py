@@ -8,8 +8,15 @@ place. Start order does not matter.
 
 Then the same lockstep loop as in-process (:func:`world.episode.lockstep`) runs with
 :class:`ZenohRobots`, which publishes the windows and waits for the path, the abstraction and the
-move. Everything that crosses is recorded. A robot's liveliness token disappearing, or an abort,
-raises :class:`PeerLost` (exit code 2); malformed bytes raise ``DecodeError`` (exit code 1).
+move. Everything that crosses is recorded. Malformed bytes raise ``DecodeError`` (exit code 1);
+an abort raises :class:`PeerLost` (exit code 2).
+
+Outages (docs/protocol.md, "Outages"): a robot whose liveliness token disappears is *away*, not
+dead: the tick waits for it. When it is back, and every ``RESEND_S`` without an answer, the tick's
+Senses go out again; robots answer a repeat with the bytes they sent the first time, and a
+message that comes twice (or an earlier tick's, told by its tick or tick tag) is dropped, neither
+applied nor recorded, so the run and its recording are those of an unbroken run. A robot this
+tick needs that is gone, or silent, longer than the peer timeout raises :class:`PeerLost`.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import json
 import logging
 import queue
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,13 +39,14 @@ from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
 from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
-from .errors import JoinTimeout, PeerLost
+from .errors import JoinTimeout, PeerLost, RecordingFailed
 from .mapsource import build_map
 from .recorder import Recorder
 from .scenario import Scenario
 
 log = logging.getLogger(__name__)
-TICK_TIMEOUT_S = 120.0  # a robot silent this long in the middle of a tick is treated as lost
+PEER_TIMEOUT_S = 60.0  # a robot gone or silent this long in the middle of a tick is lost
+RESEND_S = 2.0  # a tick's Senses go again after this long without an answer (module docstring)
 REPORT_TIMEOUT_S = 3.0
 
 
@@ -45,10 +54,19 @@ REPORT_TIMEOUT_S = 3.0
 class _Inbox:
     """Messages from the callbacks, in arrival order, for the world's one thread."""
 
-    q: queue.Queue[tuple[str, bytes, int]] = field(default_factory=queue.Queue)
+    q: queue.Queue[tuple[str, bytes, int, int | None]] = field(default_factory=queue.Queue)
 
-    def put(self, key: str, payload: bytes) -> None:
-        self.q.put((key, payload, time.time_ns()))
+    def put(self, key: str, payload: bytes, tag: int | None = None) -> None:
+        self.q.put((key, payload, time.time_ns(), tag))
+
+
+def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
+    def put(s: zenoh.Sample) -> None:
+        att = s.attachment
+        tag = keys.read_tick_tag(None if att is None else att.to_bytes())
+        inbox.put(str(s.key_expr), s.payload.to_bytes(), tag)
+
+    return put
 
 
 class ZenohRobots:
@@ -61,6 +79,7 @@ class ZenohRobots:
         cfg: RunConfig,
         recorder: Recorder | None,
         pace_s: float = 0.0,
+        peer_timeout_s: float = PEER_TIMEOUT_S,
     ) -> None:
         self.session, self.run, self.cfg, self.rec, self.pace_s = (
             session,
@@ -69,12 +88,18 @@ class ZenohRobots:
             recorder,
             pace_s,
         )
+        self.peer_timeout_s = peer_timeout_s
         self.sensed_ahead = -1  # the tick whose Supporter Sense is already out
+        self.ahead = b""  # its bytes
         self.roles = ("seeker",) if cfg.mode == "u" else ("seeker", "supporter")
         self.inbox = _Inbox()
         self.alive: set[str] = set()
+        self.gone: dict[str, tuple[float, int]] = {}  # role -> (since, tick) while away
+        self.back = False  # a robot came back: send it this tick's Senses again
         self.reports: dict[str, dict[str, int]] = {}
         self.tick = -1
+        self.senses: dict[str, bytes] = {}  # this tick's Senses, to send again after an outage
+        self.repeats = 0  # messages that came again after an outage (dropped, not recorded)
         block = zenoh.CongestionControl.BLOCK
         self._pub = {
             k: session.declare_publisher(k, congestion_control=block)
@@ -88,12 +113,7 @@ class ZenohRobots:
             keys.abort(run_id),
         ]
         listen += [keys.report(run_id, r) for r in self.roles]
-        self._subs = [
-            session.declare_subscriber(
-                k, lambda s: self.inbox.put(str(s.key_expr), s.payload.to_bytes())
-            )
-            for k in listen
-        ]
+        self._subs = [session.declare_subscriber(k, _on_sample(self.inbox)) for k in listen]
         self._live = session.liveliness().declare_subscriber(
             f"{keys.ROOT}/{run_id}/alive/*", self._on_liveliness, history=True
         )
@@ -103,9 +123,18 @@ class ZenohRobots:
         kind = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
         self.inbox.put(f"liveliness{kind}", role.encode())
 
-    def _publish(self, key: str, payload: bytes) -> None:
+    def _record(self, key: str, payload: bytes, t: int | None = None) -> None:
         if self.rec:
-            self.rec.record(key, payload)
+            self.rec.record(key, payload, t)
+            if self.rec.error is not None:
+                raise RecordingFailed(
+                    f"the recording {self.rec.path} failed at tick {self.tick}: "
+                    f"{self.rec.error.strerror or self.rec.error}; what came before is in the "
+                    f"file (`commap recover {self.rec.path}` indexes it)"
+                )
+
+    def _publish(self, key: str, payload: bytes) -> None:
+        self._record(key, payload)
         self._pub[key].put(payload)
 
     # ---- start-up ------------------------------------------------------------------------
@@ -124,8 +153,7 @@ class ZenohRobots:
                 ):
                     if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok":
                         answered.add(role)
-                        if self.rec:
-                            self.rec.record(keys.hello(self.run, role), hello)
+                        self._record(keys.hello(self.run, role), hello)
             self._drain_liveliness(0.05)
             if time.monotonic() > deadline:
                 missing = sorted(set(self.roles) - self.alive)
@@ -138,58 +166,120 @@ class ZenohRobots:
 
     def _drain_liveliness(self, wait_s: float) -> None:
         try:
-            key, payload, _ = self.inbox.q.get(timeout=wait_s)
+            key, payload, _, _ = self.inbox.q.get(timeout=wait_s)
         except queue.Empty:
             return
         self._handle_control(key, payload)
 
     def _handle_control(self, key: str, payload: bytes) -> bool:
-        """Liveliness and abort; True if the message was one of those."""
+        """Liveliness and abort; True if the message was one of those.
+
+        A token that disappears means the robot is away (frozen, or its link is down), not dead:
+        the run waits for it up to the peer timeout (:meth:`_check_peers`)."""
         if key == "liveliness+":
-            self.alive.add(payload.decode())
+            role = payload.decode()
+            self.alive.add(role)
+            if self.gone.pop(role, None) is not None:
+                log.info("the %s is back at tick %d", role, self.tick)
+                self.back = True
             return True
         if key == "liveliness-":
             role = payload.decode()
             self.alive.discard(role)
-            if role in self.roles:
-                raise PeerLost(
-                    f"the {role} left run {self.run!r} (its liveliness token disappeared) at tick {self.tick}"
-                )
+            if role in self.roles and role not in self.gone:
+                log.info("the %s's token disappeared at tick %d", role, self.tick)
+                self.gone[role] = (time.monotonic(), self.tick)
             return True
         if key == keys.abort(self.run):
-            if self.rec:
-                self.rec.record(key, payload)
+            self._record(key, payload)
             try:
-                reason = str(sim.decode(payload))
+                msg = sim.decode(payload)
+                reason = msg.reason if isinstance(msg, sim.Abort) else str(msg)
             except DecodeError:
                 reason = repr(payload[:80])
             raise PeerLost(f"run {self.run!r} aborted by a robot at tick {self.tick}: {reason}")
         return False
 
+    def _check_peers(self, needed: set[str], silent_s: float) -> None:
+        """PeerLost when a robot this tick needs was gone, or silent, longer than the timeout."""
+        now = time.monotonic()
+        for role in sorted(needed):
+            if role in self.gone:
+                since, tick = self.gone[role]
+                if now - since > self.peer_timeout_s:
+                    raise PeerLost(
+                        f"the {role} was gone for {now - since:.0f} s (its liveliness token "
+                        f"disappeared at tick {tick}; --peer-timeout {self.peer_timeout_s:.0f} s)"
+                    )
+        if silent_s > self.peer_timeout_s:
+            raise PeerLost(
+                f"tick {self.tick}: the {' and the '.join(sorted(needed))} sent nothing for "
+                f"{silent_s:.0f} s (--peer-timeout {self.peer_timeout_s:.0f} s)"
+            )
+
+    def _resend(self) -> None:
+        """This tick's Senses again (not recorded): a robot answers a repeat with the same bytes."""
+        for key, payload in self.senses.items():
+            self._pub[key].put(payload)
+
     # ---- the lockstep exchange -----------------------------------------------------------
+
+    _NEEDS = {"path": "seeker", "abstraction": "supporter", "move": "seeker"}
+    _ORDER = ("path", "abstraction", "move")
+
+    def _repeat(self, key: str, payload: bytes, tag: int | None, got: dict[str, bytes]) -> bool:
+        """True for a message that came again after an outage: one of an earlier tick (a Move
+        names its tick, paths and abstractions are tagged), or this tick's a second time."""
+        suffix = key.rsplit("/", 1)[-1]
+        if suffix not in self._NEEDS:
+            return False
+        if suffix == "move":
+            try:
+                mv = sim.decode(payload)
+            except DecodeError:
+                return False  # step() names the bad bytes
+            if isinstance(mv, sim.Move) and mv.tick < self.tick:
+                return True
+        elif tag is not None and tag < self.tick:
+            return True
+        if key in got:
+            if got[key] != payload:
+                raise DecodeError(
+                    f"tick {self.tick}: two different messages on {key} "
+                    f"({len(got[key])} and {len(payload)} bytes)"
+                )
+            return True
+        return False
 
     def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
-        deadline = time.monotonic() + TICK_TIMEOUT_S
+        heard = time.monotonic()  # the last wanted message (or the tick's start)
+        resent = heard
         while want - set(got):
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise PeerLost(
-                    f"tick {self.tick}: no {', '.join(sorted(want - set(got)))} within {TICK_TIMEOUT_S:.0f} s"
-                )
+            # who owes the next message of the chain path -> abstraction -> move
+            missing = [k for k in self._ORDER if f"{keys.ROOT}/{self.run}/{k}" in want - set(got)]
+            needed = {self._NEEDS[missing[0]]}
+            now = time.monotonic()
+            self._check_peers(needed, now - heard)
+            if self.back or now - resent > RESEND_S:
+                self.back, resent = False, now
+                self._resend()
             try:
-                key, payload, t = self.inbox.q.get(timeout=min(left, 1.0))
+                key, payload, t, tag = self.inbox.q.get(timeout=0.25)
             except queue.Empty:
                 continue
             if self._handle_control(key, payload):
                 continue
-            if self.rec:
-                self.rec.record(key, payload, t)
-            if key not in want or key in got:
+            if self._repeat(key, payload, tag, got):
+                self.repeats += 1
+                continue
+            self._record(key, payload, t)
+            if key not in want:
                 raise DecodeError(
                     f"tick {self.tick}: unexpected message on {key} ({len(payload)} bytes)"
                 )
             got[key] = payload
+            heard = time.monotonic()
             if key == keys.abstraction(self.run) and ahead is not None:
                 self._sense_ahead(ahead)
         return got
@@ -203,28 +293,27 @@ class ZenohRobots:
         only for a tick that surely comes (:func:`world.episode.sense_ahead`).
         """
         nxt = self.tick + 1
-        self._publish(
-            keys.sense(self.run, "supporter"),
-            sim.encode(sim.Sense(nxt, ahead.pos, tuple(ahead.values))),
-        )
-        self.sensed_ahead = nxt
+        sense = sim.encode(sim.Sense(nxt, ahead.pos, tuple(ahead.values)))
+        self._publish(keys.sense(self.run, "supporter"), sense)
+        self.sensed_ahead, self.ahead = nxt, sense
 
     def step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
-        self._publish(
-            keys.sense(self.run, "seeker"),
-            sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values))),
-        )
+        mine = keys.sense(self.run, "seeker")
+        self.senses = {mine: sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))}
+        self._publish(mine, self.senses[mine])
         want = {keys.move(self.run)}
         if supporter is not None:
+            theirs = keys.sense(self.run, "supporter")
             if self.sensed_ahead != tick:
-                self._publish(
-                    keys.sense(self.run, "supporter"),
-                    sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values))),
-                )
+                sense = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
+                self._publish(theirs, sense)
+            else:
+                sense = self.ahead
+            self.senses[theirs] = sense
             want |= {keys.path(self.run), keys.abstraction(self.run)}
         got = self._wait(want, ahead)
         try:
@@ -248,23 +337,30 @@ class ZenohRobots:
         deadline = time.monotonic() + REPORT_TIMEOUT_S
         while set(self.roles) - set(self.reports) and time.monotonic() < deadline:
             try:
-                key, payload, t = self.inbox.q.get(timeout=0.1)
+                key, payload, t, _ = self.inbox.q.get(timeout=0.1)
             except queue.Empty:
                 continue
-            if key.startswith("liveliness") or key == keys.abort(self.run):
-                continue  # robots leave after the end: not a fault
-            if self.rec:
-                self.rec.record(key, payload, t)
-            msg = sim.decode(payload)
+            if not key.startswith(f"{keys.ROOT}/{self.run}/report/"):
+                continue  # robots leave after the end, repeats may still come: not a fault
+            self._record(key, payload, t)
+            try:
+                msg = sim.decode(payload)
+            except DecodeError as exn:
+                log.warning("%s: %s", key, exn)
+                continue
             if isinstance(msg, sim.Report):
                 self.reports[msg.role] = msg.tcp
         return self.reports
 
     def abort(self, reason: str) -> None:
+        """Tell the robots the run is over (recorded if the recording still works)."""
+        payload = sim.encode(sim.Abort(reason))
         try:
-            self._publish(keys.abort(self.run), sim.encode(sim.Abort(reason)))
+            self._pub[keys.abort(self.run)].put(payload)
         except Exception:  # the session may already be closing; the abort is best effort
             log.debug("could not publish abort", exc_info=True)
+        if self.rec and self.rec.error is None:
+            self.rec.record(keys.abort(self.run), payload)
 
 
 def summary_metadata(ep: Episode, reports: dict[str, dict[str, int]]) -> dict[str, Any]:
@@ -295,13 +391,17 @@ class WorldResult:
 def serve_world(
     scen: Scenario,
     mode: str,
-    conf: zenoh.Config,
+    open_session: Callable[[], zenoh.Session],
     run_id: str,
     record: str | None,
     pace_s: float = 0.0,
-    join_timeout_s: float = 30.0,
+    join_timeout_s: float = 60.0,
+    peer_timeout_s: float = PEER_TIMEOUT_S,
 ) -> WorldResult:
-    """Run one distributed episode as the world; raises PeerLost / JoinTimeout / DecodeError."""
+    """Run one distributed episode as the world, in the session ``open_session`` opens.
+
+    Raises PeerLost / JoinTimeout / DecodeError / RecordingFailed, and whatever
+    ``open_session`` raises."""
     cfg = run_config(scen, mode)
     truth = np.asarray(build_map(scen.map))
     meta = {
@@ -313,17 +413,18 @@ def serve_world(
         "eclipse-zenoh": _version("eclipse-zenoh"),
         "mcap": _version("mcap"),
     }
-    rec = Recorder(record, meta, truth) if record else None
+    rec = _recorder(record, meta, truth) if record else None
     try:
-        with zenoh.open(conf) as session:
+        with open_session() as session:
             token = session.liveliness().declare_token(keys.alive(run_id, "world"))
-            robots = ZenohRobots(session, run_id, cfg, rec, pace_s)
+            robots = ZenohRobots(session, run_id, cfg, rec, pace_s, peer_timeout_s)
             try:
                 robots.handshake(join_timeout_s)
                 ep = lockstep(scen, cfg, robots)
                 reports = robots.finish(ep)
             except BaseException as exn:
-                robots.abort(f"world: {type(exn).__name__}: {exn}")
+                why = "stopped by a signal" if isinstance(exn, KeyboardInterrupt) else str(exn)
+                robots.abort(f"world: {why}")
                 time.sleep(0.05)
                 raise
             finally:
@@ -337,6 +438,16 @@ def serve_world(
     finally:
         if rec:
             rec.finish()
+
+
+def _recorder(path: str, meta: dict[str, str], truth: np.ndarray) -> Recorder:
+    try:
+        return Recorder(path, meta, truth)
+    except OSError as exn:
+        raise RecordingFailed(
+            f"cannot write the recording {path}: {exn.strerror or exn}; choose another --record "
+            "path (or --record '' for none)"
+        ) from None
 
 
 def _version(dist: str) -> str:

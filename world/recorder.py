@@ -11,6 +11,7 @@ summary and index. ``commap recover`` streams what a killed writer left into an 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import threading
 import time
@@ -41,6 +42,7 @@ class Recorder:
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.messages = 0
+        self.error: OSError | None = None  # the first write that failed (the run then ends)
         self._closed = False
         self._writer.start(profile=PROFILE, library="commap")
         now = time.time_ns()
@@ -64,7 +66,11 @@ class Recorder:
                 ch = self._writer.register_channel(key, encoding_of(key), 0)
                 self._channels[key] = ch
                 self._seq[key] = 0
-            self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
+            try:
+                self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
+            except OSError as exn:  # a full disk, a file-size limit: the world ends the run
+                self._fail(exn)
+                return
             self._seq[key] += 1
             self.messages += 1
 
@@ -76,9 +82,20 @@ class Recorder:
     def _flush_loop(self) -> None:
         while not self._stop.wait(FLUSH_PERIOD_S):
             with self._lock:
-                if self._closed:
+                if self._closed or self.error is not None:
                     return
-                self._fh.flush()
+                try:
+                    self._fh.flush()
+                except OSError as exn:
+                    self._fail(exn)
+
+    def _fail(self, exn: OSError) -> None:
+        if self.error is None:
+            self.error = exn
+        self._closed = True
+        # the file is as complete as the disk let it be; `commap recover` reads it
+        with contextlib.suppress(OSError):
+            self._fh.close()
 
     def finish(self) -> None:
         """Write the summary and close the file (idempotent)."""
@@ -87,5 +104,8 @@ class Recorder:
             if self._closed:
                 return
             self._closed = True
-            self._writer.finish()
-            self._fh.close()
+            try:
+                self._writer.finish()
+                self._fh.close()
+            except OSError as exn:
+                self.error = self.error or exn

@@ -2,9 +2,12 @@
 
 It runs a sans-IO node (``seeker.node.SeekerNode`` or ``supporter.node.SupporterNode``): the
 node says which key suffixes it listens to and returns what to publish. The runtime answers the
-world's Hello on ``commap/<run>/hello/<role>`` (any run, unless ``run_id`` is given), then
-declares its subscribers and its liveliness token, and serves until the End (exit 0), an abort
-or the world's disappearance (exit 2), or an error (exit 1, after publishing an abort).
+world's Hello on ``commap/<run>/hello/<role>`` (any run, unless ``run_id`` is given; the first
+world to greet it wins, any other is refused), then declares its subscribers and its liveliness
+token, and serves until the End (exit 0), an abort, a signal or the world gone longer than the
+peer timeout (exit 2), or an error (exit 1, after publishing an abort). A world not up yet is
+waited for (``--join-timeout``), and one that disappears mid-run is waited for too: the client
+reconnects on its own, and repeats are answered by the node (docs/protocol.md, "Outages").
 
 The lockstep inputs are read by polling (:class:`Inbox`): Zenoh's own threads put them in FIFO
 channels without taking Python's GIL, so the robot sees a message within microseconds even
@@ -21,6 +24,8 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -31,6 +36,7 @@ from protocol import keys, sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError, ProtocolError
 
+from .net import DEFAULT_PEER_TIMEOUT_S, connect_client
 from .tcpstats import tcp_counters
 
 log = logging.getLogger(__name__)
@@ -44,12 +50,18 @@ CHANNEL_CAPACITY = 64  # lockstep keeps a few messages in flight; the node refus
 class Node(Protocol):
     role: str
     inputs: tuple[str, ...]
+    out_tick: int  # the tick of what on_message returned last (tags paths and abstractions)
 
-    def on_message(self, topic: str, payload: bytes) -> list[tuple[str, bytes]]: ...
+    def on_message(
+        self, topic: str, payload: bytes, tick: int | None = None
+    ) -> list[tuple[str, bytes]]: ...
 
     def idle(self) -> bool:
         """One bounded unit of optional work while the inbox is empty; False when none is left."""
         ...
+
+
+Message = tuple[str, object, "int | None"]  # key suffix or control kind, payload, tick tag
 
 
 class Inbox:
@@ -60,19 +72,22 @@ class Inbox:
         self.control = control
         self.channels: list[tuple[str, zenoh.Subscriber]] = []
 
-    def next(self, idle: Callable[[], bool], timeout_s: float) -> tuple[str, object] | None:
+    def next(self, idle: Callable[[], bool], timeout_s: float) -> Message | None:
         """The next message, doing ``idle`` work while there is none; None after ``timeout_s``."""
         now = time.monotonic()
         spin_until, give_up = now + SPIN_S, now + timeout_s
         while True:
             try:
-                return self.control.get_nowait()
+                kind, obj = self.control.get_nowait()
+                return kind, obj, None
             except queue.Empty:
                 pass
             for suffix, channel in self.channels:
                 sample = channel.try_recv()
                 if sample is not None:
-                    return suffix, sample.payload.to_bytes()
+                    tag = getattr(sample, "attachment", None)
+                    tick = keys.read_tick_tag(None if tag is None else tag.to_bytes())
+                    return suffix, sample.payload.to_bytes(), tick
             if idle():
                 spin_until = time.monotonic() + SPIN_S  # the spin starts when the work ends
                 continue
@@ -85,16 +100,22 @@ class Inbox:
                 time.sleep(POLL_S)
 
 
+Publish = Callable[[str, bytes, "int | None"], None]
+
+
 def run_robot(
     role: str,
     make_node: Callable[[RunConfig], Node],
     conf: zenoh.Config,
+    endpoint: str,
     run_id: str | None,
     join_timeout_s: float,
+    peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
 ) -> int:
-    """Serve one run as ``role``; returns the process exit code."""
+    """Serve one run as ``role``; returns the process exit code (raises NetError at start-up)."""
     control: queue.Queue[tuple[str, object]] = queue.Queue()
     inbox = Inbox(control)
+    taken = threading.Event()  # a world's hello was accepted: any other world is refused
 
     def on_hello(query: zenoh.Query) -> None:
         try:
@@ -103,38 +124,44 @@ def run_robot(
                 raise DecodeError(f"expected a Hello for the {role}, got {hello}")
         except DecodeError as exn:
             query.reply_err(str(exn).encode())
-            control.put(("bad-hello", str(exn)))
+            log.warning("refused a hello: %s", exn)
             return
+        if taken.is_set():
+            query.reply_err(f"the {role} already serves another run".encode())
+            return
+        taken.set()
         query.reply(str(query.key_expr), b"ok")
         control.put(("hello", hello))
 
-    with zenoh.open(conf) as session:
+    deadline = time.monotonic() + join_timeout_s
+    with connect_client(conf, role, endpoint, join_timeout_s) as session:
         selector = keys.hello(run_id or "*", role)
         queryable = session.declare_queryable(selector, on_hello)
         try:
-            kind, hello = control.get(timeout=join_timeout_s)
+            _, hello = control.get(timeout=max(0.1, deadline - time.monotonic()))
         except queue.Empty:
-            print(
-                f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start `commap world` "
-                "and check --connect",
-                flush=True,
+            _say(
+                f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
+                f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
             )
             return EXIT_ERROR
-        queryable.undeclare()
-        if kind != "hello" or not isinstance(hello, sim.Hello):
-            print(f"commap {role}: the world's hello was invalid: {hello}", flush=True)
-            return EXIT_ERROR
+        finally:
+            queryable.undeclare()
+        assert isinstance(hello, sim.Hello)
         run = hello.run_id
         node = make_node(hello.config)
         pubs: dict[str, zenoh.Publisher] = {}
 
-        def publish(suffix: str, payload: bytes) -> None:
+        def publish(suffix: str, payload: bytes, tick: int | None = None) -> None:
             key = f"{keys.ROOT}/{run}/{suffix}"
             if key not in pubs:
                 pubs[key] = session.declare_publisher(
                     key, congestion_control=zenoh.CongestionControl.BLOCK
                 )
-            pubs[key].put(payload)
+            if tick is None:
+                pubs[key].put(payload)
+            else:
+                pubs[key].put(payload, attachment=keys.tick_tag(tick))
 
         for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
             key = f"{keys.ROOT}/{run}/{suffix}"
@@ -167,7 +194,11 @@ def run_robot(
         )
         token = session.liveliness().declare_token(keys.alive(run, role))
         try:
-            return _serve(role, node, inbox, publish)
+            return _serve(role, node, inbox, publish, peer_timeout_s)
+        except KeyboardInterrupt:
+            _say(f"commap {role}: stopped by a signal; the run is aborted")
+            _abort(publish, f"{role}: stopped by a signal")
+            return EXIT_PEER_LOST
         finally:
             token.undeclare()
             world.undeclare()
@@ -175,56 +206,78 @@ def run_robot(
                 s.undeclare()
 
 
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def _serve(
     role: str,
     node: Node,
     inbox: Inbox,
-    publish: Callable[[str, bytes], None],
+    publish: Publish,
+    peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
 ) -> int:
+    """Serve the node until the End (0), an abort or a world gone too long (2), an error (1).
+
+    The world's token disappearing means it is away (frozen, or its link is down): the robot goes
+    on waiting, and gives up when it has been away ``peer_timeout_s``. Silence with the world's
+    token present is bounded by ``silence_s``: the world itself gives up on a silent peer after
+    its own peer timeout, so this is only reached if the world is wedged."""
     last = time.monotonic()
+    silence_s = max(IDLE_TIMEOUT_S, 2 * peer_timeout_s + 10)
+    gone_since: float | None = None
     while True:
         try:
             got = inbox.next(node.idle, 1.0)
         except Exception as exn:  # a bug in the node's idle work: abort the run cleanly
             log.exception("the node's idle work failed")
-            return _abort(publish, f"{role}: idle work: {type(exn).__name__}: {exn}")
+            return _abort(publish, f"{role}: idle work: {exn}")
+        now = time.monotonic()
+        if gone_since is not None and now - gone_since > peer_timeout_s:
+            _say(
+                f"commap {role}: the world was gone for {now - gone_since:.0f} s "
+                f"(over --peer-timeout {peer_timeout_s:.0f} s); stopping"
+            )
+            return EXIT_PEER_LOST
         if got is None:
-            if time.monotonic() - last > IDLE_TIMEOUT_S:
-                print(
-                    f"commap {role}: nothing from the world for {IDLE_TIMEOUT_S:.0f} s; giving up",
-                    flush=True,
-                )
+            if now - last > silence_s:
+                _say(f"commap {role}: nothing from the world for {silence_s:.0f} s; giving up")
                 return EXIT_PEER_LOST
             continue
-        topic, payload = got
-        last = time.monotonic()
-        assert isinstance(payload, bytes)
-        if topic == "world-up":
+        topic, payload, tick = got
+        last = now
+        if topic in ("hello", "world-up"):
+            if topic == "world-up" and gone_since is not None:
+                log.info("the world is back after %.1f s", now - gone_since)
+            gone_since = None if topic == "world-up" else gone_since
             continue
         if topic == "world-down":
-            print(f"commap {role}: the world left (liveliness token gone); stopping", flush=True)
-            return EXIT_PEER_LOST
+            gone_since = gone_since or now
+            log.info("the world's token disappeared: waiting up to %.0f s", peer_timeout_s)
+            continue
+        if not isinstance(payload, bytes):
+            continue
         if topic == "abort":
-            print(f"commap {role}: run aborted: {_reason(payload)}", flush=True)
+            _say(f"commap {role}: run aborted: {_reason(payload)}")
             return EXIT_PEER_LOST
         if topic == "end":
-            publish(f"report/{role}", sim.encode(sim.Report(role, tcp_counters())))
+            publish(f"report/{role}", sim.encode(sim.Report(role, tcp_counters())), None)
             time.sleep(0.05)  # let the report leave before the session closes
             return EXIT_OK
         try:
-            for suffix, out in node.on_message(topic, payload):
-                publish(suffix, out)
+            for suffix, out in node.on_message(topic, payload, tick):
+                publish(suffix, out, node.out_tick if suffix in keys.TAGGED_TOPICS else None)
         except ProtocolError as exn:
-            print(f"commap {role}: error: {topic}: {exn}", flush=True)
+            _say(f"commap {role}: error: {topic}: {exn}")
             return _abort(publish, f"{role}: {topic}: {exn}")
         except Exception as exn:  # a bug or an inconsistent peer: abort the run cleanly
             log.exception("node failed on %s", topic)
-            return _abort(publish, f"{role}: {type(exn).__name__}: {exn}")
+            return _abort(publish, f"{role}: {topic}: {exn}")
 
 
-def _abort(publish: Callable[[str, bytes], None], reason: str) -> int:
+def _abort(publish: Publish, reason: str) -> int:
     """Tell every process the run is over (the world records why), then exit 1."""
-    publish("abort", sim.encode(sim.Abort(reason)))
+    publish("abort", sim.encode(sim.Abort(reason)), None)
     time.sleep(0.05)  # let the abort leave before the session closes
     return EXIT_ERROR
 
