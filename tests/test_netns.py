@@ -2,8 +2,9 @@
 
 The test builds the namespaces itself (a bridge and three veth pairs, its own 10.x addresses),
 runs the world listening on its own address and the robots connecting to it, checks the run
-completes with the same result as in-process, and removes everything even when it fails. Needs
-root and iproute2 (CI runs as root; .ci/run installs iproute2).
+completes with the same result as in-process (also with the Supporter's link cut for 20 s in the
+middle of the run), and removes everything even when it fails. Needs root and iproute2 (CI runs
+as root; .ci/run installs iproute2).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -58,24 +60,31 @@ def three_hosts() -> Iterator[dict[str, tuple[str, str]]]:
             _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", veth)
             _ip("-n", ns, "link", "set", veth, "up")
             _ip("-n", ns, "link", "set", "lo", "up")
-        yield hosts
+        yield {**hosts, "bridge-port": (tag, "")}
     finally:
         for ns in made:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=20)
         subprocess.run(["ip", "link", "del", bridge], capture_output=True, timeout=20)
 
 
-def test_three_namespaces(three_hosts: dict[str, tuple[str, str]], tmp_path: Path) -> None:
+def _run(
+    hosts: dict[str, tuple[str, str]], tmp_path: Path, cut_s: float = 0.0
+) -> tuple[list[int], list[str], float]:
+    """One run across the namespaces; with ``cut_s``, the Supporter's link goes down that long
+    once the run is under way. Returns the exit codes, the outputs and the seconds from the link
+    coming back to the world's next recorded message (0 without a cut)."""
     scenario = tmp_path / "small.toml"
     scenario.write_text(SCENARIO)
-    world_ns, world_addr = three_hosts["world"]
+    world_ns, world_addr = hosts["world"]
     endpoint = f"tcp/{world_addr}:7447"
     cli = [sys.executable, "-m", "tools.cli"]
     procs: list[subprocess.Popen[str]] = []
+    record = tmp_path / "ns.mcap"
+    resumed = 0.0
     try:
 
         def start(role: str, *args: str) -> subprocess.Popen[str]:
-            ns = three_hosts[role][0]
+            ns = hosts[role][0]
             p = subprocess.Popen(
                 ["ip", "netns", "exec", ns, *cli, role, *args],
                 cwd=tmp_path,
@@ -86,6 +95,7 @@ def test_three_namespaces(three_hosts: dict[str, tuple[str, str]], tmp_path: Pat
             procs.append(p)
             return p
 
+        pace = ("--pace", "0.1") if cut_s else ()
         world = start(
             "world",
             "--scenario",
@@ -95,21 +105,55 @@ def test_three_namespaces(three_hosts: dict[str, tuple[str, str]], tmp_path: Pat
             "--run-id",
             "ns",
             "--record",
-            str(tmp_path / "ns.mcap"),
+            str(record),
             "--summary",
             str(tmp_path / "s.json"),
+            *pace,
         )
         seeker = start("seeker", "--connect", endpoint)
         supporter = start("supporter", "--connect", endpoint)
+        if cut_s:
+            port = f"bsu{hosts['bridge-port'][0]}"
+            deadline = time.monotonic() + 120
+            while not (record.exists() and record.stat().st_size > 12_000):  # a few ticks in
+                assert time.monotonic() < deadline and world.poll() is None
+                time.sleep(0.2)
+            _ip("link", "set", port, "down")
+            time.sleep(cut_s)
+            size = record.stat().st_size
+            _ip("link", "set", port, "up")
+            back = time.monotonic()
+            while record.stat().st_size == size and time.monotonic() < back + 60:
+                time.sleep(0.05)
+            resumed = time.monotonic() - back
         outs = [p.communicate(timeout=180)[0] for p in (world, seeker, supporter)]
-        assert [p.returncode for p in (world, seeker, supporter)] == [0, 0, 0], outs
+        return [p.returncode for p in (world, seeker, supporter)], outs, resumed
     finally:
         for p in procs:
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGKILL)
                 p.wait(timeout=10)
+
+
+def _same_as_in_process(tmp_path: Path) -> None:
     got = json.loads((tmp_path / "s.json").read_text())
-    ref = run_episode(load_scenario(scenario), "as")
+    ref = run_episode(load_scenario(tmp_path / "small.toml"), "as")
     assert got["payloads"] == [p.hex() for p in ref.payloads]
     assert [tuple(c) for c in got["trail"]] == ref.trail and got["cost"] == ref.cost
     assert got["reports"]["seeker"]["connections"] >= 1
+
+
+def test_three_namespaces(three_hosts: dict[str, tuple[str, str]], tmp_path: Path) -> None:
+    codes, outs, _ = _run(three_hosts, tmp_path)
+    assert codes == [0, 0, 0], outs
+    _same_as_in_process(tmp_path)
+
+
+def test_the_supporters_link_down_for_20_s(
+    three_hosts: dict[str, tuple[str, str]], tmp_path: Path
+) -> None:
+    """Under the 60 s peer timeout a dead link is waited for; the run is the unbroken one."""
+    codes, outs, resumed = _run(three_hosts, tmp_path, cut_s=20.0)
+    assert codes == [0, 0, 0], outs
+    _same_as_in_process(tmp_path)
+    assert resumed < 60

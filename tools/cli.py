@@ -26,8 +26,15 @@ from world.scenario import load_scenario
 from .demo import cmd_demo
 from .experiment import FRAMEWORKS, SimResult, default_jobs, run_experiment, tables
 from .recording_cli import register_recording_commands
+from .runtime.credentials_cli import register_credentials_command
 from .runtime.latency import LatencyError, add_latency_arg, cpu_latency
-from .runtime.net import NetError, add_network_args, open_router, zenoh_config
+from .runtime.net import (
+    NetError,
+    add_network_args,
+    open_router,
+    open_to_its_network,
+    zenoh_config,
+)
 from .runtime.robot import Node, run_robot
 from .summary import summary_lines
 
@@ -179,6 +186,9 @@ def cmd_world(args: argparse.Namespace) -> int:
     run_id = check_run_id(args.run_id or time.strftime("run-%Y%m%d-%H%M%S"))
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     conf = zenoh_config(args, router=True)
+    warning = open_to_its_network(args)
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         res = serve_world(
@@ -340,10 +350,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--scenario", default="realistic")
     d.add_argument("--mode", choices=("as", "fi", "u"), default="as")
     d.add_argument("--timeout", type=float, default=600.0)
+    d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
     add_latency_arg(d)
     d.set_defaults(func=cmd_demo)
     register_recording_commands(sub)
+    register_credentials_command(sub)
     return p
 
 

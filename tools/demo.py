@@ -30,12 +30,16 @@ def run_demo(
     run_id: str | None = None,
     prefix: Mapping[str, Sequence[str]] | None = None,
     speculate: bool = True,
+    credentials: str | None = None,
+    record_dir: str = "runs",
 ) -> tuple[int, str, dict]:
     """Start the three processes, wait for them (bounded), return (exit code, output, summary).
 
     ``prefix`` may put a command before a role's (e.g. ``taskset -c 1`` for the benchmark);
-    ``speculate=False`` runs the Supporter with ``--no-speculate``."""
+    ``speculate=False`` runs the Supporter with ``--no-speculate``; ``credentials`` runs all
+    three in the secure mode (docs/security.md)."""
     pre = prefix or {}
+    secure = ("--credentials", credentials) if credentials else ()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_id = run_id or time.strftime("demo-%Y%m%d-%H%M%S")
     with tempfile.TemporaryDirectory() as tmp:
@@ -52,13 +56,20 @@ def run_demo(
                 "--run-id",
                 run_id,
                 "--record",
-                f"runs/{run_id}.mcap",
+                f"{record_dir}/{run_id}.mcap",
                 "--summary",
                 str(summary),
+                *secure,
                 prefix=pre.get("world", ()),
             ),
             "seeker": launch(
-                "seeker", "--connect", endpoint, "--run-id", run_id, prefix=pre.get("seeker", ())
+                "seeker",
+                "--connect",
+                endpoint,
+                "--run-id",
+                run_id,
+                *secure,
+                prefix=pre.get("seeker", ()),
             ),
         }
         if mode != "u":
@@ -69,6 +80,7 @@ def run_demo(
                 "--run-id",
                 run_id,
                 *(() if speculate else ("--no-speculate",)),
+                *secure,
                 prefix=pre.get("supporter", ()),
             )
         deadline = time.monotonic() + timeout_s
@@ -99,8 +111,15 @@ def run_demo(
 def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     code, text, _ = run_demo(
-        args.scenario, args.mode, args.timeout, speculate=not args.no_speculate
+        args.scenario,
+        args.mode,
+        args.timeout,
+        speculate=not args.no_speculate,
+        credentials=args.credentials,
     )
     print(text)
-    print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
+    how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
+    print(
+        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+    )
     return code

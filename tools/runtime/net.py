@@ -12,6 +12,7 @@ declares its subscribers and token again.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
 import re
 import socket
@@ -89,6 +90,12 @@ def add_network_args(p: argparse.ArgumentParser, *, router: bool) -> None:
             help=f"the world's endpoint (default {DEFAULT_ENDPOINT})",
         )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
+    p.add_argument(
+        "--credentials",
+        metavar="DIR",
+        help="secure mode: mutual TLS and per-role access control with the files "
+        "`commap credentials DIR` made (docs/security.md)",
+    )
     p.add_argument("--run-id", default=None, help="run id (keys live under commap/<run-id>/)")
     p.add_argument(
         "--join-timeout",
@@ -111,6 +118,15 @@ def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
     except zenoh.ZError as exn:
         raise NetError(f"--config {args.config}: {zenoh_reason(exn)}") from None
     peer_timeout = float(getattr(args, "peer_timeout", DEFAULT_PEER_TIMEOUT_S))
+    creds = getattr(args, "credentials", None)
+    if creds:  # the secure mode speaks TLS: tcp/ endpoints become tls/ ones
+        from .credentials import tls_endpoint
+
+        if router:
+            args.listen = tls_endpoint(args.listen)
+            args.connect = [tls_endpoint(e) for e in args.connect]
+        else:
+            args.connect = tls_endpoint(args.connect)
     conf.insert_json5("mode", json.dumps("router" if router else "client"))
     if router:
         if args.listen is not None:
@@ -136,7 +152,30 @@ def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
     conf.insert_json5(
         "timestamping/enabled", json.dumps({"router": False, "peer": False, "client": False})
     )
+    if creds:
+        from pathlib import Path
+
+        from .credentials import secure
+
+        secure(conf, Path(creds), "world" if router else str(args.command))
     return conf
+
+
+def open_to_its_network(args: argparse.Namespace) -> str | None:
+    """The warning line for a world that listens beyond loopback without credentials."""
+    if getattr(args, "credentials", None) or args.listen is None:
+        return None
+    host = args.listen.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = host == "localhost"
+    if loopback:
+        return None
+    return (
+        f"commap world: warning: listening on {args.listen} without --credentials: anyone who "
+        "reaches this address can read and disturb the run (docs/security.md)"
+    )
 
 
 def zenoh_reason(exn: BaseException) -> str:

@@ -1,0 +1,218 @@
+"""``commap credentials DIR`` and the secure mode (``--credentials DIR``): mutual TLS and
+Zenoh access control, one certificate and one rule set per role (docs/security.md).
+
+``DIR`` holds a certificate authority (``ca.pem``; its key ``ca.key`` signs the others and
+belongs on no robot) and, per role, ``<role>.pem`` / ``<role>.key`` whose common name is
+``commap-<role>``. Every process trusts only the CA; the world's router requires a client
+certificate (mTLS), and its access-control rules, whose subjects are the common names, let each
+role publish, subscribe, answer and declare tokens on its own keys only. The world's certificate
+names the hosts robots may reach it by (``--host``), and robots check that name.
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import json
+import os
+import socket
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from .net import NetError
+
+ROLES = ("world", "seeker", "supporter")
+VALID_DAYS = 825  # the longest validity common TLS clients accept for a leaf certificate
+R = "commap/*"  # any run: run ids are one key chunk
+
+
+def common_name(role: str) -> str:
+    return f"commap-{role}"
+
+
+def create(directory: Path, hosts: list[str]) -> list[Path]:
+    """Write a CA and one key pair per role into ``directory`` (refusing to overwrite)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    directory.mkdir(parents=True, exist_ok=True)
+    names = ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in ROLES for e in ("pem", "key")]
+    taken = [n for n in names if (directory / n).exists()]
+    if taken:
+        raise NetError(
+            f"{directory} already holds {', '.join(taken)}; give an empty directory "
+            "(credentials are never overwritten)"
+        )
+    now = datetime.datetime.now(datetime.UTC)
+    start, end = now - datetime.timedelta(hours=1), now + datetime.timedelta(days=VALID_DAYS)
+
+    def name(cn: str) -> x509.Name:
+        return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca = (
+        x509.CertificateBuilder()
+        .subject_name(name("commap-ca"))
+        .issuer_name(name("commap-ca"))
+        .public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(start)
+        .not_valid_after(end)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+        .add_extension(
+            x509.KeyUsage(False, False, False, False, False, True, True, False, False),
+            critical=True,
+        )
+        .sign(ca_key, hashes.SHA256())
+    )
+    files: dict[str, bytes] = {"ca.pem": ca.public_bytes(serialization.Encoding.PEM)}
+    files["ca.key"] = _key_pem(ca_key)
+    for role in ROLES:
+        key = ec.generate_private_key(ec.SECP256R1())
+        sans: list[x509.GeneralName] = []
+        for h in hosts if role == "world" else [common_name(role)]:
+            try:
+                sans.append(x509.IPAddress(ipaddress.ip_address(h)))
+            except ValueError:
+                sans.append(x509.DNSName(h))
+        cert = (
+            x509.CertificateBuilder()
+            .subject_name(name(common_name(role)))
+            .issuer_name(ca.subject)
+            .public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(start)
+            .not_valid_after(end)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.SubjectAlternativeName(sans), critical=False)
+            .add_extension(
+                x509.ExtendedKeyUsage(
+                    [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
+                ),
+                critical=False,
+            )
+            .sign(ca_key, hashes.SHA256())
+        )
+        files[f"{role}.pem"] = cert.public_bytes(serialization.Encoding.PEM)
+        files[f"{role}.key"] = _key_pem(key)
+    written = []
+    for n, data in files.items():
+        path = directory / n
+        fd = os.open(
+            path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600 if n.endswith(".key") else 0o644
+        )
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        written.append(path)
+    return written
+
+
+def _key_pem(key: Any) -> bytes:
+    from cryptography.hazmat.primitives import serialization
+
+    return bytes(
+        key.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        )
+    )
+
+
+def default_hosts() -> list[str]:
+    return sorted({"localhost", "127.0.0.1", socket.gethostname()})
+
+
+def _files(directory: Path, role: str) -> tuple[str, str, str]:
+    paths = [directory / "ca.pem", directory / f"{role}.pem", directory / f"{role}.key"]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise NetError(
+            f"--credentials {directory}: missing {', '.join(missing)}; make them with "
+            f"`commap credentials {directory}` and copy ca.pem, {role}.pem and {role}.key"
+        )
+    return str(paths[0]), str(paths[1]), str(paths[2])
+
+
+def tls_endpoint(endpoint: str) -> str:
+    """The secure mode speaks TLS: a ``tcp/`` endpoint becomes ``tls/`` on the same address."""
+    return "tls/" + endpoint.removeprefix("tcp/") if endpoint.startswith("tcp/") else endpoint
+
+
+def secure(conf: zenoh.Config, directory: Path, role: str) -> None:
+    """Turn ``conf`` into ``role``'s secure configuration: mTLS with the role's certificate and,
+    for the world, the access-control rules of every role."""
+    ca, cert, key = _files(directory, role)
+    side = "listen" if role == "world" else "connect"
+    for k, v in {
+        "root_ca_certificate": ca,
+        f"{side}_certificate": cert,
+        f"{side}_private_key": key,
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+    }.items():
+        conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    conf.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+    if role == "world":
+        conf.insert_json5("access_control", json.dumps(access_control()))
+
+
+def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict[str, Any]:
+    return {
+        "id": rid,
+        "permission": "allow",
+        "flows": [flow],
+        "messages": messages,
+        "key_exprs": key_exprs,
+    }
+
+
+# what each robot publishes and what it receives (the world is the router: its own session is
+# not behind a face, the rules govern what the robots' faces may send in and get out)
+PUBLISHES = {
+    "seeker": ["path", "move", "abort", "report/seeker"],
+    "supporter": ["abstraction", "abort", "report/supporter"],
+}
+RECEIVES = {
+    "seeker": ["sense/seeker", "abstraction", "end", "abort"],
+    "supporter": ["sense/supporter", "path", "end", "abort"],
+}
+
+
+def access_control() -> dict[str, Any]:
+    """Zenoh's ``access_control`` for the world's router: deny by default, one rule set per
+    robot, whose subject is its certificate's common name."""
+    rules, subjects, policies = [], [], []
+    for role in ("seeker", "supporter"):
+        out = [f"{R}/{k}" for k in PUBLISHES[role]]
+        inp = [f"{R}/{k}" for k in RECEIVES[role]]
+        hello, mine, world = f"{R}/hello/{role}", f"{R}/alive/{role}", f"{R}/alive/world"
+        ids = [f"{role}-{n}" for n in ("put", "learn", "listen", "get", "hello", "live", "watch")]
+        rules += [
+            _rule(ids[0], "ingress", ["put"], out),
+            _rule(ids[1], "egress", ["declare_subscriber"], out),  # it learns who listens
+            _rule(ids[2], "ingress", ["declare_subscriber"], inp),
+            _rule(ids[3], "egress", ["put"], inp),
+            _rule(ids[4], "ingress", ["declare_queryable", "reply"], [hello]),
+            _rule(f"{role}-asked", "egress", ["query"], [hello]),
+            _rule(ids[5], "ingress", ["liveliness_token"], [mine]),
+            _rule(
+                ids[6], "ingress", ["declare_liveliness_subscriber", "liveliness_query"], [world]
+            ),
+            _rule(f"{role}-sees", "egress", ["liveliness_token", "reply"], [world]),
+        ]
+        subjects.append({"id": role, "cert_common_names": [common_name(role)]})
+        policies.append(
+            {"id": role, "rules": [*ids, f"{role}-asked", f"{role}-sees"], "subjects": [role]}
+        )
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }

@@ -1,0 +1,32 @@
+"""``commap credentials DIR``: the files of the secure mode (docs/security.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def cmd_credentials(args: argparse.Namespace) -> int:
+    from .credentials import create, default_hosts
+
+    hosts = args.host or default_hosts()
+    written = create(Path(args.dir), hosts)
+    print(f"credentials in {args.dir}: " + ", ".join(p.name for p in written))
+    print(f"  the world's certificate is valid for: {', '.join(hosts)}")
+    print("  give each machine ca.pem and its role's .pem and .key; keep ca.key off the robots")
+    return 0
+
+
+def register_credentials_command(sub: Any) -> None:
+    c = sub.add_parser(
+        "credentials", help="make a CA and one certificate per role for the secure mode"
+    )
+    c.add_argument("dir", help="an empty or new directory")
+    c.add_argument(
+        "--host",
+        action="append",
+        help="a name or address robots reach the world by (repeatable; default: localhost, "
+        "127.0.0.1 and this machine's name)",
+    )
+    c.set_defaults(func=cmd_credentials)
