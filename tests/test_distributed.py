@@ -209,9 +209,10 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
 def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     """World B joins world A's router; both runs' robots connect to A; run ids keep them apart.
 
-    A's run is paced to be the longer one: the router the robots use must outlive their run."""
+    B's run is paced to be the longer one: A's run ends first, and A keeps routing B's robots
+    until B's run has ended too."""
     a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
-    for run, listen, extra in (("ra", a, ("--pace", "0.03")), ("rb", b, ("--connect", a))):
+    for run, listen, extra in (("ra", a, ()), ("rb", b, ("--connect", a, "--pace", "0.1"))):
         procs.start(
             f"world-{run}",
             "world",
@@ -229,9 +230,11 @@ def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path
         )
         procs.start(f"seeker-{run}", "seeker", "--connect", a, "--run-id", run)
         procs.start(f"supporter-{run}", "supporter", "--connect", a, "--run-id", run)
+    outs = {}
     for name in list(procs.procs):
-        code, out = procs.wait(name)
-        assert code == 0, f"{name}: {out}"
+        code, outs[name] = procs.wait(name)
+        assert code == 0, f"{name}: {outs[name]}"
+    assert "run ra done; still routing run(s) rb until they end" in outs["world-ra"]
     ra, rb = (json.loads((tmp_path / f"{r}.json").read_text()) for r in ("ra", "rb"))
     assert ra["payloads"] == rb["payloads"] and ra["run_id"] != rb["run_id"]
     assert {c.topic.split("/")[1] for c in _channels(tmp_path / "rb.mcap")} == {"rb"}

@@ -320,3 +320,36 @@ def test_past_the_peer_timeout(procs: Procs, scenario: Path, tmp_path: Path) -> 
     assert line.endswith(": the supporter sent nothing for 4 s (--peer-timeout 4 s)")
     assert procs.wait("seeker", 10)[0] == 2
     os.kill(procs.procs["supporter"].pid, signal.SIGKILL)
+
+
+def test_two_worlds_greet_robots_without_a_run_id(
+    procs: Procs, scenario: Path, tmp_path: Path
+) -> None:
+    """Each robot serves the first world that greets it and refuses the other: no crash, and a
+    world that got both robots completes; one that did not says who did not join."""
+    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    for run, listen, extra in (("w1", a, ()), ("w2", b, ("--connect", a))):
+        procs.start(
+            run,
+            "world",
+            "--scenario",
+            str(scenario),
+            "--listen",
+            listen,
+            "--run-id",
+            run,
+            "--record",
+            "",
+            "--join-timeout",
+            "15",
+            *extra,
+        )
+    time.sleep(3)  # both worlds greet
+    _robots(procs, a)
+    outs = {name: procs.wait(name) for name in ("w1", "w2", "seeker", "supporter")}
+    assert all("Traceback" not in out for _, out in outs.values()), outs
+    assert outs["seeker"][0] in (0, 2) and outs["supporter"][0] in (0, 2), outs
+    for w in ("w1", "w2"):
+        code, out = outs[w]
+        assert code == 0 or (code == 1 and "did not join run" in out), outs
+    assert sum(outs[w][0] == 0 for w in ("w1", "w2")) <= 1

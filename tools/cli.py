@@ -200,6 +200,7 @@ def cmd_world(args: argparse.Namespace) -> int:
             args.pace,
             args.join_timeout,
             args.peer_timeout,
+            lambda line: print(f"commap world: {line}", file=sys.stderr, flush=True),
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)

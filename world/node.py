@@ -46,6 +46,7 @@ from .scenario import Scenario
 
 log = logging.getLogger(__name__)
 PEER_TIMEOUT_S = 60.0  # a robot gone or silent this long in the middle of a tick is lost
+ROUTE_POLL_S = 1.0
 RESEND_S = 2.0  # a tick's Senses go again after this long without an answer (module docstring)
 REPORT_TIMEOUT_S = 3.0
 
@@ -397,8 +398,10 @@ def serve_world(
     pace_s: float = 0.0,
     join_timeout_s: float = 60.0,
     peer_timeout_s: float = PEER_TIMEOUT_S,
+    say: Callable[[str], None] = log.warning,
 ) -> WorldResult:
-    """Run one distributed episode as the world, in the session ``open_session`` opens.
+    """Run one distributed episode as the world, in the session ``open_session`` opens; then
+    route other runs that use this world's router until they end (:func:`route_others`).
 
     Raises PeerLost / JoinTimeout / DecodeError / RecordingFailed, and whatever
     ``open_session`` raises."""
@@ -429,15 +432,42 @@ def serve_world(
                 raise
             finally:
                 token.undeclare()
-        fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages)
-        if rec:
-            rec.add_metadata(
-                "summary", {**summary_metadata(ep, reports), "fi_equivalent_bits": fi_bits}
-            )
+            fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+            if rec:
+                rec.add_metadata(
+                    "summary",
+                    {
+                        **summary_metadata(ep, reports),
+                        "fi_equivalent_bits": fi_bits,
+                        "repeats": robots.repeats,
+                    },
+                )
+                rec.finish()
+            route_others(session, run_id, say)
         return WorldResult(ep, reports, fi_bits, str(rec.path) if rec else None)
     finally:
         if rec:
             rec.finish()
+
+
+def other_runs(session: zenoh.Session, run_id: str) -> set[str]:
+    """The runs other than ``run_id`` whose world is on this network (their liveliness tokens)."""
+    runs = set()
+    for reply in session.liveliness().get(keys.alive("*", "world"), timeout=1.0):
+        if reply.ok is not None:
+            runs.add(str(reply.ok.key_expr).split("/")[1])
+    return runs - {run_id}
+
+
+def route_others(session: zenoh.Session, run_id: str, say: Callable[[str], None]) -> None:
+    """Keep routing while other runs go through this world's router (their robots may use it):
+    a shared router must outlive the runs it serves. Only a world that listens routes others."""
+    others = other_runs(session, run_id)
+    if others:
+        say(f"run {run_id} done; still routing run(s) {', '.join(sorted(others))} until they end")
+    while others:
+        time.sleep(ROUTE_POLL_S)
+        others = other_runs(session, run_id)
 
 
 def _recorder(path: str, meta: dict[str, str], truth: np.ndarray) -> Recorder:
