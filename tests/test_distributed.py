@@ -127,7 +127,7 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
 
     import zenoh
 
-    from tools.runtime.net import zenoh_config
+    from tools.runtime.net import connect_client, zenoh_config
 
     class Args:
         config = None
@@ -141,15 +141,8 @@ def wait_for_moves(endpoint: str, run: str, n: int, timeout: float = 60.0) -> No
         if seen[0] >= n:
             done.set()
 
-    deadline = time.monotonic() + timeout
-    while True:  # the world may take a while to start listening on a loaded machine
-        try:
-            session = zenoh.open(zenoh_config(Args(), router=False))  # type: ignore[arg-type]
-            break
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-    with session as s:
+    conf = zenoh_config(Args(), router=False)  # type: ignore[arg-type]
+    with connect_client(conf, "test", endpoint, 30) as s:
         sub = s.declare_subscriber(f"commap/{run}/move", on_move)
         ok = done.wait(timeout)
         sub.undeclare()
@@ -162,8 +155,9 @@ def _messages(path: Path) -> list[str]:
 
 
 def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
+    """A robot gone is waited for (it may be back) up to --peer-timeout, then named."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1", "--peer-timeout", "3")
     _robots(procs, endpoint)
     wait_for_moves(endpoint, "t1", 10)  # well into the run
     assert procs.procs["supporter"].poll() is None
@@ -171,9 +165,12 @@ def test_kill_a_robot_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> N
     t0 = time.monotonic()
     world_code, world_out = procs.wait("world", 30)
     seeker_code, seeker_out = procs.wait("seeker", 30)
-    assert time.monotonic() - t0 < 5.0
+    assert 3.0 <= time.monotonic() - t0 < 10.0
     assert world_code == 2, world_out
+    assert "peer lost: the supporter was gone for 3 s" in world_out, world_out
+    assert "--peer-timeout 3 s" in world_out and "Traceback" not in world_out
     assert seeker_code == 2, seeker_out
+    assert "run aborted: world: the supporter was gone" in seeker_out
     topics = _messages(tmp_path / "run.mcap")  # finished by the world: indexed, readable
     assert topics.count("commap/t1/move") >= 10
 
@@ -220,9 +217,10 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
 def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     """World B joins world A's router; both runs' robots connect to A; run ids keep them apart.
 
-    A's run is paced to be the longer one: the router the robots use must outlive their run."""
+    B's run is paced to be the longer one: A's run ends first, and A keeps routing B's robots
+    until B's run has ended too."""
     a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
-    for run, listen, extra in (("ra", a, ("--pace", "0.03")), ("rb", b, ("--connect", a))):
+    for run, listen, extra in (("ra", a, ()), ("rb", b, ("--connect", a, "--pace", "0.1"))):
         procs.start(
             f"world-{run}",
             "world",
@@ -240,9 +238,11 @@ def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path
         )
         procs.start(f"seeker-{run}", "seeker", "--connect", a, "--run-id", run)
         procs.start(f"supporter-{run}", "supporter", "--connect", a, "--run-id", run)
+    outs = {}
     for name in list(procs.procs):
-        code, out = procs.wait(name)
-        assert code == 0, f"{name}: {out}"
+        code, outs[name] = procs.wait(name)
+        assert code == 0, f"{name}: {outs[name]}"
+    assert "run ra done; still routing run(s) rb until they end" in outs["world-ra"]
     ra, rb = (json.loads((tmp_path / f"{r}.json").read_text()) for r in ("ra", "rb"))
     assert ra["payloads"] == rb["payloads"] and ra["run_id"] != rb["run_id"]
     assert {c.topic.split("/")[1] for c in _channels(tmp_path / "rb.mcap")} == {"rb"}

@@ -110,11 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _logging(args.command, args.verbose, args.quiet)
     from protocol.errors import ProtocolError
+    from protocol.keys import RunIdError
     from world.errors import WorldError
 
     from .cluster import ClusterError
-
     from .runtime.latency import LatencyError, cpu_latency
+    from .runtime.net import NetError
 
     name = f"commap {args.command}"
     try:
@@ -125,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exn:
         print(f"{name}: error: {exn}", file=sys.stderr)
         return EXIT_USAGE
-    except (WorldError, ProtocolError, LatencyError, ClusterError) as exn:
+    except (WorldError, ProtocolError, LatencyError, ClusterError, NetError, RunIdError) as exn:
         print(f"{name}: error: {exn}", file=sys.stderr)
         return EXIT_ERROR
     except OSError as exn:

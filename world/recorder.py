@@ -14,6 +14,7 @@ recording is never written over (``overwrite`` replaces an existing file, for ``
 
 from __future__ import annotations
 
+import contextlib
 import io
 import threading
 import time
@@ -58,6 +59,7 @@ class Recorder:
         self._seq: dict[str, int] = {}
         self.messages = 0
         self._unflushed = 0
+        self.error: OSError | None = None  # the first write that failed (the run then ends)
         self._closed = False
         self._writer.start(profile=PROFILE, library="commap")
         now = time.time_ns()
@@ -81,7 +83,11 @@ class Recorder:
                 ch = self._writer.register_channel(key, encoding_of(key), 0)
                 self._channels[key] = ch
                 self._seq[key] = 0
-            self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
+            try:
+                self._writer.add_message(ch, t, bytes(payload), t, self._seq[key])
+            except OSError as exn:  # a full disk, a file-size limit: the world ends the run
+                self._fail(exn)
+                return
             self._seq[key] += 1
             self.messages += 1
             self._unflushed += 1
@@ -94,13 +100,26 @@ class Recorder:
     def flush(self) -> None:
         """Close the chunk in progress and push the file to the OS (what the thread does)."""
         with self._lock:
-            if not self._closed and self._unflushed:
+            if self._closed or not self._unflushed:
+                return
+            try:
                 self._writer.flush()
-                self._unflushed = 0
+            except OSError as exn:  # a full disk: the world ends the run, naming the file
+                self._fail(exn)
+                return
+            self._unflushed = 0
 
     def _flush_loop(self) -> None:
         while not self._stop.wait(FLUSH_PERIOD_S):
             self.flush()
+
+    def _fail(self, exn: OSError) -> None:
+        if self.error is None:
+            self.error = exn
+        self._closed = True
+        # the file is as complete as the disk let it be; `commap recover` reads it
+        with contextlib.suppress(OSError):
+            self._fh.close()
 
     def finish(self) -> None:
         """Write the summary and close the file (idempotent)."""
@@ -109,5 +128,8 @@ class Recorder:
             if self._closed:
                 return
             self._closed = True
-            self._writer.finish()
-            self._fh.close()
+            try:
+                self._writer.finish()
+                self._fh.close()
+            except OSError as exn:
+                self.error = self.error or exn

@@ -28,7 +28,6 @@ from ..cliutil import (
     command,
     progress,
 )
-
 from ..cluster import add_cluster_arg
 
 if TYPE_CHECKING:

@@ -63,12 +63,17 @@ def format_summary(res: WorldResult) -> list[str]:
     return lines
 
 
+def say(line: str) -> None:
+    """A status line of the world (stderr, so stdout keeps the summary)."""
+    print(f"commap world: {line}", file=sys.stderr, flush=True)
+
+
 def cmd_world(args: argparse.Namespace) -> int:
-    from protocol.keys import check_run_id
+    from protocol.keys import RunIdError, check_run_id
 
     try:
         run_id = check_run_id(args.run_id or new_run_id("run"))
-    except ValueError as exn:
+    except (ValueError, RunIdError) as exn:
         raise UsageError(f"--run-id: {exn}") from None
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     check_output(record or None, args.force)
@@ -77,10 +82,14 @@ def cmd_world(args: argparse.Namespace) -> int:
     from world.node import serve_world
     from world.scenario import load_scenario
 
-    from ..runtime.net import zenoh_config
+    from ..runtime.net import open_router, open_to_its_network, zenoh_config
     from .episodes import episode_dict
 
     scen = load_scenario(args.scenario)
+    conf = zenoh_config(args, router=True)
+    warning = open_to_its_network(args)
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, _on_sigterm)
     if not args.quiet:
         where = f"recording to {record}" if record else "not recording"
@@ -93,18 +102,21 @@ def cmd_world(args: argparse.Namespace) -> int:
         res = serve_world(
             scen,
             args.mode,
-            zenoh_config(args, router=True),
+            lambda: open_router(conf, args.listen),
             run_id,
             record or None,
             args.pace,
             args.join_timeout,
+            args.peer_timeout,
+            say,
             overwrite=args.force,
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)
         return EXIT_PEER_LOST
     except KeyboardInterrupt:
-        print(f"commap world: interrupted; recording finished at {record}", file=sys.stderr)
+        where = f"; recording finished at {record}" if record else ""
+        print(f"commap world: stopped by a signal{where}", file=sys.stderr)
         return EXIT_PEER_LOST
     print(f"run {run_id}: " + "\n  ".join(format_summary(res)), flush=True)
     if args.summary:
@@ -124,6 +136,7 @@ def cmd_world(args: argparse.Namespace) -> int:
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
+    from protocol.keys import RunIdError, check_run_id
     from seeker.node import SeekerNode
     from supporter.node import SupporterNode
 
@@ -133,6 +146,11 @@ def cmd_robot(args: argparse.Namespace) -> int:
     make: Callable[[RunConfig], Node] = SeekerNode
     if args.command == "supporter":
         make = functools.partial(SupporterNode, speculate=not args.no_speculate)
+    try:
+        run_id = check_run_id(args.run_id) if args.run_id is not None else None
+    except (ValueError, RunIdError) as exn:
+        raise UsageError(f"--run-id: {exn}") from None
+    conf = zenoh_config(args, router=False)
     signal.signal(signal.SIGTERM, _on_sigterm)
     if not args.quiet:
         print(
@@ -142,9 +160,10 @@ def cmd_robot(args: argparse.Namespace) -> int:
         )
     try:
         return run_robot(
-            args.command, make, zenoh_config(args, router=False), args.run_id, args.join_timeout
+            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
         )
     except KeyboardInterrupt:
+        print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
         return EXIT_PEER_LOST
 
 
@@ -153,10 +172,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     code, text, _ = run_demo(
-        args.scenario, args.mode, args.timeout, speculate=not args.no_speculate
+        args.scenario,
+        args.mode,
+        args.timeout,
+        speculate=not args.no_speculate,
+        credentials=args.credentials,
     )
     print(text)
-    print(f"demo: three processes over Zenoh on loopback, {time.perf_counter() - t0:.1f} s in all")
+    how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
+    print(
+        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+    )
     return code
 
 
@@ -180,9 +206,6 @@ def register(sub: Any) -> None:
     w.add_argument(
         "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
     )
-    w.add_argument(
-        "--join-timeout", type=float, default=30.0, help="seconds to wait for the robots"
-    )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
     add_force_arg(w)
     add_network_args(w, router=True)
@@ -190,9 +213,6 @@ def register(sub: Any) -> None:
     w.set_defaults(func=cmd_world)
     for role in ("seeker", "supporter"):
         r = command(sub, role, f"the {role} robot (needs only the world's endpoint)")
-        r.add_argument(
-            "--join-timeout", type=float, default=60.0, help="seconds to wait for a world's hello"
-        )
         if role == "supporter":
             add_speculate_arg(r)
         add_network_args(r, router=False)
@@ -202,6 +222,10 @@ def register(sub: Any) -> None:
     add_scenario_arg(d)
     add_mode_arg(d)
     d.add_argument("--timeout", type=float, default=600.0, help="seconds before the demo gives up")
+    d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
     add_latency_arg(d)
     d.set_defaults(func=cmd_demo)
+    from ..runtime.credentials_cli import register_credentials_command
+
+    register_credentials_command(sub)
