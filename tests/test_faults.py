@@ -47,7 +47,7 @@ def procs(tmp_path: Path) -> Iterator[Procs]:
 
 def commap(*args: str, timeout: float = 60) -> tuple[int, str]:
     p = subprocess.run(
-        [sys.executable, "-m", "tools.cli", *args],
+        [sys.executable, "-m", "tools.cli", "-q", *args],
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -56,7 +56,8 @@ def commap(*args: str, timeout: float = 60) -> tuple[int, str]:
 
 
 def one_line(out: str) -> str:
-    """The one line a process said (besides a robot's "no world yet", if it started first)."""
+    """The one line a process said under ``--quiet`` (besides a robot's "no world yet", if it
+    started first): its status lines are off, its errors never are."""
     assert "Traceback" not in out and "Error:" not in out.replace("error:", ""), out
     lines = [ln for ln in out.splitlines() if " yet; trying again for up to " not in ln]
     assert len(lines) == 1, out
@@ -79,12 +80,13 @@ def test_port_in_use(scenario: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("role", "flag", "value", "message"),
+    ("role", "flag", "value", "code", "message"),
     [
         (
             "world",
             "--listen",
             "tcp/127.0.0.1",
+            64,
             "commap world: error: --listen 'tcp/127.0.0.1' is not an endpoint; write "
             "<protocol>/<host>:<port>, e.g. tcp/127.0.0.1:7447",
         ),
@@ -92,6 +94,7 @@ def test_port_in_use(scenario: Path) -> None:
             "world",
             "--listen",
             "tcp/10.255.255.254:7447",
+            1,
             "commap world: error: cannot listen on tcp/10.255.255.254:7447: not an address of this "
             "machine; give one of its addresses (or 0.0.0.0) with --listen",
         ),
@@ -99,6 +102,7 @@ def test_port_in_use(scenario: Path) -> None:
             "seeker",
             "--connect",
             "http/127.0.0.1:80",
+            64,
             "commap seeker: error: --connect 'http/127.0.0.1:80': protocol 'http' is not one of "
             "tcp, tls, udp, quic",
         ),
@@ -106,40 +110,63 @@ def test_port_in_use(scenario: Path) -> None:
             "supporter",
             "--connect",
             "tcp/127.0.0.1:70000",
+            64,
             "commap supporter: error: --connect 'tcp/127.0.0.1:70000': port 70000 is not in 1..65535",
         ),
         (
             "world",
             "--run-id",
             "a/b",
-            "commap world: error: run id 'a/b' must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'",
+            64,
+            "commap world: error: --run-id: run id 'a/b' must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'",
         ),
         (
             "seeker",
             "--run-id",
             "*",
-            "commap seeker: error: run id '*' must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'",
+            64,
+            "commap seeker: error: --run-id: run id '*' must be 1-64 characters of A-Z, a-z, 0-9, '_', '.', '-'",
         ),
     ],
 )
-def test_bad_flags(role: str, flag: str, value: str, message: str, scenario: Path) -> None:
+def test_bad_flags(
+    role: str, flag: str, value: str, code: int, message: str, scenario: Path
+) -> None:
+    """A malformed value is a usage error (64); an address that is not ours, a failure (1)."""
     args = ["--scenario", str(scenario)] if role == "world" else []
-    code, out = commap(role, *args, flag, value)
-    assert code == 1
+    got, out = commap(role, *args, flag, value)
+    assert got == code
     assert one_line(out) == message
 
 
 @pytest.mark.parametrize(
-    ("record", "why"),
+    ("record", "force", "code", "why"),
     [
-        ("dir", "Is a directory"),
-        ("/dev/full", "No space left on device"),
-        ("/proc/x.mcap", "No such file or directory"),
+        ("dir", False, 64, "{path} is a directory; give a file path"),
+        ("/dev/full", False, 64, "{path} exists; give another path, or --force to replace it"),
+        (  # a full disk at start: --force writes to the device, it never unlinks it
+            "/dev/full",
+            True,
+            1,
+            "cannot write the recording {path}: No space left on device; choose another "
+            "--record path (or --record '' for none)",
+        ),
+        (
+            "/proc/x.mcap",
+            False,
+            1,
+            "cannot write the recording {path}: No such file or directory; choose another "
+            "--record path (or --record '' for none)",
+        ),
     ],
 )
-def test_record_cannot_be_written(scenario: Path, tmp_path: Path, record: str, why: str) -> None:
+def test_record_cannot_be_written(
+    scenario: Path, tmp_path: Path, record: str, force: bool, code: int, why: str
+) -> None:
+    """A path that cannot be a recording is a usage error (64) before anything starts; one the
+    system refuses to write, a failure (1). Either way one line naming the file and why."""
     path = str(tmp_path) if record == "dir" else record
-    code, out = commap(
+    got, out = commap(
         "world",
         "--scenario",
         str(scenario),
@@ -147,12 +174,11 @@ def test_record_cannot_be_written(scenario: Path, tmp_path: Path, record: str, w
         f"tcp/127.0.0.1:{free_port()}",
         "--record",
         path,
+        *(["--force"] if force else []),
     )
-    assert code == 1
-    assert one_line(out) == (
-        f"commap world: error: cannot write the recording {path}: {why}; choose another --record "
-        "path (or --record '' for none)"
-    )
+    assert got == code
+    assert one_line(out) == "commap world: error: " + why.format(path=path)
+    assert Path("/dev/full").is_char_device()  # never unlinked
 
 
 def test_no_world_within_the_join_timeout() -> None:
@@ -171,6 +197,7 @@ def test_no_world_within_the_join_timeout() -> None:
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str, **kw) -> None:
     procs.start(
         "world",
+        "-q",
         "world",
         "--scenario",
         str(scenario),
@@ -188,19 +215,27 @@ def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str, 
 
 
 def _robots(procs: Procs, endpoint: str, *extra: str) -> None:
-    procs.start("seeker", "seeker", "--connect", endpoint, *extra)
-    procs.start("supporter", "supporter", "--connect", endpoint, *extra)
+    procs.start("seeker", "-q", "seeker", "--connect", endpoint, *extra)
+    procs.start("supporter", "-q", "supporter", "--connect", endpoint, *extra)
+
+
+# below a whole run's recording (~20 kB, chunked and compressed), above its start (~5 kB)
+FILE_LIMIT = 8192
 
 
 def _limit_file_size() -> None:
-    resource.setrlimit(resource.RLIMIT_FSIZE, (16384, 16384))
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_LIMIT, FILE_LIMIT))
 
 
 def test_recording_fails_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -> None:
     """The disk fills (here: a file-size limit) mid-run: the world names the file and why, the
     robots stop at once, and what was written is kept."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    _world(procs, scenario, endpoint, tmp_path, preexec_fn=_limit_file_size)
+    no_shm = tmp_path / "no-shm.json5"  # Zenoh's shared-memory segment is a file, too
+    no_shm.write_text("{ transport: { shared_memory: { enabled: false } } }")
+    _world(
+        procs, scenario, endpoint, tmp_path, "--config", str(no_shm), preexec_fn=_limit_file_size
+    )
     _robots(procs, endpoint)
     code, out = procs.wait("world", 60)
     t0 = time.monotonic()
@@ -216,7 +251,7 @@ def test_recording_fails_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -
         assert rcode == 2, rout
         assert f"commap {role}: run aborted: world: the recording {rec} failed" in rout
     assert time.monotonic() - t0 < 5
-    assert 5000 < rec.stat().st_size <= 16384
+    assert 4000 < rec.stat().st_size <= FILE_LIMIT
 
 
 def test_sigterm_on_a_robot(procs: Procs, scenario: Path, tmp_path: Path) -> None:

@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .cluster import ClusterError
     from .runtime.latency import LatencyError, cpu_latency
-    from .runtime.net import NetError
+    from .runtime.net import BadEndpoint, NetError
 
     name = f"commap {args.command}"
     try:
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             code = int(args.func(args))
         sys.stdout.flush()
         return code
-    except UsageError as exn:
+    except (UsageError, BadEndpoint) as exn:
         print(f"{name}: error: {exn}", file=sys.stderr)
         return EXIT_USAGE
     except (WorldError, ProtocolError, LatencyError, ClusterError, NetError, RunIdError) as exn:

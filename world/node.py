@@ -456,6 +456,12 @@ def serve_world(
                     },
                 )
                 rec.finish()
+                if rec.error is not None:  # the run is whole; its file's end is not
+                    raise RecordingFailed(
+                        f"the recording {rec.path} could not be finished: "
+                        f"{rec.error.strerror or rec.error}; what came before is in the file "
+                        f"(`commap recover {rec.path}` indexes it)"
+                    )
             route_others(session, run_id, say)
         return WorldResult(ep, reports, fi_bits, str(rec.path) if rec else None)
     finally:

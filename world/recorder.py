@@ -44,9 +44,12 @@ class Recorder:
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if overwrite:
-            self.path.unlink(missing_ok=True)
-        self._fh = open(self.path, "xb")  # noqa: SIM115 - closed in finish(); never overwrites
+        if overwrite and self.path.is_file():
+            self.path.unlink()
+        # exclusive unless --force names something that is not a regular file (a device such as
+        # /dev/full, a FIFO): that is written to, never unlinked
+        special = overwrite and self.path.exists() and not self.path.is_file()
+        self._fh = open(self.path, "wb" if special else "xb")  # noqa: SIM115 - closed in finish()
         self._writer = Writer(
             self._fh,
             chunk_size=CHUNK_BYTES,

@@ -87,22 +87,23 @@ def cmd_world(args: argparse.Namespace) -> int:
 
     scen = load_scenario(args.scenario)
     conf = zenoh_config(args, router=True)
-    warning = open_to_its_network(args)
-    if warning:
-        print(warning, file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, _on_sigterm)
-    if not args.quiet:
-        where = f"recording to {record}" if record else "not recording"
-        print(
-            f"commap world: run {run_id}, listening on {args.listen}, {where}",
-            file=sys.stderr,
-            flush=True,
-        )
+
+    def listen() -> Any:  # the status line once the port is really ours
+        session = open_router(conf, args.listen)
+        warning = open_to_its_network(args)
+        if warning:  # said even with --quiet: the run is open to its network
+            print(warning, file=sys.stderr, flush=True)
+        if not args.quiet:
+            where = f"recording to {record}" if record else "not recording"
+            say(f"run {run_id}, listening on {args.listen}, {where}")
+        return session
+
     try:
         res = serve_world(
             scen,
             args.mode,
-            lambda: open_router(conf, args.listen),
+            listen,
             run_id,
             record or None,
             args.pace,

@@ -43,21 +43,25 @@ class NetError(Exception):
     """A network setting or start-up failure; the message names the value and the fix."""
 
 
+class BadEndpoint(NetError):
+    """A malformed ``--listen`` / ``--connect`` value: a usage error (exit 64), not a failure."""
+
+
 def check_endpoint(endpoint: str, flag: str) -> str:
     """``<protocol>/<host>:<port>`` with a protocol Zenoh builds in, or :class:`NetError`."""
     m = _ENDPOINT.fullmatch(endpoint)
     if m is None:
-        raise NetError(
+        raise BadEndpoint(
             f"{flag} {endpoint!r} is not an endpoint; write <protocol>/<host>:<port>, "
             f"e.g. {DEFAULT_ENDPOINT}"
         )
     proto, _, port = m.groups()
     if proto not in PROTOCOLS:
-        raise NetError(
+        raise BadEndpoint(
             f"{flag} {endpoint!r}: protocol {proto!r} is not one of {', '.join(PROTOCOLS)}"
         )
     if not 1 <= int(port) <= MAX_PORT:
-        raise NetError(f"{flag} {endpoint!r}: port {port} is not in 1..{MAX_PORT}")
+        raise BadEndpoint(f"{flag} {endpoint!r}: port {port} is not in 1..{MAX_PORT}")
     return endpoint
 
 
