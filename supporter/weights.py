@@ -10,6 +10,8 @@ from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 IndexArray = npt.NDArray[np.int64]
+# below this many map cells per cell asked for, the whole-map transform beats the k-d tree
+EDT_CELLS_PER_QUERY = 16
 
 
 def path_weights(
@@ -42,6 +44,8 @@ def path_weights_at(
     cells = np.asarray(cells, dtype=np.int64)
     if not len(path) or not cells.size:
         return np.zeros(cells.size)
+    if shape[0] * shape[1] <= EDT_CELLS_PER_QUERY * cells.size:  # a small map: the EDT is cheaper
+        return path_weights(path, shape, sigma).ravel()[cells]
     pts = np.asarray(path, dtype=np.int64).reshape(-1, 2)
     r, c = np.divmod(cells, shape[1])
     _, nearest = cKDTree(pts).query(np.stack((r, c), axis=1), k=1)

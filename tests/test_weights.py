@@ -38,7 +38,10 @@ def test_weights_at_some_cells_are_the_transform_s_to_the_bit(seed: int) -> None
         for _ in range(int(rng.integers(1, 30)))
     ]
     sigma = float(rng.uniform(0.5, 12))
+    # few cells (the k-d tree) and many (the whole-map transform)
     cells = rng.choice(shape[0] * shape[1], size=int(rng.integers(1, 200)), replace=True)
+    if seed % 2:
+        cells = cells[: max(1, shape[0] * shape[1] // 40)]
     full = path_weights(path, shape, sigma).ravel()
     assert np.array_equal(path_weights_at(path, cells, shape, sigma), full[cells])
     assert path_weights_at([], cells, shape, sigma).tolist() == [0.0] * cells.size
