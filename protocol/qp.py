@@ -1,12 +1,17 @@
 """An exact active-set solver for the decoder's QP, warm-started, with a canonical final solve.
 
-Status (issue 10): correct and tested (tests/test_qp.py), but NOT used by the decoder yet. On
-the 320 multi-row components of a realistic AS episode the active-set iteration converged with
-a verified KKT point on only ~22 % of the solves: the templates are nested (a coarse block is the
-union of finer ones), so the active rows are often linearly dependent with inconsistent targets
-and the iteration stalls; the Clarabel fallback then makes the whole slower than Clarabel alone.
-What it still needs: an active-set method that keeps a linearly independent working set (e.g.
-Goldfarb–Idnani's dual method, or a primal method with a QR-updated working set).
+Status (issue 10): correct and tested (tests/test_qp.py), but NOT used by the decoder yet,
+because it is slower than Clarabel. History: a primal-dual active-set (semismooth Newton)
+iteration, :func:`active_set`, converged with a verified KKT point on only ~22 % of the 320
+multi-row components of a realistic AS episode: the templates are nested (a coarse block is the
+union of finer ones), so its working sets were linearly dependent with inconsistent targets.
+Goldfarb and Idnani's dual method, :func:`dual_active_set` (what :func:`solve` uses), keeps the
+working set independent and solved all 640 of those solves exactly; but from a cold start it
+needs ~115 additions/drops per component, each refactorizing ``N W⁻¹ Nᵀ`` from scratch, so it
+was ~10× slower than Clarabel there. What it needs to win: factorization updates per
+addition/drop (a QR of ``W^-½N`` updated by Givens rotations, as in the original method) and the
+bounds eliminated from the working set, and a warm-start memory that keeps the independent
+working set (not the canonical set, which may be dependent and then forces a cold start).
 
 The problem (one multi-row component after class merging, :func:`protocol.decoder.solve_component`)::
 
@@ -20,11 +25,11 @@ determines the optimum by one linear solve: the free variables are ``½ + W⁻¹
 
 How the active set is found (any way will do; the answer does not depend on it, see below):
 
-1. a primal-dual active-set iteration (the semismooth Newton method of Hintermüller, Ito and
-   Kunisch on the KKT system), started from a *warm start*: the states the same rows and cells
-   had in the last solve that contained them. The encoder's candidates all extend one growing
-   component by a few rows, so the warm start is the previous optimum's active set and the
-   iteration usually stops after one or two solves. At most :data:`MAX_ITER` iterations;
+1. Goldfarb and Idnani's dual active-set method, started from a *warm start*: the states the
+   same rows and cells had in the last solve that contained them, reduced to an independent set
+   with nonnegative multipliers. The encoder's candidates all extend one growing component by a
+   few rows, so the previous optimum's working set is such a set and only the new rows remain
+   to add. At most :data:`MAX_DUAL_ITER` steps;
 2. if that does not converge or its KKT check fails: Clarabel (the reference), as before.
 
 **Why both robots get identical bytes.** The returned ``x`` is never the iterate itself. It is
@@ -57,6 +62,7 @@ StateArray = npt.NDArray[np.int8]  # −1 at the lower bound, 0 free, +1 at the 
 
 PRIOR = 0.5
 MAX_ITER = 12
+MAX_DUAL_ITER = 2000  # additions and drops of the dual method
 ACTIVE_TOL = 1e-9  # slack below which a constraint counts as active (the canonical set)
 LOOSE_TOL = 1e-6  # reading Clarabel's interior-point answer (accurate to ~1e-9)
 KKT_TOL = 1e-8  # primal feasibility and multiplier signs, scaled by the data
@@ -207,6 +213,126 @@ def active_set(
     return None
 
 
+def dual_active_set(
+    a: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    w: FloatArray,
+    rows0: StateArray,
+    cols0: StateArray,
+) -> tuple[FloatArray, StateArray, StateArray, int] | None:
+    """Goldfarb and Idnani's dual active-set method, from the warm start ``rows0``/``cols0``.
+
+    Constraints ``c_k·x ≥ d_k``: rows at ``lo`` (k < m), rows at ``hi`` (m ≤ k < 2m), variables
+    at 0, variables at 1. The working set stays linearly independent with nonnegative
+    multipliers: each iteration adds the most violated constraint, dropping blocking ones on
+    the way (a dependent one is swapped in by a pure dual step). The warm start is first
+    reduced to such a set (independent, multipliers ≥ 0); the previous optimum of a component
+    that gained a few rows already is one, so only the new rows' violations remain to repair.
+    Returns ``(x, rows, cols, iterations)``, or ``None`` after :data:`MAX_DUAL_ITER` steps.
+    """
+    m, n = a.shape
+    c = np.concatenate((a, -a, np.eye(n), -np.eye(n)))
+    d = np.concatenate((lo, -hi, np.zeros(n), -np.ones(n)))
+    winv = 1.0 / w
+    x0 = np.full(n, PRIOR)
+    scale = 1.0 + np.abs(d).max()
+    eps = 1e-12 * scale
+    start = np.concatenate(
+        (
+            np.flatnonzero(rows0 < 0),
+            m + np.flatnonzero(rows0 > 0),
+            2 * m + np.flatnonzero(cols0 < 0),
+            2 * m + n + np.flatnonzero(cols0 > 0),
+        )
+    )
+    act, u, x = _warm_set(c, d, winv, x0, start)
+    steps = 0
+    while steps < MAX_DUAL_ITER:
+        s = c @ x - d
+        p = int(np.argmin(s))
+        if s[p] >= -eps:
+            break
+        up = 0.0
+        while steps < MAX_DUAL_ITER:  # add p, dropping blocking constraints on the way
+            steps += 1
+            cp = c[p]
+            if act:
+                n_mat = c[act].T
+                r = _solve_spd((n_mat.T * winv) @ n_mat, n_mat.T @ (winv * cp))
+                if r is None:
+                    return None
+                z = winv * (cp - n_mat @ r)
+            else:
+                r, z = np.zeros(0), winv * cp
+            pos = r > 1e-14
+            t1, k = np.inf, -1
+            if pos.any():
+                ratios = np.where(pos, u / np.where(pos, r, 1.0), np.inf)
+                k = int(np.argmin(ratios))
+                t1 = float(ratios[k])
+            zc = float(z @ cp)
+            dependent = zc <= 1e-14 * float(cp @ (winv * cp))
+            if dependent and not np.isfinite(t1):
+                return None  # infeasible: cannot happen for the decoder's rows (lo < hi, truth)
+            sp_ = float(cp @ x - d[p])
+            t2 = np.inf if dependent else -sp_ / zc
+            t = min(t1, t2)
+            if not dependent:
+                x = x + t * z
+            u = u - t * r
+            up += t
+            if t == t2:
+                act.append(p)
+                u = np.append(u, up)
+                break
+            del act[k]  # the blocking constraint leaves; try p again
+            u = np.delete(u, k)
+    else:
+        return None
+    rows = np.zeros(m, dtype=np.int8)
+    cols = np.zeros(n, dtype=np.int8)
+    for k in act:
+        if k < m:
+            rows[k] = -1
+        elif k < 2 * m:
+            rows[k - m] = 1
+        elif k < 2 * m + n:
+            cols[k - 2 * m] = -1
+        else:
+            cols[k - 2 * m - n] = 1
+    return x, rows, cols, steps
+
+
+def _warm_set(
+    c: FloatArray, d: FloatArray, winv: FloatArray, x0: FloatArray, start: npt.NDArray[np.int64]
+) -> tuple[list[int], FloatArray, FloatArray]:
+    """The warm start reduced to an independent set whose multipliers are all ≥ 0, with the
+    optimum of the problem restricted to it (the empty set and ½ if nothing of it is usable)."""
+    act = start.tolist()
+    while act:
+        n_mat = c[act].T
+        u = _solve_spd((n_mat.T * winv) @ n_mat, d[act] - c[act] @ x0)
+        if u is None:  # dependent rows in the guess: start cold
+            break
+        worst = int(np.argmin(u))
+        if u[worst] >= 0.0:
+            return act, u, x0 + winv * (n_mat @ u)
+        del act[worst]
+    return [], np.zeros(0), x0.copy()
+
+
+def _solve_spd(mat: FloatArray, rhs: FloatArray) -> FloatArray | None:
+    """``mat⁻¹ rhs`` for a symmetric positive definite ``mat``; ``None`` if it is singular."""
+    try:
+        low = np.linalg.cholesky(mat)
+    except np.linalg.LinAlgError:
+        return None
+    if np.diag(low).min() <= 1e-10 * np.sqrt(np.abs(np.diag(mat)).max()):
+        return None
+    return np.linalg.solve(low.T, np.linalg.solve(low, rhs))
+
+
 def solve(
     a: FloatArray,
     lo: FloatArray,
@@ -298,11 +424,11 @@ def _checked(
 def _exact(
     a: FloatArray, lo: FloatArray, hi: FloatArray, w: FloatArray, rows: StateArray, cols: StateArray
 ) -> tuple[FloatArray, StateArray, StateArray, int] | None:
-    """The active-set iteration from ``rows``/``cols``, KKT-checked; ``None`` if it fails."""
-    got = active_set(a, lo, hi, w, rows, cols)
+    """The dual active-set method from ``rows``/``cols``, KKT-checked; ``None`` if it fails."""
+    got = dual_active_set(a, lo, hi, w, rows, cols)
     if got is None:
         return None
-    rows, cols, it = got
+    _, rows, cols, it = got
     x, lam = polish(a, lo, hi, w, rows, cols)
     return (x, rows, cols, it) if kkt_ok(a, lo, hi, w, x, lam, rows, cols) else None
 

@@ -44,3 +44,15 @@ def test_a_known_optimum() -> None:
     res = qp.solve(a, np.array([1.5]), np.array([1.6]), np.array([1.0, 3.0]), lambda: 1 / 0)
     assert res.method == "active-set"
     np.testing.assert_allclose(res.x, [0.5 + 0.5 * 0.75, 0.5 + 0.5 * 0.25], atol=1e-12)
+
+
+def test_nested_rows_dependent_at_the_optimum() -> None:
+    # a coarse row that is the sum of two fine rows, all three tight: the PDAS iteration stalls
+    # on such dependent working sets; the dual method must solve it exactly, without Clarabel
+    a = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]])
+    lo, hi = np.array([1.6, 1.6, 3.0]), np.array([1.7, 1.7, 3.3])
+    w = np.array([1.0, 2.0, 1.0, 3.0])
+    res = qp.solve(a, lo, hi, w, lambda: 1 / 0)
+    ref = np.clip(solve_box_qp(sp.csc_matrix(a), lo, hi, w), 0.0, 1.0)
+    assert res.method == "active-set"
+    assert np.abs(res.x - ref).max() <= 1e-6
