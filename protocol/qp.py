@@ -72,7 +72,7 @@ WARM_SIZE = 1 << 15  # remembered row states (and as many cell states)
 @dataclass(frozen=True, slots=True)
 class QPResult:
     """A solve: ``x``; ``method`` is "active-set", "clarabel" (polished) or "clarabel-raw";
-    ``iterations`` the active-set iterations; ``rows``/``cols`` the final states."""
+    ``iterations`` the active-set steps; ``rows``/``cols`` the working set (next warm start)."""
 
     x: FloatArray
     method: str
@@ -406,7 +406,7 @@ def _solve(
             return QPResult(np.clip(x, 0.0, 1.0), method, it, rows, cols)
         xp, lam = polish(a, lo, hi, w, c_rows, c_cols)
         if kkt_ok(a, lo, hi, w, xp, lam, c_rows, c_cols) or np.abs(xp - x).max() <= ACTIVE_TOL:
-            return QPResult(np.clip(xp, 0.0, 1.0), method, it, c_rows, c_cols)
+            return QPResult(np.clip(xp, 0.0, 1.0), method, it, rows, cols)
     if xc is None:
         xc = np.clip(fallback(), 0.0, 1.0)
     rows, cols = canonical(a, lo, hi, xc)
