@@ -48,6 +48,9 @@ from .encoder import BOUND_MARGIN, Candidates, Choice, _bound, _rows_key
 Cell = tuple[int, int]
 FloatArray = npt.NDArray[np.float64]
 TIE_TOL = 1e-9
+# weight of a sensed cell whose estimate lies on the other side of ε from the truth, on top of
+# its squared error (feasibility-aware distortion); 0 is the paper's distortion
+FLIP_WEIGHT = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +112,9 @@ def choose_route(
             x = part.x
             err = np.where(seen, truth - np.nan_to_num(x, nan=0.0), 0.0)
             distortion = float(np.dot(w2, err * err))
+            if FLIP_WEIGHT:
+                flip = seen & ((np.nan_to_num(x, nan=0.0) > ctx.epsilon) != (truth > ctx.epsilon))
+                distortion += FLIP_WEIGHT * float(w2[flip].sum())
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             cells = _route(plan_cost, start, goal, ctx.path)

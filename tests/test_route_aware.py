@@ -60,8 +60,14 @@ def test_a_coarse_block_over_a_one_cell_wall_is_not_sent() -> None:
     assert not ((truth.ravel()[cells] > EPS) & np.isfinite(sensed[cells])).any()
 
 
+@pytest.mark.parametrize("flip", [0.0, 4.0])
 @pytest.mark.parametrize("lam", [0.0, 0.001, 0.01])
-def test_choose_route_is_the_argmin_of_j_route_from_scratch(lam: float) -> None:
+def test_choose_route_is_the_argmin_of_j_route_from_scratch(
+    lam: float, flip: float, monkeypatch
+) -> None:
+    import supporter.route_aware as route_aware
+
+    monkeypatch.setattr(route_aware, "FLIP_WEIGHT", flip)
     _, center, sensed, mirror, path = _wall_world()
     cb = with_nothing(load_codebook())
     w = path_weights(list(path), SHAPE, 3.0)
@@ -75,7 +81,10 @@ def test_choose_route_is_the_argmin_of_j_route_from_scratch(lam: float) -> None:
         ready = candidates(cb, center, mirror, fresh, sensed)
         x = fresh.decode(mirror, ready.rows(theta)).x
         err = np.where(seen, np.nan_to_num(sensed) - np.nan_to_num(x), 0.0)
-        d = float(np.sum(np.where(seen, w.ravel() ** 2, 0.0) * err * err))
+        w2 = np.where(seen, w.ravel() ** 2, 0.0)
+        d = float(np.sum(w2 * err * err))
+        crossed = seen & ((np.nan_to_num(x) > EPS) != (np.nan_to_num(sensed) > EPS))
+        d += flip * float(w2[crossed].sum())
         guess = np.where(np.isnan(x), 0.0, x)  # the NaN cells here all lie on the path
         cost = cell_cost(guess, A, EPS)
         cost = np.where(mirror.fixed & (guess > EPS), cost * guess.size, cost)
