@@ -204,6 +204,25 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
     assert procs.wait("seeker", 30)[0] in (1, 2)
     assert procs.wait("supporter", 30)[0] in (1, 2)
     assert _messages(tmp_path / "run.mcap").count("commap/t1/move") >= 1
+    # the stranger's bytes cost nothing of the recording: the tools read it and report them
+    import subprocess
+    import sys
+
+    for cmd in (["info"], ["cat"], ["render", "--out", str(tmp_path / "frames")]):
+        p = subprocess.run(
+            [sys.executable, "-m", "tools.cli", cmd[0], str(tmp_path / "run.mcap"), *cmd[1:]],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert p.returncode == 0, p.stderr
+        (note,) = [ln for ln in p.stderr.splitlines() if "note:" in ln]
+        assert note.startswith(f"commap {cmd[0]}: note: {tmp_path / 'run.mcap'}: message #")
+        assert " on commap/t1/move, tick " in note
+        assert note.endswith(": undecodable bytes: not a msgpack message: ; left out")
+        if cmd[0] == "cat":
+            faults = [json.loads(ln) for ln in p.stdout.splitlines() if '"fault"' in ln]
+            assert [f["fields"]["hex"] for f in faults] == [b"\xc1garbage".hex()]
 
 
 def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path) -> None:

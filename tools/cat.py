@@ -89,13 +89,18 @@ def lines(rec: Recording, topics: list[str] | None = None) -> Iterator[dict[str,
             continue
         tick = run.tick_of.get(m.index)
         bits = 8 * len(m.data)
-        if m.suffix in ("path", "abstraction") and tick is not None and tick in link:
+        fault = rec.faults.get(m.index)
+        if fault is not None:  # a message left out of the run: its bytes and what was wrong
+            kind, fields = "fault", {"error": fault.what, "hex": m.data.hex()}
+            tick = fault.tick if tick is None else tick
+        elif m.suffix in ("path", "abstraction") and tick is not None and tick in link:
             kind, fields, bits = _link_fields(rec, m, link[tick])
         elif m.suffix:
             try:
                 kind, fields = _sim_fields(sim.decode(m.data))
             except DecodeError as exn:
-                raise rec.bad_bytes(m, exn, tick) from None
+                f = rec.fault(m, tick, f"undecodable bytes: {exn}")
+                kind, fields = "fault", {"error": f.what, "hex": m.data.hex()}
         elif m.encoding == "json":
             kind, fields = "json", json.loads(m.data)
         else:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import io
 import json
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,6 +65,14 @@ class Recording:
     config: RunConfig
     messages: list[Msg]
     channels: dict[int, Channel]
+    faults: dict[int, Fault] = field(
+        default_factory=dict
+    )  # by message index, as the tools meet them
+
+    def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
+        """Leave ``m`` out of the run and remember why (the command reports it)."""
+        f = self.faults.setdefault(m.index, Fault(m, tick, what))
+        return f
 
     @property
     def complete(self) -> bool:
@@ -223,9 +233,30 @@ class Run:
     abort: sim.Abort | None = None
     reports: dict[str, sim.Report] = field(default_factory=dict)
     tick_of: dict[int, int] = field(default_factory=dict)  # message index -> tick
+    faults: list[Fault] = field(default_factory=list)  # messages left out, and why
 
     def helped(self, cfg: RunConfig, tick: int) -> bool:
         return cfg.mode != "u" and tick < cfg.t_max
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """A recorded message that is not part of the run (a stranger's bytes, a malformed or
+    unexpected message): the tools leave it out of the ticks and report it."""
+
+    msg: Msg
+    tick: int | None
+    what: str
+
+    def __str__(self) -> str:
+        at = f", tick {self.tick}" if self.tick is not None else ""
+        return f"message #{self.msg.index} on {self.msg.topic}{at}: {self.what}"
+
+
+def _what(message: str) -> str:
+    """What was wrong, out of a RecordingError's message (between the place and the fix)."""
+    m = re.search(r"\(record at byte \d+\): (.*?)(; |$)", message)
+    return m.group(1) if m else message
 
 
 def _sim(rec: Recording, m: Msg, tick: int | None = None, sense_window: int | None = None) -> Any:
@@ -239,8 +270,8 @@ def _sim(rec: Recording, m: Msg, tick: int | None = None, sense_window: int | No
 
 def ticks(rec: Recording) -> Run:
     """Group the lockstep messages by tick; raises :class:`RecordingError` on a broken sequence."""
-    cfg, run = rec.config, Run()
-    n_paths = n_abstractions = 0
+    run = Run()
+    counts = {"path": 0, "abstraction": 0}
     ahead: dict[int, tuple[Any, Msg]] = {}  # Supporter Senses recorded before their tick began
 
     def tick_for(m: Msg, t: int) -> Tick:
@@ -253,46 +284,11 @@ def ticks(rec: Recording) -> Run:
         return run.ticks[t]
 
     for m in rec.messages:
-        s = m.suffix
-        if s == "sense/seeker":
-            msg = _sim(rec, m, len(run.ticks), cfg.seeker_window)
-            if not isinstance(msg, sim.Sense) or msg.tick != len(run.ticks):
-                raise RecordingError(
-                    f"{rec.where(m)}: expected the Sense of tick {len(run.ticks)}, got {msg}; "
-                    f"{RE_RECORD}"
-                )
-            run.tick_of[m.index] = msg.tick
-            run.ticks.append(Tick(msg.tick, msg, m))
-            if msg.tick in ahead:
-                early, early_m = ahead.pop(msg.tick)
-                run.tick_of[early_m.index] = msg.tick
-                run.ticks[-1].supporter, run.ticks[-1].supporter_msg = early, early_m
-        elif s == "sense/supporter":
-            msg = _sim(rec, m, None, cfg.supporter_window)
-            at = msg.tick if isinstance(msg, sim.Sense) else -1
-            if at == len(run.ticks) and at not in ahead:
-                ahead[at] = (msg, m)  # sent ahead of its tick (world.node._sense_ahead)
-                continue
-            t = tick_for(m, at)
-            t.supporter, t.supporter_msg = msg, m
-        elif s == "path":
-            tick_for(m, n_paths).path = m
-            n_paths += 1
-        elif s == "abstraction":
-            tick_for(m, n_abstractions).abstraction = m
-            n_abstractions += 1
-        elif s == "move":
-            msg = _sim(rec, m)
-            t = tick_for(m, msg.tick if isinstance(msg, sim.Move) else -1)
-            t.move, t.move_msg = msg, m
-        elif s in ("end", "abort") or s.startswith("report/"):
-            msg = _sim(rec, m)
-            if isinstance(msg, sim.End):
-                run.end = msg
-            elif isinstance(msg, sim.Abort):
-                run.abort = msg
-            elif isinstance(msg, sim.Report):
-                run.reports[msg.role] = msg
+        try:
+            _group(rec, run, m, tick_for, ahead, counts)
+        except RecordingError as exn:  # left out and reported: the rest of the run stays readable
+            at = run.ticks[-1].tick if run.ticks else None
+            run.faults.append(rec.fault(m, at, _what(str(exn))))
     if ahead and run.end is not None:  # a run cut short may hold one; a finished run never
         early_m = next(iter(ahead.values()))[1]
         raise RecordingError(
@@ -301,6 +297,58 @@ def ticks(rec: Recording) -> Run:
         )
     _check_ticks(rec, run)
     return run
+
+
+def _group(
+    rec: Recording,
+    run: Run,
+    m: Msg,
+    tick_for: Callable[[Msg, int], Tick],
+    ahead: dict[int, tuple[Any, Msg]],
+    counts: dict[str, int],
+) -> None:
+    """Put one message into its tick; RecordingError if it fits nowhere (then it is a Fault)."""
+    cfg = rec.config
+    s = m.suffix
+    if s == "sense/seeker":
+        msg = _sim(rec, m, len(run.ticks), cfg.seeker_window)
+        if not isinstance(msg, sim.Sense) or msg.tick != len(run.ticks):
+            raise RecordingError(
+                f"{rec.where(m)}: expected the Sense of tick {len(run.ticks)}, got {msg}; "
+                f"{RE_RECORD}"
+            )
+        run.tick_of[m.index] = msg.tick
+        run.ticks.append(Tick(msg.tick, msg, m))
+        if msg.tick in ahead:
+            early, early_m = ahead.pop(msg.tick)
+            run.tick_of[early_m.index] = msg.tick
+            run.ticks[-1].supporter, run.ticks[-1].supporter_msg = early, early_m
+    elif s == "sense/supporter":
+        msg = _sim(rec, m, None, cfg.supporter_window)
+        at = msg.tick if isinstance(msg, sim.Sense) else -1
+        if at == len(run.ticks) and at not in ahead:
+            ahead[at] = (msg, m)  # sent ahead of its tick (world.node._sense_ahead)
+            return
+        t = tick_for(m, at)
+        t.supporter, t.supporter_msg = msg, m
+    elif s == "path":
+        tick_for(m, counts["path"]).path = m
+        counts["path"] += 1
+    elif s == "abstraction":
+        tick_for(m, counts["abstraction"]).abstraction = m
+        counts["abstraction"] += 1
+    elif s == "move":
+        msg = _sim(rec, m)
+        t = tick_for(m, msg.tick if isinstance(msg, sim.Move) else -1)
+        t.move, t.move_msg = msg, m
+    elif s in ("end", "abort") or s.startswith("report/"):
+        msg = _sim(rec, m)
+        if isinstance(msg, sim.End):
+            run.end = msg
+        elif isinstance(msg, sim.Abort):
+            run.abort = msg
+        elif isinstance(msg, sim.Report):
+            run.reports[msg.role] = msg
 
 
 def _check_ticks(rec: Recording, run: Run) -> None:

@@ -25,7 +25,7 @@ from . import summary
 from .cat import lines, raw_lines
 from .foxglove import export
 from .info import Info, info
-from .recording import RecordingError, open_recording
+from .recording import Recording, RecordingError, open_recording
 from .recover import EXIT_NOTHING_READ, recover
 from .replay import republish, verify
 from .runtime.net import DEFAULT_ENDPOINT, zenoh_config
@@ -165,12 +165,20 @@ def format_info(i: Info) -> list[str]:
 
 @_guarded("info")
 def cmd_info(args: argparse.Namespace) -> int:
-    i = info(open_recording(args.recording))
+    rec = open_recording(args.recording)
+    i = info(rec)
     if args.json:
         print(json.dumps(i.to_dict(), indent=1))
     else:
         print("\n".join(format_info(i)))
+    _notes("info", rec)
     return EXIT_OK
+
+
+def _notes(name: str, rec: Recording) -> None:
+    """One line per message left out of the run (a stranger's or malformed bytes)."""
+    for f in rec.faults.values():
+        print(f"commap {name}: note: {rec.path}: {f}; left out", file=sys.stderr)
 
 
 # ---- replay ----------------------------------------------------------------------------------
@@ -216,13 +224,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 @_guarded("cat")
 def cmd_cat(args: argparse.Namespace) -> int:
+    rec = None if args.raw else open_recording(args.recording)
     docs: Iterator[dict[str, Any]] = (
-        raw_lines(args.recording, args.topics)
-        if args.raw
-        else lines(open_recording(args.recording), args.topics)
+        raw_lines(args.recording, args.topics) if rec is None else lines(rec, args.topics)
     )
     for doc in docs:
         sys.stdout.write(json.dumps(doc, ensure_ascii=False) + "\n")
+    if rec is not None:
+        _notes("cat", rec)
     return EXIT_OK
 
 
@@ -232,9 +241,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     # and only `render` needs matplotlib, whose import costs about half a second
     from .render import render
 
-    res = render(open_recording(args.recording), args.out, args.tick, args.gif, args.dpi)
+    rec = open_recording(args.recording)
+    res = render(rec, args.out, args.tick, args.gif, args.dpi)
     what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
     print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
+    _notes("render", rec)
     return EXIT_OK
 
 
