@@ -353,3 +353,25 @@ def test_two_worlds_greet_robots_without_a_run_id(
         code, out = outs[w]
         assert code == 0 or (code == 1 and "did not join run" in out), outs
     assert sum(outs[w][0] == 0 for w in ("w1", "w2")) <= 1
+
+
+def test_no_router_to_join(scenario: Path) -> None:
+    other = f"tcp/127.0.0.1:{free_port()}"
+    code, out = commap(
+        "world",
+        "--scenario",
+        str(scenario),
+        "--listen",
+        f"tcp/127.0.0.1:{free_port()}",
+        "--connect",
+        other,
+        "--join-timeout",
+        "2",
+        "--record",
+        "",
+    )
+    assert code == 1
+    assert one_line(out) == (
+        f"commap world: error: no router reachable at {other} within --join-timeout; start that "
+        "world first or fix --connect"
+    )

@@ -194,7 +194,7 @@ def cmd_world(args: argparse.Namespace) -> int:
         res = serve_world(
             scen,
             args.mode,
-            lambda: open_router(conf, args.listen),
+            lambda: open_router(conf, args.listen, args.connect),
             run_id,
             record or None,
             args.pace,

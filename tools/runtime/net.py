@@ -136,6 +136,10 @@ def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
         if args.connect:
             eps = [check_endpoint(e, "--connect") for e in args.connect]
             conf.insert_json5("connect/endpoints", json.dumps(eps))
+            # the other router may start later: wait for it as long as for the robots
+            join_ms = int(float(getattr(args, "join_timeout", DEFAULT_JOIN_TIMEOUT_S)) * 1000)
+            conf.insert_json5("connect/timeout_ms", json.dumps(join_ms))
+            conf.insert_json5("connect/exit_on_failure", "true")
     else:
         conf.insert_json5(
             "connect/endpoints", json.dumps([check_endpoint(args.connect, "--connect")])
@@ -183,8 +187,9 @@ def zenoh_reason(exn: BaseException) -> str:
     return _ZENOH_WHERE.sub("", str(exn)).strip().rstrip(".")
 
 
-def open_router(conf: zenoh.Config, listen: str) -> zenoh.Session:
-    """Open the world's session (it listens on ``listen``), or :class:`NetError` saying why not."""
+def open_router(conf: zenoh.Config, listen: str, connect: list[str] | None = None) -> zenoh.Session:
+    """Open the world's session (it listens on ``listen`` and joins the routers ``connect``), or
+    :class:`NetError` saying why not."""
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exn:
@@ -198,6 +203,11 @@ def open_router(conf: zenoh.Config, listen: str) -> zenoh.Session:
             raise NetError(
                 f"cannot listen on {listen}: not an address of this machine; give one of its "
                 "addresses (or 0.0.0.0) with --listen"
+            ) from None
+        if "Unable to connect" in why:
+            raise NetError(
+                f"no router reachable at {', '.join(connect or [])} within --join-timeout; "
+                "start that world first or fix --connect"
             ) from None
         raise NetError(f"cannot open the Zenoh session on {listen}: {why}") from None
 
