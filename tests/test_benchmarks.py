@@ -29,8 +29,10 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
 def test_every_benchmark_is_listed() -> None:
     scripts = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py"))
     listed = sorted(name for name, _, _ in BENCHMARKS)
-    # scale.py belongs to another branch and brings its own line
-    assert [s for s in scripts if s not in listed and s != "scale.py"] == []
+    # these two run their quick mode in a test of their own, which checks more of their output
+    own = {"scale.py": "test_scale.py", "network.py": "test_bench_network.py"}
+    assert all((ROOT / "tests" / t).exists() for t in own.values())
+    assert [s for s in scripts if s not in listed and s not in own] == []
 
 
 @pytest.mark.slow

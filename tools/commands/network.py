@@ -90,7 +90,7 @@ def cmd_world(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _on_sigterm)
 
     def listen() -> Any:  # the status line once the port is really ours
-        session = open_router(conf, args.listen)
+        session = open_router(conf, args.listen, args.connect)
         warning = open_to_its_network(args)
         if warning:  # said even with --quiet: the run is open to its network
             print(warning, file=sys.stderr, flush=True)

@@ -16,7 +16,7 @@ import json
 import sys
 from collections.abc import Callable, Iterator
 from functools import wraps
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
     EXIT_ERROR,
@@ -29,6 +29,9 @@ from ..cliutil import (
     progress,
 )
 from ..runtime.net import DEFAULT_ENDPOINT
+
+if TYPE_CHECKING:
+    from .model import Recording
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_NOTHING_READ = 1
@@ -65,14 +68,22 @@ def cmd_info(args: argparse.Namespace) -> int:
     from .model import open_recording
     from .show import format_info
 
-    i = info(open_recording(args.recording))
+    rec = open_recording(args.recording)
+    i = info(rec)
     if args.json:
         print(json.dumps(i.to_dict(), indent=1))
     else:
         print("\n".join(format_info(i)))
         for w in i.warnings:
             print(f"commap info: warning: {w} (see `commap doctor`)", file=sys.stderr)
+    _notes("info", rec)
     return EXIT_OK
+
+
+def _notes(name: str, rec: Recording) -> None:
+    """One line per message left out of the run (a stranger's or malformed bytes)."""
+    for f in rec.faults.values():
+        print(f"commap {name}: note: {rec.path}: {f}; left out", file=sys.stderr)
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
@@ -148,16 +159,17 @@ def cmd_cat(args: argparse.Namespace) -> int:
         span = parse_ticks(args.ticks) if args.ticks else None
     except ValueError as exn:
         raise RecordingError(str(exn)) from None
+    rec = None if args.raw else open_recording(args.recording)
     docs: Iterator[dict[str, Any]] = (
-        raw_lines(args.recording, args.topics)
-        if args.raw
-        else lines(open_recording(args.recording), args.topics, span)
+        raw_lines(args.recording, args.topics) if rec is None else lines(rec, args.topics, span)
     )
     for doc in docs:
         if "damaged" in doc:
             for p in doc["damaged"]:
                 print(f"commap cat: warning: {args.recording}: damaged: {p}", file=sys.stderr)
         sys.stdout.write(json.dumps(doc, ensure_ascii=False) + "\n")
+    if rec is not None:
+        _notes("cat", rec)
     return EXIT_OK
 
 
@@ -188,6 +200,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     )
     what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
     print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
+    _notes("render", rec)
     return EXIT_OK
 
 
