@@ -6,7 +6,8 @@ and belong to ticks ``A <= tick < B`` (``--ticks A:B``). With a tick range, the 
 (every tool needs the run's config), and the End and the Reports only when the range reaches the
 last tick. The writer's ``summary`` metadata is dropped when any message is, since it would no
 longer describe the file. ``replay --verify`` accepts the output when whole ticks from 0 are kept
-(fresh agents need every earlier tick); ``cat`` reads any selection.
+(fresh agents need every earlier tick); so do ``info`` and ``cat`` (they group the messages
+by tick from tick 0), while ``cat --raw``, ``doctor`` and any MCAP reader read any selection.
 """
 
 from __future__ import annotations
