@@ -122,7 +122,8 @@ def choose_route(
             err = truth_at - np.nan_to_num(x[cells], nan=0.0)
             distortion = float(np.dot(w2, err * err))
             if FLIP_WEIGHT:
-                flip = seen & ((np.nan_to_num(x, nan=0.0) > ctx.epsilon) != (truth > ctx.epsilon))
+                at = np.nan_to_num(x[cells], nan=0.0)
+                flip = (at > ctx.epsilon) != (truth_at > ctx.epsilon)
                 distortion += FLIP_WEIGHT * float(w2[flip].sum())
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
