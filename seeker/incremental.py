@@ -29,7 +29,8 @@ Why the paths are exactly the reference's, tie-breaking included:
    compares the same values.
 
 Costs come in as changes (:meth:`IncrementalPlanner.update`); the first :meth:`plan` runs one
-full scipy Dijkstra to start from.
+full scipy Dijkstra to start from, and so does a plan after a change of more than an eighth of
+the cells (on a small map a full search is cheaper than a repair; both give the same values).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
 # the search goes this far (relative and absolute) beyond the start's distance: above TIE_TOL
 STOP_MARGIN = 1e-7
+# when more than 1/RESTART_FRACTION of the cells change at once, start again from a full search
+RESTART_FRACTION = 8
 _INF = math.inf
 
 
@@ -82,6 +85,10 @@ class IncrementalPlanner:
         """Set the cost of the flat ``cells`` to ``costs`` (an unchanged value costs nothing)."""
         if np.isnan(costs).any():
             raise ValueError("the cost map holds NaN; every cell needs a cost (see planning_cost)")
+        if self._cost0 is None and RESTART_FRACTION * np.size(cells) > len(self.cost):
+            # most of a small map changed: one full search is cheaper than repairing it
+            self._cost0 = np.asarray(self.cost, dtype=np.float64).reshape(self.shape)
+            self.heap = []
         if self._cost0 is not None:
             self._cost0.ravel()[cells] = costs
             return
