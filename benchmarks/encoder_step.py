@@ -77,18 +77,23 @@ def main(argv: list[str] | None = None) -> None:
         return got
 
     def timed_choose_from(
-        ready: Candidates, decoder: Any, sensed: Any, weights: Any, lambda0: float
+        ready: Candidates,
+        decoder: Any,
+        sensed: Any,
+        weights: Any,
+        lambda0: float,
+        cells: Any = None,
     ) -> Choice:
         nonlocal agree, tick
         t0 = time.perf_counter()
-        got = choose_from(ready, decoder, sensed, weights, lambda0)
+        got = choose_from(ready, decoder, sensed, weights, lambda0, cells)
         fast_t = time.perf_counter() - t0 + pending_candidates[0]
         room = not args.max_ticks or len(fast) < args.max_ticks
         if tick % args.every == 0 and ready.base is not None and room:
             fast.append(fast_t)
             t0 = time.perf_counter()
             ref_ready = dataclasses.replace(ready, base=NaiveDecoder._Base(ready.mirror))
-            ref = choose_from(ref_ready, NaiveDecoder(), sensed, weights, lambda0)  # type: ignore[arg-type]
+            ref = choose_from(ref_ready, NaiveDecoder(), sensed, weights, lambda0, cells)  # type: ignore[arg-type]
             naive.append(time.perf_counter() - t0)
             agree += ref.theta == got.theta
         tick += 1
