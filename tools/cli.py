@@ -187,14 +187,19 @@ def cmd_world(args: argparse.Namespace) -> int:
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     conf = zenoh_config(args, router=True)
     warning = open_to_its_network(args)
-    if warning:
-        print(warning, file=sys.stderr, flush=True)
+
+    def open_session() -> Any:
+        session = open_router(conf, args.listen, args.connect)
+        if warning:  # once it listens: a world that cannot listen has one line to say
+            print(warning, file=sys.stderr, flush=True)
+        return session
+
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         res = serve_world(
             scen,
             args.mode,
-            lambda: open_router(conf, args.listen, args.connect),
+            open_session,
             run_id,
             record or None,
             args.pace,
