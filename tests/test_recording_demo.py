@@ -152,15 +152,16 @@ def test_a_world_killed_mid_run_is_recovered(tmp_path: Path) -> None:
             "--pace",
             "0.05",
         )
-        procs.start("seeker", "seeker", "--connect", endpoint)
-        procs.start("supporter", "supporter", "--connect", endpoint)
+        # a world gone is waited for up to --peer-timeout (it may come back): keep it short
+        procs.start("seeker", "seeker", "--connect", endpoint, "--peer-timeout", "3")
+        procs.start("supporter", "supporter", "--connect", endpoint, "--peer-timeout", "3")
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (not rec.exists() or stream_count(rec) < 60):
             time.sleep(0.2)
         assert procs.procs["world"].poll() is None, "the run ended before it could be killed"
         os.kill(procs.procs["world"].pid, signal.SIGKILL)
         procs.wait("world", 10)
-        assert procs.wait("seeker", 30)[0] == 2  # the world's liveliness token went away
+        assert procs.wait("seeker", 30)[0] == 2  # the world's token gone for 3 s
         assert procs.wait("supporter", 30)[0] == 2
     finally:
         procs.kill_all()
