@@ -115,9 +115,12 @@ def _run(
         if cut_s:
             port = f"bsu{hosts['bridge-port'][0]}"
             deadline = time.monotonic() + 120
-            while not (record.exists() and record.stat().st_size > 12_000):  # a few ticks in
+            start_size = 0  # the recording's size once it exists (header, scenario, true map)
+            while not start_size or record.stat().st_size < start_size + 1000:  # a few ticks in
                 assert time.monotonic() < deadline and world.poll() is None
-                time.sleep(0.2)
+                if not start_size and record.exists():
+                    start_size = record.stat().st_size
+                time.sleep(0.1)
             _ip("link", "set", port, "down")
             time.sleep(cut_s)
             size = record.stat().st_size

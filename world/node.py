@@ -342,16 +342,29 @@ class ZenohRobots:
         return Exchange(got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move)
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
-        """Tell the robots the episode ended and collect their TCP reports (bounded)."""
-        self._publish(
-            keys.end(self.run),
-            sim.encode(sim.End(max(ep.steps - 1, 0), ep.reached, ep.steps, ep.cost)),
-        )
-        deadline = time.monotonic() + REPORT_TIMEOUT_S
-        while set(self.roles) - set(self.reports) and time.monotonic() < deadline:
+        """Tell the robots the episode ended and collect their TCP reports (bounded).
+
+        A robot's report is its acknowledgement of the End. One that is away when the End goes
+        (its link down, frozen) would miss it and wait out its peer timeout: while a robot that
+        has not reported is away, the world keeps waiting for it, up to the peer timeout, and
+        sends the End again every ``RESEND_S`` and as soon as it is back (the same bytes; a
+        robot that has left ignores it)."""
+        end = sim.encode(sim.End(max(ep.steps - 1, 0), ep.reached, ep.steps, ep.cost))
+        self._publish(keys.end(self.run), end)
+        t0 = resent = time.monotonic()
+        while set(self.roles) - set(self.reports):
+            now = time.monotonic()
+            away = (set(self.roles) - set(self.reports)) & set(self.gone)
+            if now - t0 > (self.peer_timeout_s if away else REPORT_TIMEOUT_S):
+                break
+            if away and (self.back or now - resent > RESEND_S):
+                self.back, resent = False, now
+                self._pub[keys.end(self.run)].put(end)  # recorded once, above
             try:
                 key, payload, t, _ = self.inbox.q.get(timeout=0.1)
             except queue.Empty:
+                continue
+            if self._handle_control(key, payload):
                 continue
             if not key.startswith(f"{keys.ROOT}/{self.run}/report/"):
                 continue  # robots leave after the end, repeats may still come: not a fault
