@@ -1,8 +1,11 @@
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from .procs import SMALL_SCENARIO, Procs
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -13,3 +16,21 @@ def shared() -> Path:
     if not (SHARED / "data").is_dir():
         pytest.skip(f"{SHARED} is not present (real-map fixtures live beside the repository)")
     return SHARED
+
+
+@pytest.fixture
+def scenario(tmp_path: Path) -> Path:
+    """The small maze scenario of the process tests, as a file."""
+    p = tmp_path / "small.toml"
+    p.write_text(SMALL_SCENARIO)
+    return p
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Procs]:
+    """Processes a test starts, all killed by PID at the end."""
+    ps = Procs(tmp_path)
+    try:
+        yield ps
+    finally:
+        ps.kill_all()

@@ -7,7 +7,6 @@ import os
 import shutil
 import signal
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,26 +17,9 @@ from tools.recording.model import open_recording, ticks
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
-from .procs import SMALL_SCENARIO as SCENARIO
 from .procs import Procs
 
 pytestmark = pytest.mark.integration
-
-
-@pytest.fixture
-def scenario(tmp_path: Path) -> Path:
-    p = tmp_path / "small.toml"
-    p.write_text(SCENARIO)
-    return p
-
-
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    ps = Procs(tmp_path)
-    try:
-        yield ps
-    finally:
-        ps.kill_all()
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:

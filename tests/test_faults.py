@@ -14,7 +14,6 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -23,26 +22,10 @@ from tools.inprocess import run_episode
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
-from .procs import SMALL_SCENARIO, Procs
+from .procs import Procs
 from .test_distributed import wait_for_moves
 
 pytestmark = pytest.mark.integration
-
-
-@pytest.fixture
-def scenario(tmp_path: Path) -> Path:
-    p = tmp_path / "small.toml"
-    p.write_text(SMALL_SCENARIO)
-    return p
-
-
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    ps = Procs(tmp_path)
-    try:
-        yield ps
-    finally:
-        ps.kill_all()
 
 
 def commap(*args: str, timeout: float = 60) -> tuple[int, str]:

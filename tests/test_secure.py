@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -74,15 +73,6 @@ def _client(endpoint: str, role: str, creds: Path | None) -> zenoh.Config:
         peer_timeout=60.0,
     )
     return zenoh_config(args, router=False)  # type: ignore[arg-type]
-
-
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    ps = Procs(tmp_path)
-    try:
-        yield ps
-    finally:
-        ps.kill_all()
 
 
 def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path: Path) -> None:
