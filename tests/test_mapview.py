@@ -114,3 +114,20 @@ def test_run_through_walls_exits_4(
     monkeypatch.setattr("tools.inprocess.run_episode", fake)
     assert cli.main(["run", "--scenario", "maze"]) == 4
     assert "reached the goal only by crossing 2 infeasible cells" in capsys.readouterr().out
+
+
+def test_map_never_draws_over_a_file_or_into_a_directory(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "m.png"
+    out.write_bytes(b"mine")
+    assert cli.main(["map", "maze", "--out", str(out)]) == 64
+    assert out.read_bytes() == b"mine"  # checked before any work, nothing written
+    assert cli.main(["map", "maze", "--out", str(tmp_path)]) == 64
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"commap map: error: {out} exists; give another path, or --force to replace it",
+        f"commap map: error: {tmp_path} is a directory; give a file path",
+    ]
+    assert cli.main(["map", "maze", "--out", str(out), "--force"]) == 0
+    assert Image.open(out).size[0] > 100

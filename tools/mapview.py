@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from tools.cliutil import check_output
 from world.episode import run_config
 from world.errors import ScenarioError
 from world.mapsource import drivable_share, load
@@ -89,6 +90,7 @@ def draw_map(scen: Scenario, truth: FloatArray, out: Path, title: str) -> Path:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
+    check_output(args.out, args.force)  # before any work; never over an existing picture
     scen = load_scenario(args.scenario)
     loaded = load(scen.map)
     truth = np.asarray(loaded.truth)

@@ -25,6 +25,7 @@ def register(sub: Any) -> None:
     m.add_argument("scenario", help="realistic | maze | a scenario TOML file")
     m.add_argument("--out", metavar="PNG", help="write a PNG picture here")
     m.add_argument("--ascii", action="store_true", help="print the map in the terminal")
+    add_force_arg(m)
     m.set_defaults(func=_lazy("tools.mapview", "cmd_map"))
 
     s = command(sub, "scenario", "make scenarios")

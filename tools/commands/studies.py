@@ -10,10 +10,11 @@ import time
 from typing import Any
 
 from ..cliutil import EXIT_OK, UsageError, add_force_arg, check_output, command
-from .episodes import FRAMEWORKS_HELP, _write_json
+from .episodes import FRAMEWORKS_HELP, _check_counts, _write_json
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
+    _check_counts(args)
     check_output(args.json, args.force)
     from tools.experiment import default_jobs
     from tools.suite import format_suite, run_suite, suite_scenarios
@@ -42,6 +43,7 @@ def _seed_range(text: str) -> list[int]:
 
 
 def cmd_seeds(args: argparse.Namespace) -> int:
+    _check_counts(args)
     seeds = _seed_range(args.seeds)
     check_output(args.json, args.force)
     from tools.experiment import default_jobs, parse_frameworks
