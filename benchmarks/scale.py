@@ -13,10 +13,15 @@ subprocess of the same scenario.
 
 ``--map FILE`` instead runs one whole AS episode on a map file at its native size (a ROS map
 YAML or a Moving AI ``.map``), with the start and goal the two free cells farthest apart of a
-rough grid, and prints seconds per step.
+rough grid, and prints seconds per step. ``--map-scale K`` first writes a copy of a Moving AI map
+with every cell repeated as a K×K block of the same terrain (a larger building with the same
+plan, as a finer scan of it would give): the Moving AI maps in ``../shared/data/maps/`` are all
+smaller than 512², and this is how the benchmark runs one at 512² or more (den020d, 118×89, at
+``--map-scale 6`` is 708×534). The map loader itself never up-samples.
 
     python benchmarks/scale.py --sizes 64,256,1024 [--json OUT] [--after 40] [--quick]
     python benchmarks/scale.py --map ../shared/data/maps/turtlebot3_world/map.yaml
+    python benchmarks/scale.py --map ../shared/data/maps/movingai/den020d.map --map-scale 6
 """
 
 from __future__ import annotations
@@ -166,10 +171,29 @@ def map_doc(file: str) -> dict[str, Any]:
     return doc
 
 
-def run_map(file: str) -> dict[str, Any]:
-    """One whole AS episode on ``file`` at native size: seconds per step (CPU and wall)."""
+def scaled_movingai(file: str, k: int, out: Path) -> Path:
+    """A copy of the Moving AI map ``file`` with every cell a ``k``×``k`` block, written to ``out``."""
+    lines = Path(file).read_text().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.strip() == "map")
+    header = {w[0]: w[1] for w in (line.split() for line in lines[:at]) if len(w) == 2}
+    rows = [line.rstrip("\r") for line in lines[at + 1 : at + 1 + int(header["height"])]]
+    big = ["".join(ch * k for ch in row) for row in rows for _ in range(k)]
+    out.write_text(
+        f"type {header.get('type', 'octile')}\nheight {len(big)}\nwidth {len(big[0])}\nmap\n"
+        + "\n".join(big)
+        + "\n"
+    )
+    return out
+
+
+def run_map(file: str, scale: int = 1) -> dict[str, Any]:
+    """One whole AS episode on ``file`` at native size (or each cell ``scale``×``scale``):
+    seconds per step (CPU and wall)."""
+    name = file if scale == 1 else f"{file} ×{scale}"
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "map.toml"
+        if scale > 1:
+            file = str(scaled_movingai(file, scale, Path(tmp) / f"{Path(file).stem}-x{scale}.map"))
         path.write_text(_toml(map_doc(file)))
         scen = load_scenario(str(path))
         t0 = time.perf_counter()
@@ -178,7 +202,7 @@ def run_map(file: str) -> dict[str, Any]:
     shape = build_map(scen.map).shape
     cpu = flying + aft
     return {
-        "map": file,
+        "map": name,
         "shape": list(shape),
         "steps": ep.steps,
         "reached": ep.reached,
@@ -226,11 +250,14 @@ def main() -> None:
     p.add_argument("--json", help="write the figures to this JSON file")
     p.add_argument("--no-rss", action="store_true", help="skip the commap run subprocesses")
     p.add_argument("--map", help="run one whole AS episode on this map file at native size")
+    p.add_argument(
+        "--map-scale", type=int, default=1, help="with --map (Moving AI): each cell as K×K cells"
+    )
     p.add_argument("--t-max", type=int, default=T_MAX, help="ticks the Supporter flies")
     p.add_argument("--quick", action="store_true", help="sizes 32,64, 10 ticks flying, 5 after")
     args = p.parse_args()
     if args.map:
-        r = run_map(args.map)
+        r = run_map(args.map, args.map_scale)
         print(
             f"{r['map']} ({r['shape'][0]}×{r['shape'][1]}): "
             f"{'reached the goal' if r['reached'] else 'stopped at the cap'} in {r['steps']} steps, "

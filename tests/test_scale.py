@@ -40,3 +40,21 @@ def test_scaled_scenario_keeps_the_geometry() -> None:
     assert doc["supporter"]["start"] == [60, 10]  # (30, 5) · 128/64
     # start and goal moved at most a few cells from the scaled positions, onto free cells
     assert abs(doc["seeker"]["start"][0] - 12) + abs(doc["seeker"]["start"][1] - 58) < 12
+
+
+def test_scaled_movingai_map_repeats_every_cell(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import scale
+    finally:
+        sys.path.pop(0)
+    from world.mapsource import build_map
+    from world.scenario import MapSpec
+
+    src = tmp_path / "tiny.map"
+    src.write_text("type octile\nheight 2\nwidth 3\nmap\n.@T\n..@\n")
+    out = scale.scaled_movingai(str(src), 3, tmp_path / "tiny-x3.map")
+    small = build_map(MapSpec(file=str(src)))
+    big = build_map(MapSpec(file=str(out)))
+    assert big.shape == (6, 9)
+    assert (big == small.repeat(3, axis=0).repeat(3, axis=1)).all()
