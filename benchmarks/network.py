@@ -1,7 +1,13 @@
 """The price of the secure mode and of the outage-tolerant lockstep, and the time to resume.
 
-Per-tick cost (``Episode.tick_seconds``, the world's loop; the best median of ``--repeat``
-rounds, one run of each way per round, so a slow spell of the machine hits every way alike):
+Per-tick cost (``Episode.tick_seconds``, the world's own clock around each tick, read from the
+run's stats rather than its wall time, which start-up and shutdown dominate). The machine may be
+loaded by others, so the ways are measured in *rounds*: each round runs every way once, in an
+order that alternates (A B C, C B A, A B C, ...) so that a drift of the load hits each way alike,
+and each run gives one figure, its median tick. Within a round the ratios are taken (open /
+before, secure / open, secure / before); what is reported is the median over the rounds of each
+way's median tick, the median of the per-round ratios and their spread (lowest, highest), and the
+load average before and after:
 
 - open: ``commap demo`` as it is (outage-tolerant lockstep: tick tags, repeats dropped);
 - secure: the same with ``--credentials`` (mutual TLS + access control);
@@ -14,7 +20,7 @@ link stays up, TCP delivers what was queued) and once with a 1 s lease (the link
 robot reconnects and the world sends the tick's Senses again): the seconds from SIGCONT to the
 next Move seen on the network.
 
-    python benchmarks/network.py [--scenario realistic] [--repeat 3] [--quick]
+    python benchmarks/network.py [--scenario realistic] [--rounds 5] [--quick]
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from world.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 BEFORE = "26da110"  # the last commit before outage tolerance and the secure mode
+TARGET = 0.10  # at most 10 % more per tick (issue 13)
 QUICK_SCENARIO = """
 name = "quick"
 max_steps = 300
@@ -154,20 +161,39 @@ def resume_seconds(scenario: str, freeze_s: float, lease_ms: int | None, tmp: Pa
                 p.wait()
 
 
+def _load(avg: tuple[float, float, float]) -> str:
+    return " ".join(f"{x:.2f}" for x in avg)
+
+
+def _ratio(a: list[float], b: list[float]) -> str:
+    """The per-round ratios a/b: their median, spread, and how it reads against the target."""
+    rs = sorted(x / y for x, y in zip(a, b, strict=True))
+    med = statistics.median(rs)
+    verdict = "within" if med <= 1 + TARGET else "over"
+    return (
+        f"{med - 1:+.1%} per tick (median of {len(rs)} rounds; lowest {rs[0] - 1:+.1%}, "
+        f"highest {rs[-1] - 1:+.1%}; ratio of the medians "
+        f"{statistics.median(a) / statistics.median(b) - 1:+.1%}): {verdict} the "
+        f"{TARGET:.0%} target"
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--scenario", default="realistic")
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument(
+        "--rounds", type=int, default=5, help="rounds of one run of each way (alternating order)"
+    )
     p.add_argument("--before", default=BEFORE, help="the git revision to compare with")
     p.add_argument("--freeze", type=float, default=20.0)
-    p.add_argument("--quick", action="store_true", help="a small maze, one round, a 2 s freeze")
+    p.add_argument("--quick", action="store_true", help="a small maze, 2 rounds, a 2 s freeze")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        scenario, repeat, freeze = args.scenario, args.repeat, args.freeze
+        scenario, rounds, freeze = args.scenario, args.rounds, args.freeze
         if args.quick:
             (tmp / "quick.toml").write_text(QUICK_SCENARIO)
-            scenario, repeat, freeze = str(tmp / "quick.toml"), 1, 2.0
+            scenario, rounds, freeze = str(tmp / "quick.toml"), 2, 2.0
         want = [b.hex() for b in run_episode(load_scenario(scenario), "as").payloads]
         creds = tmp / "creds"
         create(creds, ["localhost", "127.0.0.1"])
@@ -188,16 +214,32 @@ def main() -> None:
             return list(summary["tick_seconds"])
 
         ways = {"before": before, "open": lambda: mine(None), "secure": lambda: mine(str(creds))}
+        load0 = os.getloadavg()
         medians: dict[str, list[float]] = {k: [] for k in ways}
-        for _ in range(repeat):
-            for name, run in ways.items():
-                medians[name].append(statistics.median(run()))
-        best = {k: min(v) for k, v in medians.items()}
-        print(f"scenario {load_scenario(scenario).name}: per-tick median, best of {repeat}")
+        for r in range(rounds):
+            order = list(ways) if r % 2 == 0 else list(reversed(ways))
+            for name in order:
+                medians[name].append(statistics.median(ways[name]()))
+            print(
+                f"  round {r + 1}/{rounds} ({' '.join(order)}): "
+                + ", ".join(f"{k} {medians[k][-1] * 1e3:.2f}" for k in ways)
+                + f" ms/tick; load {os.getloadavg()[0]:.2f}",
+                flush=True,
+            )
+        load1 = os.getloadavg()
+        print(
+            f"scenario {load_scenario(scenario).name}: {rounds} rounds, median tick of each run; "
+            f"load average (1, 5, 15 min) {_load(load0)} before, {_load(load1)} after"
+        )
         for k in ways:
-            print(f"  {k:>7}: {best[k] * 1e3:8.3f} ms  ({best[k] / best['before']:.3f} x before)")
-        print(f"  outage-tolerant lockstep: {best['open'] / best['before'] - 1:+.1%} per tick")
-        print(f"  secure mode over open:    {best['secure'] / best['open'] - 1:+.1%} per tick")
+            m = statistics.median(medians[k])
+            print(f"  {k:>7}: {m * 1e3:8.3f} ms/tick (median of the rounds)")
+        for label, a, b in (
+            ("outage-tolerant lockstep (open / before)", "open", "before"),
+            ("secure mode over open (secure / open)", "secure", "open"),
+            ("secure mode over before (secure / before)", "secure", "before"),
+        ):
+            print(f"  {label}: {_ratio(medians[a], medians[b])}")
         for label, lease in (("lease = peer timeout", None), ("1 s lease (link closes)", 1000)):
             dt = resume_seconds(scenario, freeze, lease, tmp)
             print(f"  resume after a {freeze:.0f} s freeze, {label}: {dt:.3f} s to the next Move")

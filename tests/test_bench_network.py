@@ -25,5 +25,9 @@ def test_network_benchmark_quick() -> None:
     assert p.returncode == 0, p.stdout + p.stderr
     lines = p.stdout.splitlines()
     assert any(ln.strip().startswith("secure:") for ln in lines), p.stdout
-    assert any("outage-tolerant lockstep:" in ln for ln in lines), p.stdout
+    ratio = [ln for ln in lines if "outage-tolerant lockstep (open / before):" in ln]
+    assert len(ratio) == 1 and "median of 2 rounds" in ratio[0] and "target" in ratio[0], p.stdout
+    assert sum(ln.strip().startswith("round ") for ln in lines) == 2, p.stdout  # alternating
+    assert "(before open secure)" in p.stdout and "(secure open before)" in p.stdout, p.stdout
+    assert any("load average" in ln for ln in lines), p.stdout
     assert sum("to the next Move" in ln for ln in lines) == 2, p.stdout
