@@ -13,7 +13,8 @@ import pytest
 from mcap.reader import make_reader
 
 from tools.inprocess import run_episode
-from tools.recording.model import open_recording, ticks
+from tools.recording.grouping import ticks
+from tools.recording.model import open_recording
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 

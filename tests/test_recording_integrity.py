@@ -13,8 +13,9 @@ from mcap.reader import make_reader
 from mcap.records import Attachment
 
 from tools.recording.doctor import diagnose
+from tools.recording.grouping import ticks
 from tools.recording.mcapio import scan
-from tools.recording.model import open_recording, ticks
+from tools.recording.model import open_recording
 from world.episode import Episode
 
 from .recording_helpers import make_recording, small_scenario

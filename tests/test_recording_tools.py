@@ -13,8 +13,9 @@ import pytest
 from protocol import sim
 from tools.commands.network import format_summary
 from tools.recording.cat import lines
+from tools.recording.grouping import ticks
 from tools.recording.info import info
-from tools.recording.model import RecordingError, open_recording, ticks
+from tools.recording.model import RecordingError, open_recording
 from tools.recording.replay import verify
 from tools.recording.show import summary_lines
 from tools.summary import ZENOH_FRAMING_BYTES
@@ -113,8 +114,12 @@ def test_verify_detects_one_flipped_abstraction_bit(
     _flip(path, bad, "abstraction", k, 2, 0x10)  # a level bit: still decodes, wrong value
     r = commap("replay", str(bad), "--verify")
     assert r.returncode == 3, r.stdout + r.stderr
-    assert f"tick {k}, abstraction: expected" in r.stderr and "Traceback" not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    # the message that disagrees: its index in the file, its key and its record
+    rec = open_recording(bad)
+    m = [m for m in rec.messages if m.suffix == "abstraction"][k]
+    which = f"(message #{m.index} on commap/{RUN}/abstraction, record at byte {m.offset})"
+    assert f"tick {k}, abstraction {which}: expected" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_verify_detects_a_changed_move(recorded: tuple[Path, Episode, int], tmp_path: Path) -> None:
@@ -125,6 +130,7 @@ def test_verify_detects_a_changed_move(recorded: tuple[Path, Episode, int], tmp_
     v = verify(open_recording(bad))
     assert v.divergence is not None and v.divergence.topic == "move"
     assert v.divergence.tick == t and v.ticks == t
+    assert v.divergence.msg is not None and v.divergence.msg.suffix == "move"
 
 
 def test_cat_one_json_object_per_message(recorded: tuple[Path, Episode, int]) -> None:
@@ -169,19 +175,14 @@ def bad_files(
     (tmp / "text.mcap").write_text("this is not a recording\n")
     rewrite(good, tmp / "v2.mcap", metadata=lambda n, d: {**d, "protocol_version": "2"})
 
-    def cut_path(i: int, topic: str, data: bytes) -> bytes:
-        return data[:-1] if topic == f"commap/{RUN}/path" and i > 20 else data
-
-    rewrite(good, tmp / "undecodable.mcap", cut_path)
-    return {
+    return {  # undecodable messages are left out, not refused: tests/test_recording_faults.py
         "empty": (tmp / "empty.mcap", "empty"),
         "not-mcap": (tmp / "text.mcap", "not an MCAP file"),
         "version": (tmp / "v2.mcap", "protocol version 2"),
-        "undecodable": (tmp / "undecodable.mcap", f"on commap/{RUN}/path, tick"),
     }
 
 
-@pytest.mark.parametrize("case", ["empty", "not-mcap", "version", "undecodable"])
+@pytest.mark.parametrize("case", ["empty", "not-mcap", "version"])
 @pytest.mark.parametrize(
     "command", [["info"], ["replay", "--verify"], ["cat"], ["export"], ["render"], ["recover"]]
 )
@@ -195,7 +196,7 @@ def test_bad_input_is_one_line(
     if command[0] == "render":
         args += ["--out", str(tmp_path / "img")]
     r = commap(*args)
-    if command[0] == "recover" and case in ("version", "undecodable"):
+    if command[0] == "recover" and case == "version":
         assert r.returncode == 0, r.stderr  # recover copies any MCAP file, whatever the payloads
         return
     assert r.returncode == 1, r.stdout + r.stderr
@@ -255,5 +256,7 @@ def test_a_sense_sent_ahead_is_grouped_with_its_tick(
 
     orphan = tmp_path / "orphan.mcap"
     rewrite(path, orphan, cut_after_first_ahead)
-    with pytest.raises(RecordingError, match="never began"):
-        ticks(open_recording(orphan))
+    run = ticks(open_recording(orphan))  # left out and named, the rest read
+    (f,) = [f for f in run.faults if f.msg is not None]
+    assert f.key == f"commap/{RUN}/sense/supporter" and "which never began" in f.what
+    assert f.what == f"a Supporter Sense of tick {len(run.ticks)}, which never began"

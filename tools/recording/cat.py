@@ -25,9 +25,10 @@ from protocol.errors import DecodeError
 from protocol.grid import MOVE_NAMES
 from protocol.quantize import dequantize
 
+from .grouping import ticks
 from .info import LinkTick, decode_run
 from .mcapio import McapFileError, scan
-from .model import Msg, Recording, RecordingError, messages_of, ticks
+from .model import Msg, Recording, RecordingError, messages_of
 
 
 def matches(topic: str, suffix: str, patterns: list[str] | None) -> bool:

@@ -6,7 +6,11 @@ command runs (``commap --help`` imports none of it). Every bad input (not MCAP, 
 another protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`,
 printed as one line (``commap <command>: error: ...``) with exit code 1. Other exit codes:
 ``replay --verify`` 3 when the replay diverges; ``recover`` 3 when records were lost;
-``doctor`` 3 when it found a problem; 64 an output that exists without ``--force``.
+``doctor`` 3 when it found a problem; 64 an output that exists without ``--force``. ``info``,
+``cat``, ``render`` and ``replay --verify`` read a recording that holds messages left out of the
+run (malformed, unexpected, duplicated: :mod:`tools.recording.grouping`) to the end, print one
+``problem`` line per message on stderr (and ``info --json`` lists them), and exit 3: read, with
+problems (docs/tools.md, "Messages left out").
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ if TYPE_CHECKING:
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_NOTHING_READ = 1
+EXIT_READ_WITH_PROBLEMS = EXIT_NOT_AS_HOPED  # every output made, some messages left out
 
 
 def _guarded(name: str, fail: int = EXIT_ERROR) -> Callable[[Command], Command]:
@@ -76,14 +81,24 @@ def cmd_info(args: argparse.Namespace) -> int:
         print("\n".join(format_info(i)))
         for w in i.warnings:
             print(f"commap info: warning: {w} (see `commap doctor`)", file=sys.stderr)
-    _notes("info", rec)
-    return EXIT_OK
+    return _problems("info", rec)
 
 
-def _notes(name: str, rec: Recording) -> None:
-    """One line per message left out of the run (a stranger's or malformed bytes)."""
-    for f in rec.faults.values():
-        print(f"commap {name}: note: {rec.path}: {f}; left out", file=sys.stderr)
+def _problems(name: str, rec: Recording, code: int = EXIT_OK) -> int:
+    """One line per message left out of the run (a stranger's, malformed or unexpected bytes)
+    and per message a tick lacks; the exit code: ``code``, or 3 if there was any."""
+    found = rec.problems()
+    for f in found:
+        how = "left out" if f.msg is not None else "not in the recording"
+        print(f"commap {name}: problem: {rec.path}: {f}; {how}", file=sys.stderr)
+    if found:
+        print(
+            f"commap {name}: {rec.path}: read with {len(found)} problem"
+            f"{'s' if len(found) > 1 else ''} (exit {EXIT_READ_WITH_PROBLEMS}); the rest is as "
+            "recorded",
+            file=sys.stderr,
+        )
+    return EXIT_READ_WITH_PROBLEMS if found else code
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
@@ -114,6 +129,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 f"(after {v.ticks} identical ticks, {v.messages} messages)",
                 file=sys.stderr,
             )
+            _problems("replay", rec)
             return EXIT_NOT_AS_HOPED
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
@@ -121,8 +137,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(
             f"{rec.path}: verified {v.ticks} ticks: {v.messages} messages byte for byte and "
             f"{v.estimates} estimates exactly{note}"
+            + (" (the messages left out excepted)" if rec.problems() else "")
         )
-        return EXIT_OK
+        return _problems("replay", rec)
     import zenoh
 
     from ..runtime.net import zenoh_config
@@ -168,9 +185,7 @@ def cmd_cat(args: argparse.Namespace) -> int:
             for p in doc["damaged"]:
                 print(f"commap cat: warning: {args.recording}: damaged: {p}", file=sys.stderr)
         sys.stdout.write(json.dumps(doc, ensure_ascii=False) + "\n")
-    if rec is not None:
-        _notes("cat", rec)
-    return EXIT_OK
+    return _problems("cat", rec) if rec is not None else EXIT_OK
 
 
 @_guarded("filter")
@@ -200,8 +215,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     )
     what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
     print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
-    _notes("render", rec)
-    return EXIT_OK
+    return _problems("render", rec)
 
 
 @_guarded("recover", fail=EXIT_NOTHING_READ)
@@ -229,10 +243,11 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .foxglove import export
     from .model import open_recording
 
-    e = export(open_recording(args.recording), args.out, args.force, _bar(args, "tick", "export"))
+    rec = open_recording(args.recording)
+    e = export(rec, args.out, args.force, _bar(args, "tick", "export"))
     views = ", ".join(f"{t} ({n})" for t, n in e.added.items())
     print(f"{e.path}: {e.copied} recorded messages and Foxglove views {views}")
-    return EXIT_OK
+    return _problems("export", rec)
 
 
 def _topics_arg(p: argparse.ArgumentParser) -> None:

@@ -20,8 +20,9 @@ from mcap.records import Statistics as McapStatistics
 
 from protocol.errors import ProtocolError
 
+from .grouping import ticks
 from .mcapio import McapFileError, Scan, scan
-from .model import RecordingError, open_recording, ticks
+from .model import RecordingError, open_recording
 
 
 @dataclass
@@ -106,11 +107,12 @@ def commap_problems(path: Path) -> list[str]:
         rec = open_recording(path, allow_damaged=True)
         run = ticks(rec)
         out = []
-        for t in run.ticks:
-            if t.move is None:
-                out.append(
-                    f"{rec.where(t.seeker_msg, t.tick)}: tick {t.tick} is not whole (no Move)"
-                )
+        last = run.ticks[-1] if run.ticks else None
+        if last is not None and last.move is None:
+            out.append(
+                f"{rec.where(last.seeker_msg, last.tick)}: tick {last.tick} is not whole (no Move)"
+            )
+        out += [f"{path}: {f}" for f in rec.problems()]  # left out, or lacking
         if run.end is None and run.abort is None:
             out.append(f"{path}: no End or Abort recorded: the run did not finish")
         i = info(rec)

@@ -18,8 +18,9 @@ from pathlib import Path
 from mcap.records import Message, Metadata
 
 from .cat import matches
+from .grouping import ticks
 from .mcapio import RecordWriter
-from .model import Recording, RecordingError, ticks
+from .model import Recording, RecordingError
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,9 +36,10 @@ import numpy as np
 import numpy.typing as npt
 from mcap.records import Message
 
+from .grouping import ticks
 from .info import decode_run
 from .mcapio import RecordWriter
-from .model import Recording, ticks
+from .model import Recording
 from .replay import replay_steps
 
 Cell = tuple[int, int]

@@ -17,14 +17,14 @@ from typing import Any
 
 from mcap.records import Attachment, Metadata
 
-from protocol.errors import DecodeError
 from protocol.grid import MOVE_NAMES, MOVES, cell_cost
-from protocol.link import Received, SeekerModel
-from protocol.messages import Path, decode_path, path_bits
+from protocol.link import Received
+from protocol.messages import Path, path_bits
 from world.episode import fi_equivalent_bits
 
 from ..summary import ZENOH_FRAMING_BYTES, framing_messages
-from .model import RE_RECORD, Recording, RecordingError, Run, Tick, ticks
+from .grouping import describe, ticks
+from .model import RE_RECORD, Recording, RecordingError, Run, Tick
 
 Cell = tuple[int, int]
 SENDS = {  # which topics each process publishes
@@ -57,39 +57,31 @@ class Decoded:
 
 
 def decode_run(rec: Recording, run: Run) -> Decoded:
-    """Walk the recorded ticks as the world's lockstep loop does, decoding every link message."""
+    """Walk the recorded ticks as the world's lockstep loop does, with the link messages the
+    grouping decoded (:mod:`tools.recording.grouping`: what did not decode is left out)."""
     cfg = rec.config
     true_cost = cell_cost(rec.truth, cfg.a, cfg.epsilon)
-    model = SeekerModel(cfg)
     pos, trail, cost, link, steps = cfg.seeker_start, [cfg.seeker_start], 0.0, [], 0
-    for t in run.ticks:
+    for i, t in enumerate(run.ticks):
         if t.seeker.pos != pos:
             raise RecordingError(
                 f"{rec.where(t.seeker_msg, t.tick)}: the Seeker is sensed at {list(t.seeker.pos)} "
                 f"but its Moves put it at {list(pos)}; {RE_RECORD}"
             )
-        model.seeker_at(pos)
-        path, pbits, got = None, 0, None
-        if t.path is not None:
-            try:
-                path = decode_path(t.path.data, cfg.shape)
-            except DecodeError as exn:
-                raise rec.bad_bytes(t.path, exn, t.tick) from None
-            pbits = path_bits(path, cfg.shape)
-        if t.abstraction is not None:
-            try:
-                got = model.abstraction(t.tick, t.abstraction.data)
-            except DecodeError as exn:
-                raise rec.bad_bytes(t.abstraction, exn, t.tick) from None
-        link.append(LinkTick(t.tick, pos, path, pbits, got))
-        if t.move is None:
+        path = t.path_value if t.path is not None else None
+        pbits = path_bits(path, cfg.shape) if path is not None else 0
+        link.append(LinkTick(t.tick, pos, path, pbits, t.received))
+        if t.move is not None:
+            dr, dc = MOVES[t.move.move]
+            pos = (pos[0] + dr, pos[1] + dc)
+        elif i + 1 < len(run.ticks):  # its Move was left out: the next Sense says where it went
+            pos = run.ticks[i + 1].seeker.pos
+        else:
             break  # a truncated last tick
-        dr, dc = MOVES[t.move.move]
-        pos = (pos[0] + dr, pos[1] + dc)
         if not (0 <= pos[0] < cfg.shape[0] and 0 <= pos[1] < cfg.shape[1]):
             raise RecordingError(
                 f"{rec.where(t.move_msg or t.seeker_msg, t.tick)}: the move "
-                f"{MOVE_NAMES[t.move.move]} leaves the map; {RE_RECORD}"
+                f"{MOVE_NAMES[t.move.move] if t.move else '?'} leaves the map; {RE_RECORD}"
             )
         trail.append(pos)
         cost += float(true_cost[pos])
@@ -154,6 +146,8 @@ class Info:
     chunks: dict[str, Any] = field(default_factory=dict)
     crcs_checked: int = 0
     warnings: list[str] = field(default_factory=list)  # what `commap doctor` would report
+    # the messages left out and the messages ticks lack (grouping.describe): key, tick, what
+    problems: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -181,7 +175,9 @@ def _fi_per_tick(rec: Recording, dec: Decoded, n: int) -> list[int]:
 def _robots(rec: Recording) -> dict[str, dict[str, int]]:
     out = {}
     for robot, prefixes in SENDS.items():
-        mine = [m for m in rec.messages if m.suffix.startswith(prefixes)]
+        mine = [
+            m for m in rec.messages if m.suffix.startswith(prefixes) and m.index not in rec.faults
+        ]
         out[robot] = {"messages": len(mine), "bytes": sum(len(m.data) for m in mine)}
     return out
 
@@ -262,6 +258,7 @@ def info(rec: Recording) -> Info:
     )
     out.summary_agrees = _agrees(rec, out)
     _file_facts(rec, run, out)
+    out.problems = [describe(f) for f in rec.problems()]
     return out
 
 

@@ -7,16 +7,14 @@ checks what every tool relies on — the ``commap`` metadata, the protocol versi
 carries the run's :class:`~protocol.config.RunConfig`, the true map — and raises
 :class:`RecordingError` with a one-line message naming the file, the record and the fix.
 
-:func:`ticks` groups the messages of the lockstep by tick (Sense and Move carry their tick; the
-k-th Path and the k-th Abstraction are tick k, as the Supporter's node reads them).
+:func:`tools.recording.grouping.ticks` groups the messages of the lockstep by tick; what fits
+nowhere is a :class:`Fault`, left out and reported.
 """
 
 from __future__ import annotations
 
 import io
 import json
-import re
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,8 @@ from mcap.records import Attachment, Channel, Message, Metadata
 from protocol import sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
+from protocol.link import Received
+from protocol.messages import Path as PathMsg
 
 from .mcapio import McapFileError, Scan, scan
 
@@ -66,14 +66,22 @@ class Recording:
     config: RunConfig
     messages: list[Msg]
     channels: dict[int, Channel]
-    faults: dict[int, Fault] = field(
-        default_factory=dict
-    )  # by message index, as the tools meet them
+    # what the tools left out, by message index (or (tick, key) for a message a tick lacks)
+    faults: dict[int | tuple[int, str], Fault] = field(default_factory=dict)
 
     def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
-        """Leave ``m`` out of the run and remember why (the command reports it)."""
-        f = self.faults.setdefault(m.index, Fault(m, tick, what))
-        return f
+        """Leave ``m`` out of the run and remember why (once: the command reports it)."""
+        return self.faults.setdefault(m.index, Fault(m, tick, what))
+
+    def gap(self, tick: int, key: str, what: str) -> Fault:
+        """Remember that tick ``tick`` lacks its message on ``key``."""
+        return self.faults.setdefault((tick, key), Fault(None, tick, what, key))
+
+    def problems(self) -> list[Fault]:
+        """Every fault met so far: the messages left out in file order, then the gaps."""
+        msgs = sorted((k, f) for k, f in self.faults.items() if isinstance(k, int))
+        gaps = sorted((k, f) for k, f in self.faults.items() if not isinstance(k, int))
+        return [f for _, f in msgs] + [f for _, f in gaps]
 
     @property
     def complete(self) -> bool:
@@ -103,6 +111,8 @@ class Tick:
     abstraction: Msg | None = None
     move: sim.Move | None = None
     move_msg: Msg | None = None
+    path_value: PathMsg | None = None  # the Path decoded
+    received: Received | None = None  # the Abstraction decoded with the Seeker's knowledge
 
     @property
     def msgs(self) -> list[Msg]:
@@ -171,19 +181,24 @@ def messages_of(sc: Scan, path: Path, run_id: str) -> tuple[list[Msg], dict[int,
     return out, channels
 
 
-def _config(msgs: list[Msg], path: Path, where: Any) -> RunConfig:
-    configs = []
+def _config(msgs: list[Msg], path: Path, where: Any) -> tuple[RunConfig, dict[int, str]]:
+    """The run's config from its Hellos, and the Hellos left out (by index: why), if another
+    one decodes; refused when none does, or when two carry different configs."""
+    configs, bad = [], {}
     for m in msgs:
         if m.suffix.startswith("hello/"):
             try:
                 hello = sim.decode(m.data)
             except DecodeError as exn:
-                raise RecordingError(
-                    f"{where(m)}: the Hello does not decode: {exn}; {RE_RECORD}"
-                ) from None
+                bad[m.index] = (m, f"the Hello does not decode: {exn}")
+                continue
             if not isinstance(hello, sim.Hello):
-                raise RecordingError(f"{where(m)}: expected a Hello, got {hello}; {RE_RECORD}")
+                bad[m.index] = (m, f"expected a Hello, got {hello}")
+                continue
             configs.append(hello.config)
+    if not configs and bad:
+        m, what = next(iter(bad.values()))
+        raise RecordingError(f"{where(m)}: {what}; {RE_RECORD}")
     if not configs:
         raise RecordingError(
             f"{path}: no Hello recorded on commap/<run>/hello/<role>: the run never started "
@@ -191,7 +206,7 @@ def _config(msgs: list[Msg], path: Path, where: Any) -> RunConfig:
         )
     if any(c != configs[0] for c in configs[1:]):
         raise RecordingError(f"{path}: the robots were sent different configs; {RE_RECORD}")
-    return configs[0]
+    return configs[0], {i: what for i, (_, what) in bad.items()}
 
 
 def damaged(sc: Scan) -> RecordingError:
@@ -227,13 +242,16 @@ def open_recording(path: str | Path, allow_damaged: bool = False) -> Recording:
     def where(m: Msg) -> str:
         return f"{p}: message #{m.index} on {m.topic} (record at byte {m.offset})"
 
-    cfg = _config(msgs, p, where)
+    cfg, bad_hellos = _config(msgs, p, where)
     if truth.shape != cfg.shape:
         raise RecordingError(
             f"{p}: the true map is {truth.shape[0]}x{truth.shape[1]} but the Hello says "
             f"{cfg.shape[0]}x{cfg.shape[1]}; {RE_RECORD}"
         )
-    return Recording(p, sc, run_id, meta, scenario, summary, truth, cfg, msgs, channels)
+    rec = Recording(p, sc, run_id, meta, scenario, summary, truth, cfg, msgs, channels)
+    for i, what in bad_hellos.items():
+        rec.fault(msgs[i], None, what)
+    return rec
 
 
 @dataclass
@@ -245,7 +263,8 @@ class Run:
     abort: sim.Abort | None = None
     reports: dict[str, sim.Report] = field(default_factory=dict)
     tick_of: dict[int, int] = field(default_factory=dict)  # message index -> tick
-    faults: list[Fault] = field(default_factory=list)  # messages left out, and why
+    faults: list[Fault] = field(default_factory=list)  # messages left out, ticks lacking one
+    once: dict[str, Msg] = field(default_factory=dict)  # the End, Abort, Reports taken
 
     def helped(self, cfg: RunConfig, tick: int) -> bool:
         return cfg.mode != "u" and tick < cfg.t_max
@@ -254,141 +273,20 @@ class Run:
 @dataclass(frozen=True, slots=True)
 class Fault:
     """A recorded message that is not part of the run (a stranger's bytes, a malformed or
-    unexpected message): the tools leave it out of the ticks and report it."""
+    unexpected message: ``msg``), or a message a tick lacks (``msg`` None, ``key`` its key): the
+    tools leave it out and report it (:mod:`tools.recording.grouping`)."""
 
-    msg: Msg
+    msg: Msg | None
     tick: int | None
     what: str
+    missing_key: str = ""
+
+    @property
+    def key(self) -> str:
+        return self.msg.topic if self.msg is not None else self.missing_key
 
     def __str__(self) -> str:
         at = f", tick {self.tick}" if self.tick is not None else ""
+        if self.msg is None:
+            return f"{self.key}{at}: {self.what}"
         return f"message #{self.msg.index} on {self.msg.topic}{at}: {self.what}"
-
-
-def _what(message: str) -> str:
-    """What was wrong, out of a RecordingError's message (between the place and the fix)."""
-    m = re.search(r"\(record at byte \d+\): (.*?)(; |$)", message)
-    return m.group(1) if m else message
-
-
-def _sim(rec: Recording, m: Msg, tick: int | None = None, sense_window: int | None = None) -> Any:
-    try:
-        if sense_window is None:
-            return sim.decode(m.data)
-        return sim.decode(m.data, shape=rec.config.shape, window=sense_window)
-    except DecodeError as exn:
-        raise rec.bad_bytes(m, exn, tick) from None
-
-
-def ticks(rec: Recording) -> Run:
-    """Group the lockstep messages by tick; raises :class:`RecordingError` on a broken sequence."""
-    run = Run()
-    counts = {"path": 0, "abstraction": 0}
-    ahead: dict[int, tuple[Any, Msg]] = {}  # Supporter Senses recorded before their tick began
-
-    def tick_for(m: Msg, t: int) -> Tick:
-        if not 0 <= t < len(run.ticks):
-            raise RecordingError(
-                f"{rec.where(m, t)}: no Sense of tick {t} precedes it; the messages are out of "
-                f"order, {RE_RECORD}"
-            )
-        run.tick_of[m.index] = t
-        return run.ticks[t]
-
-    for m in rec.messages:
-        try:
-            _group(rec, run, m, tick_for, ahead, counts)
-        except RecordingError as exn:  # left out and reported: the rest of the run stays readable
-            at = run.ticks[-1].tick if run.ticks else None
-            run.faults.append(rec.fault(m, at, _what(str(exn))))
-    if ahead and run.end is not None:  # a run cut short may hold one; a finished run never
-        early_m = next(iter(ahead.values()))[1]
-        raise RecordingError(
-            f"{rec.where(early_m)}: a Supporter Sense of tick {min(ahead)}, which never began; "
-            f"{RE_RECORD}"
-        )
-    _check_ticks(rec, run)
-    return run
-
-
-def _group(
-    rec: Recording,
-    run: Run,
-    m: Msg,
-    tick_for: Callable[[Msg, int], Tick],
-    ahead: dict[int, tuple[Any, Msg]],
-    counts: dict[str, int],
-) -> None:
-    """Put one message into its tick; RecordingError if it fits nowhere (then it is a Fault)."""
-    cfg = rec.config
-    s = m.suffix
-    if s == "sense/seeker":
-        msg = _sim(rec, m, len(run.ticks), cfg.seeker_window)
-        if not isinstance(msg, sim.Sense) or msg.tick != len(run.ticks):
-            raise RecordingError(
-                f"{rec.where(m)}: expected the Sense of tick {len(run.ticks)}, got {msg}; "
-                f"{RE_RECORD}"
-            )
-        run.tick_of[m.index] = msg.tick
-        run.ticks.append(Tick(msg.tick, msg, m))
-        if msg.tick in ahead:
-            early, early_m = ahead.pop(msg.tick)
-            run.tick_of[early_m.index] = msg.tick
-            run.ticks[-1].supporter, run.ticks[-1].supporter_msg = early, early_m
-    elif s == "sense/supporter":
-        msg = _sim(rec, m, None, cfg.supporter_window)
-        at = msg.tick if isinstance(msg, sim.Sense) else -1
-        if at == len(run.ticks) and at not in ahead:
-            ahead[at] = (msg, m)  # sent ahead of its tick (world.node._sense_ahead)
-            return
-        t = tick_for(m, at)
-        t.supporter, t.supporter_msg = msg, m
-    elif s == "path":
-        tick_for(m, counts["path"]).path = m
-        counts["path"] += 1
-    elif s == "abstraction":
-        tick_for(m, counts["abstraction"]).abstraction = m
-        counts["abstraction"] += 1
-    elif s == "move":
-        msg = _sim(rec, m)
-        t = tick_for(m, msg.tick if isinstance(msg, sim.Move) else -1)
-        t.move, t.move_msg = msg, m
-    elif s in ("end", "abort") or s.startswith("report/"):
-        msg = _sim(rec, m)
-        if isinstance(msg, sim.End):
-            run.end = msg
-        elif isinstance(msg, sim.Abort):
-            run.abort = msg
-        elif isinstance(msg, sim.Report):
-            run.reports[msg.role] = msg
-
-
-def _check_ticks(rec: Recording, run: Run) -> None:
-    """Every tick but a truncated last one has its Move, and its Path and Abstraction if helped."""
-    for t in run.ticks:
-        last = t is run.ticks[-1]
-        if t.move is None and not last:
-            raise RecordingError(
-                f"{rec.where(t.seeker_msg)}: tick {t.tick} has no Move; {RE_RECORD}"
-            )
-        helped = run.helped(rec.config, t.tick)
-        missing = [
-            what
-            for what, m in (
-                ("Sense", t.supporter_msg),
-                ("Path", t.path),
-                ("Abstraction", t.abstraction),
-            )
-            if helped and m is None
-        ]
-        if missing and t.move is not None:
-            raise RecordingError(
-                f"{rec.where(t.move_msg or t.seeker_msg)}: tick {t.tick} has a Move but no Supporter "
-                f"{', '.join(missing)}; {RE_RECORD}"
-            )
-        extra = [m for m in (t.supporter_msg, t.path, t.abstraction) if m is not None]
-        if extra and not helped:
-            raise RecordingError(
-                f"{rec.where(extra[0], t.tick)}: the Supporter's route ended at tick "
-                f"{rec.config.t_max}, yet this tick has its messages; {RE_RECORD}"
-            )

@@ -28,8 +28,9 @@ from PIL import Image
 
 from protocol.config import RunConfig
 
+from .grouping import ticks
 from .info import decode_run
-from .model import Recording, RecordingError, ticks
+from .model import Recording, RecordingError
 from .replay import Step, replay_steps
 
 Cell = tuple[int, int]

@@ -18,6 +18,7 @@ The first difference stops the replay and is reported as a :class:`Divergence`.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -29,14 +30,14 @@ import numpy.typing as npt
 from protocol import sim
 from protocol.config import RunConfig
 from protocol.decoder import Decoder
-from protocol.errors import DecodeError, ProtocolError
+from protocol.errors import ProtocolError
 from protocol.grid import MOVE_NAMES
 from protocol.link import SeekerModel
-from protocol.messages import decode_path
 from seeker.agent import SeekerAgent
 from supporter.agent import SupporterAgent
 
-from .model import Msg, Recording, RecordingError, Run, Tick, ticks
+from .grouping import ticks
+from .model import Msg, Recording, RecordingError, Run, Tick
 
 FloatArray = npt.NDArray[np.float64]
 MAX_SHOWN_BYTES = 24
@@ -50,9 +51,17 @@ class Divergence:
     topic: str
     expected: str
     got: str
+    msg: Msg | None = None  # the recorded message that disagrees (None: none was recorded)
 
     def __str__(self) -> str:
-        return f"tick {self.tick}, {self.topic}: expected {self.expected}, got {self.got}"
+        which = (
+            f" (message #{self.msg.index} on {self.msg.topic}, record at byte {self.msg.offset})"
+            if self.msg is not None
+            else " (no such message recorded)"
+            if self.topic in ("path", "abstraction", "move")
+            else ""
+        )
+        return f"tick {self.tick}, {self.topic}{which}: expected {self.expected}, got {self.got}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,7 +184,7 @@ def _check_tick(rp: Replayer, t: Tick, helped: bool, cols: int) -> tuple[int, Di
         want = rec.data if rec is not None else None
         if want != got:
             show = _move_text if topic == "move" else _show
-            return n, Divergence(t.tick, topic, show(want), show(got))
+            return n, Divergence(t.tick, topic, show(want), show(got), rec)
         n += 1
     if cut:
         return n, None
@@ -183,6 +192,8 @@ def _check_tick(rp: Replayer, t: Tick, helped: bool, cols: int) -> tuple[int, Di
     mirror = rp.mirror() if helped else None
     if d is None and mirror is not None:
         d = _compare_estimate(t.tick, "mirror", s.estimate, mirror, cols, np.isfinite(mirror))
+    if d is not None:  # the Abstraction it was decoded from (else the Seeker's Sense)
+        d = dataclasses.replace(d, msg=t.abstraction if helped else t.seeker_msg)
     return n, d
 
 
@@ -191,13 +202,7 @@ def verify(
 ) -> Verification:
     """Replay ``rec`` with fresh agents and compare everything they produce (module docstring);
     ``progress`` wraps the ticks (a progress bar)."""
-    run = ticks(rec)
-    for t in run.ticks:  # undecodable bytes are bad input (RecordingError), not a divergence
-        if t.path is not None:
-            try:
-                decode_path(t.path.data, rec.config.shape)
-            except DecodeError as exn:
-                raise rec.bad_bytes(t.path, exn, t.tick) from None
+    run = ticks(rec)  # undecodable bytes are left out (faults), not divergences
     rp = Replayer(rec.config, check=True)
     cols, ended = rec.config.shape[1], run.end is not None or run.abort is not None
     done = n_msgs = 0
