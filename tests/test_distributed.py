@@ -206,9 +206,9 @@ def test_malformed_bytes_abort_the_run(procs: Procs, scenario: Path, tmp_path: P
             text=True,
             timeout=120,
         )
-        assert p.returncode == 0, p.stderr
-        (note,) = [ln for ln in p.stderr.splitlines() if "note:" in ln]
-        assert note.startswith(f"commap {cmd[0]}: note: {tmp_path / 'run.mcap'}: message #")
+        assert p.returncode == 3, p.stderr  # read, with problems
+        (note,) = [ln for ln in p.stderr.splitlines() if "problem:" in ln]
+        assert note.startswith(f"commap {cmd[0]}: problem: {tmp_path / 'run.mcap'}: message #")
         assert " on commap/t1/move, tick " in note
         assert note.endswith(": undecodable bytes: not a msgpack message: ; left out")
         if cmd[0] == "cat":
