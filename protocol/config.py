@@ -10,7 +10,7 @@ MODES = ("as", "fi", "u")
 # how the Seeker prices a cell it has measured infeasible (seeker.planner.planning_cost)
 WALLS = ("measured", "paper")
 # how the Supporter picks θ (supporter.encoder: "paper" is Algorithm 1; see supporter.route_aware)
-METHODS = ("paper", "route")
+METHODS = ("paper", "route", "guarded")
 Cell = tuple[int, int]
 
 

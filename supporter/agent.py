@@ -108,10 +108,13 @@ class SupporterAgent:
 
     def _choose(self, ready: Candidates, w: npt.NDArray[np.float64], cells: list[Cell]) -> Choice:
         lam = self.cfg.active_lambda0
-        if self._method == "route":
+        if self._method in ("route", "guarded"):
             cfg = self.cfg
             ctx = RouteContext(tuple(cells), cfg.goal, cfg.a, cfg.epsilon, cfg.walls)
-            return choose_route(ready, self.decoder, self.sensed, w, lam, ctx, self.sensed_cells)
+            guard = self._method == "guarded"
+            return choose_route(
+                ready, self.decoder, self.sensed, w, lam, ctx, self.sensed_cells, guard
+            )
         return choose_from(ready, self.decoder, self.sensed, w, lam, self.sensed_cells)
 
     def on_path(self, payload: bytes) -> Sent:

@@ -42,6 +42,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from protocol.decoder import Decoder
 from protocol.grid import MOVES, cell_cost
+from protocol.knowledge import Rows
 
 from .encoder import BOUND_MARGIN, Candidates, Choice, _bound, _rows_key
 
@@ -73,8 +74,13 @@ def choose_route(
     lambda0: float,
     ctx: RouteContext,
     cells: npt.NDArray[np.int64] | None = None,
+    guard: bool = False,
 ) -> Choice:
     """The θ of least ``J_route`` (module docstring); ties to the lowest θ.
+
+    With ``guard`` (method ``"guarded"``), a candidate is admissible only if its estimate puts
+    no sensed cell on the other side of ε from the truth where sending nothing does not
+    (:func:`misleads`); the template that sends nothing is always admissible.
 
     ``weights`` is the map of path weights, or, with ``cells`` (the flat indices of every cell
     sensed so far, sorted), the weights of those cells only, as in ``encoder.choose_steps``.
@@ -105,6 +111,12 @@ def choose_route(
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
+    wrong0: npt.NDArray[np.bool_] | None = None  # the cells sending nothing leaves misleading
+    if guard:
+        x0 = ready.base.with_rows(Rows.empty())
+        for comp in x0.pending:
+            x0.x[comp.var_ids] = decoder.solve(comp)
+        wrong0 = _wrong_side(x0.x[cells], truth_at, ctx.epsilon)
     for theta in ready.order():
         rows = ready.rows(theta)
         key = _rows_key(rows)
@@ -125,6 +137,9 @@ def choose_route(
                 at = np.nan_to_num(x[cells], nan=0.0)
                 flip = (at > ctx.epsilon) != (truth_at > ctx.epsilon)
                 distortion += FLIP_WEIGHT * float(w2[flip].sum())
+            if wrong0 is not None and misleads(x[cells], truth_at, ctx.epsilon, wrong0):
+                scored[key] = math.inf  # inadmissible: it would mislead on a known cell
+                continue
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             route = _route(plan_cost, start, goal, ctx.path)
@@ -133,6 +148,21 @@ def choose_route(
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _wrong_side(x: FloatArray, truth: FloatArray, epsilon: float) -> npt.NDArray[np.bool_]:
+    """Where the estimate ``x`` (NaN: the prior ½) and the truth lie on opposite sides of ε."""
+    guess = np.where(np.isnan(x), 0.5, x)
+    return (guess > epsilon) != (truth > epsilon)
+
+
+def misleads(
+    x: FloatArray, truth: FloatArray, epsilon: float, wrong0: npt.NDArray[np.bool_]
+) -> bool:
+    """Whether the estimate ``x`` of the sensed cells puts one on the other side of ε from
+    ``truth`` where ``wrong0`` (the estimate after sending nothing) does not: it would close a
+    corridor the Supporter has seen free, or open a wall it has seen."""
+    return bool((_wrong_side(x, truth, epsilon) & ~wrong0).any())
 
 
 def _planning_cost(x: FloatArray, fixed: npt.NDArray[np.bool_], ctx: RouteContext) -> FloatArray:

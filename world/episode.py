@@ -113,7 +113,7 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
             f"{scen.source}: the codebook's window is {codebook.window} but supporter.window is "
             f"{scen.supporter_window}; make them equal"
         )
-    if scen.method == "route":  # not sending must always be a choice (supporter.route_aware)
+    if scen.method != "paper":  # not sending must always be a choice (supporter.route_aware)
         codebook = with_nothing(codebook)
     for what, cell in (("seeker.start", scen.seeker_start), ("seeker.goal", scen.goal)):
         if truth[cell] > scen.epsilon:
