@@ -52,6 +52,13 @@ TIE_TOL = 1e-9
 # weight of a sensed cell whose estimate lies on the other side of ε from the truth, on top of
 # its squared error (feasibility-aware distortion); 0 is the paper's distortion
 FLIP_WEIGHT = 0.0
+# the guarded method's weight of the route's price: one cell more (a·ROUTE_WEIGHT = 250 at the
+# paper's a) outweighs any change of distortion a 7×7 window can make (49 cells, w ≤ 1, error
+# ≤ 1), so candidates are ranked by their route first and by the paper's J among equal routes
+ROUTE_WEIGHT = 1e4
+# the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
+# sensed infeasible (its route is then sound on everything the Supporter could tell it)
+GATE = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,8 +113,17 @@ def choose_route(
     # cheapest priced path is then a lower bound of every C(θ), and J_route(θ) >= the paper's
     # distortion bound + λ₀ n_θ + that: the paper's exact pruning carries over.
     prior = np.where(fixed & ~seen, np.where(on_path, 0.0, 0.5), 0.5)
-    price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
+    if guard:  # the route's length, known walls infeasible, at a weight that puts it first
+        price = np.where(seen, true_cost, ctx.a) * ROUTE_WEIGHT
+    else:
+        price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
     floor = _cheapest(price.reshape(shape), start, goal)
+    if guard and GATE and not _hits_wall(seen, truth, ctx, shape[1]):
+        nothing = _nothing(ready)
+        if nothing is not None:  # the Seeker's route is sound on every cell the Supporter knows
+            costs = [math.inf] * len(bits)
+            costs[nothing] = lambda0 * bits[nothing]
+            return Choice(nothing, [], ready.levels[nothing], bits[nothing], tuple(costs))
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
@@ -148,6 +164,21 @@ def choose_route(
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _hits_wall(
+    seen: npt.NDArray[np.bool_], truth: FloatArray, ctx: RouteContext, cols: int
+) -> bool:
+    """Whether the Seeker's path π*_t enters a cell the Supporter has sensed to be infeasible."""
+    ahead = np.array([r * cols + c for r, c in ctx.path[1:]], dtype=np.int64)
+    return bool(ahead.size and (seen[ahead] & (truth[ahead] > ctx.epsilon)).any())
+
+
+def _nothing(ready: Candidates) -> int | None:
+    """The lowest θ that sends no value now (``k_θ = 0``: the empty template, or one whose every
+    block the Seeker already knows), or ``None``."""
+    empty = [theta for theta in range(len(ready.bits)) if not ready.blocks[theta]]
+    return min(empty) if empty else None
 
 
 def _wrong_side(x: FloatArray, truth: FloatArray, epsilon: float) -> npt.NDArray[np.bool_]:
