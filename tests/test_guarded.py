@@ -1,0 +1,138 @@
+"""The guarded encoder (``method = "guarded"``): it never sends an estimate that puts a cell the
+Supporter has sensed on the wrong side of ε (a corridor closed, a wall opened) where sending
+nothing would not; it sends nothing while the Seeker's route enters no wall the Supporter saw;
+otherwise it ranks candidates by the Seeker's resulting route, known walls infeasible."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from protocol.codebook import load_codebook, with_nothing
+from protocol.decoder import Decoder
+from protocol.grid import cell_cost
+from protocol.knowledge import Knowledge
+from protocol.window import window_cells
+from supporter.encoder import candidates
+from supporter.route_aware import RouteContext, _route, choose_route
+from supporter.weights import path_weights
+
+SHAPE = (15, 15)
+A, EPS = 0.025, 0.501
+CB = with_nothing(load_codebook())
+
+
+def _world(truth: np.ndarray, center: tuple[int, int], seeker: tuple[int, int]):
+    flat = truth.ravel()
+    sensed = np.full(flat.size, np.nan)
+    cells = window_cells(center, 7, SHAPE)
+    sensed[cells] = flat[cells]
+    mirror = Knowledge(SHAPE, 12)
+    own = window_cells(seeker, 3, SHAPE)
+    mirror.measure(own, flat[own])
+    mirror.fill_values(sensed)
+    return sensed, mirror
+
+
+def _decode(ready, dec, theta):
+    part = ready.base.with_rows(ready.rows(theta))
+    for comp in part.pending:
+        part.x[comp.var_ids] = dec.solve(comp)
+    return np.where(np.isnan(part.x), 0.5, part.x)
+
+
+def _wrong(x, truth, seen):
+    return seen & ((x > EPS) != (truth.ravel() > EPS))
+
+
+def _maze_window(seed: int) -> np.ndarray:
+    """One-cell walls and corridors around the centre (a random comb), so that almost every
+    coarse block mixes walls and free cells."""
+    rng = np.random.default_rng(seed)
+    truth = np.zeros(SHAPE)
+    truth[::2, :] = 1.0
+    truth[:, ::2] = 1.0
+    truth[1::2, 1::2] = 0.0
+    for r, c in np.argwhere(truth > 0):
+        if rng.random() < 0.5 and 0 < r < 14 and 0 < c < 14:
+            truth[r, c] = 0.0
+    return truth
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("lam", [0.0, 0.001, 0.01])
+def test_the_guarded_choice_never_misleads_on_a_sensed_cell(seed: int, lam: float) -> None:
+    truth = _maze_window(seed)
+    truth[7, 1] = truth[7, 13] = 0.0
+    center, seeker, goal = (7, 7), (7, 1), (7, 13)
+    sensed, mirror = _world(truth, center, seeker)
+    path = tuple((7, c) for c in range(1, 14))  # straight across: it enters the walls it saw
+    ctx = RouteContext(path, goal, A, EPS, "measured")
+    w = path_weights(list(path), SHAPE, 3.33)
+    dec = Decoder()
+    ready = candidates(CB, center, mirror, dec, sensed)
+    got = choose_route(ready, dec, sensed, w, lam, ctx, guard=True)
+    seen = np.isfinite(sensed)
+    nothing = len(CB) - 1
+    before = _wrong(_decode(ready, dec, nothing), truth, seen)
+    after = _wrong(_decode(ready, dec, got.theta), truth, seen)
+    assert not (after & ~before).any(), CB.templates[got.theta].name
+    # and its route enters no wall the Supporter sensed (the full window is a candidate)
+    x = _decode(ready, dec, got.theta)
+    cost = np.where(mirror.fixed & (x > EPS), cell_cost(x, A, EPS) * x.size, cell_cost(x, A, EPS))
+    route = _route(cost.reshape(SHAPE), seeker, goal)
+    assert not (seen[route] & (truth.ravel()[route] > EPS)).any()
+
+
+@pytest.mark.parametrize("guard", [False, True])
+def test_away_from_the_route_only_the_unguarded_method_closes_corridors(guard: bool) -> None:
+    """The Seeker's route runs below the window: every candidate leads it the same way, so the
+    route-aware method falls back on the paper's J and, with dear bits, sends coarse blocks over
+    the comb that close corridors (they persist: in a maze without loops a closed corridor
+    on the only way to the goal costs the Seeker the whole maze later). The guarded one sends
+    nothing."""
+    misled = 0
+    for seed in range(6):
+        truth = _maze_window(seed)
+        truth[13:, :] = 0.0
+        sensed, mirror = _world(truth, (7, 7), (14, 1))
+        path = tuple((14, c) for c in range(1, 14))
+        ctx = RouteContext(path, (14, 13), A, EPS, "measured")
+        w = path_weights(list(path), SHAPE, 3.33)
+        dec = Decoder()
+        ready = candidates(CB, (7, 7), mirror, dec, sensed)
+        got = choose_route(ready, dec, sensed, w, 0.002, ctx, guard=guard)
+        seen = np.isfinite(sensed)
+        before = _wrong(_decode(ready, dec, len(CB) - 1), truth, seen)
+        misled += bool((_wrong(_decode(ready, dec, got.theta), truth, seen) & ~before).any())
+        if guard:
+            assert CB.templates[got.theta].name == "nothing"
+    assert misled == 0 if guard else misled > 0
+
+
+def test_nothing_is_sent_while_the_route_enters_no_sensed_wall() -> None:
+    truth = np.zeros(SHAPE)
+    truth[:14, 7] = 1.0  # a one-cell wall with its gap at the bottom
+    sensed, mirror = _world(truth, (7, 7), (13, 5))
+    path = ((13, 5), (14, 5), (14, 6), (14, 7), (14, 8), (14, 9))  # through the gap: sound
+    ctx = RouteContext(path, (14, 9), A, EPS, "measured")
+    w = path_weights(list(path), SHAPE, 3.33)
+    dec = Decoder()
+    ready = candidates(CB, (7, 7), mirror, dec, sensed)
+    got = choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True)
+    assert CB.templates[got.theta].name == "nothing" and got.bits == CB.index_bits
+    # the same place with the Seeker heading straight at the wall: something is sent, and the
+    # route on the Seeker's new estimate goes round the wall it would have entered
+    sensed, mirror = _world(truth, (7, 7), (7, 5))
+    path = ((7, 5), (7, 6), (7, 7), (7, 8), (7, 9))
+    ctx = RouteContext(path, (7, 9), A, EPS, "measured")
+    ready = candidates(CB, (7, 7), mirror, dec, sensed)
+    got = choose_route(
+        ready, dec, sensed, path_weights(list(path), SHAPE, 3.33), 0.0, ctx, guard=True
+    )
+    assert got.bits > CB.index_bits
+    x = _decode(ready, dec, got.theta)
+    cost = np.where(mirror.fixed & (x > EPS), cell_cost(x, A, EPS) * x.size, cell_cost(x, A, EPS))
+    route = _route(cost.reshape(SHAPE), (7, 5), (7, 9))
+    seen = np.isfinite(sensed)
+    assert not (seen[route] & (truth.ravel()[route] > EPS)).any()  # beyond the window: unknown
