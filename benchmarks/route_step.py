@@ -1,9 +1,9 @@
-"""Encoder step time: the route-aware encoder against the paper's, in one run.
+"""Encoder step time: the route-aware and guarded encoders against the paper's, in one run.
 
 Runs the realistic AS episode once per encoder method, alternating the methods ``--rounds``
 times, and times every Supporter step (``SupporterAgent.on_path``: lines 1–11 of Algorithm 1, or
 the route-aware choice) with its own decoder (no cache shared with the Seeker, as in a separate
-process). Prints the median step of each method and their ratio; the issue's bound is 3×.
+process). Prints the median step of each method and its ratio to the paper's; the issue's bound is 3×.
 
     python benchmarks/route_step.py [--rounds 2] [--quick]
 """
@@ -19,7 +19,7 @@ from tools.inprocess import InProcessRobots
 from world.episode import lockstep, run_config
 from world.scenario import load_scenario
 
-METHODS = ("paper", "route")
+METHODS = ("paper", "route", "guarded")
 BOUND = 3.0
 
 
@@ -56,6 +56,7 @@ def run(rounds: int, ticks: int) -> dict[str, Any]:
         "rounds": rounds,
         "median_ms": {m: 1e3 * v for m, v in best.items()},
         "ratio": best["route"] / best["paper"],
+        "ratios": {m: best[m] / best["paper"] for m in METHODS},
     }
 
 
@@ -67,10 +68,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = p.parse_args(argv)
     rounds, ticks = (1, 8) if args.quick else (args.rounds, args.ticks)
     res = run(rounds, ticks)
-    ms = res["median_ms"]
+    ms, ratios = res["median_ms"], res["ratios"]
     print(
         f"realistic, {ticks} Supporter steps, best of {rounds}: paper {ms['paper']:.1f} ms, "
-        f"route {ms['route']:.1f} ms per step: {res['ratio']:.2f}x (bound {BOUND:.0f}x)"
+        f"route {ms['route']:.1f} ms per step: {res['ratio']:.2f}x (bound {BOUND:.0f}x); "
+        f"guarded {ms['guarded']:.1f} ms per step: {ratios['guarded']:.2f}x"
     )
     return res
 

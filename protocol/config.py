@@ -11,6 +11,9 @@ MODES = ("as", "fi", "u")
 WALLS = ("measured", "paper")
 # how the Supporter picks θ (supporter.encoder: "paper" is Algorithm 1; see supporter.route_aware)
 METHODS = ("paper", "route", "guarded")
+# a scenario's [encoder] method when it names none (docs/encoder.md); the wire's absent value
+# stays "paper" (protocol.sim), so a hello from before the guarded encoder decodes as it did
+DEFAULT_METHOD = "guarded"
 Cell = tuple[int, int]
 
 

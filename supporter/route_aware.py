@@ -56,6 +56,9 @@ FLIP_WEIGHT = 0.0
 # paper's a) outweighs any change of distortion a 7×7 window can make (49 cells, w ≤ 1, error
 # ≤ 1), so candidates are ranked by their route first and by the paper's J among equal routes
 ROUTE_WEIGHT = 1e4
+# the guarded method sends a candidate only if the Seeker's route on it is at most this much
+# longer than the shortest route round the walls the Supporter sensed (unknown cells free)
+ROUTE_SLACK = 0.1
 # the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
 # sensed infeasible (its route is then sound on everything the Supporter could tell it)
 GATE = True
@@ -159,7 +162,11 @@ def choose_route(
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             route = _route(plan_cost, start, goal, ctx.path)
-            scored[key] = distortion + float(price[route].sum())
+            route_price = float(price[route].sum())
+            if guard and rows.levels.size and route_price > floor * (1.0 + ROUTE_SLACK):
+                scored[key] = math.inf  # it sends the Seeker further round than it needs to go
+                continue
+            scored[key] = distortion + route_price
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]

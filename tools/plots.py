@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from .experiment import FRAMEWORKS  # noqa: E402
 
 COLOURS = {"FI": "#1f77b4", "AS": "#d62728", "U": "#7f7f7f"}
-METHOD_COLOURS = {"paper": "#d62728", "route": "#2ca02c"}
+METHOD_COLOURS = {"paper": "#d62728", "route": "#2ca02c", "guarded": "#9467bd"}
 
 
 def plot_experiment(tb: dict[str, Any], out: Path, title: str) -> list[Path]:

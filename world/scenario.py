@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.codebook import DEFAULT_CODEBOOK
-from protocol.config import METHODS, WALLS
+from protocol.config import DEFAULT_METHOD, METHODS, WALLS
 
 from .errors import ScenarioError
 from .routes import family_route, route_from_moves
@@ -90,7 +90,7 @@ class Scenario:
     n_m: int = 12
     codebook: str = DEFAULT_CODEBOOK
     lambda0: float = 0.0  # λ(θ) = λ₀ n_θ
-    method: str = "paper"  # how the Supporter picks θ (protocol.config.METHODS)
+    method: str = DEFAULT_METHOD  # how the Supporter picks θ (protocol.config.METHODS)
     walls: str = "measured"  # how the Seeker prices measured walls (protocol.config.WALLS)
     max_steps: int = 1000
     seed: int = 0
@@ -184,7 +184,7 @@ def scenario_from_dict(
             n_m=_get(en, "n_m", int, "encoder", 12),
             codebook=_get(en, "codebook", str, "encoder", DEFAULT_CODEBOOK),
             lambda0=float(_get(en, "lambda0", (int, float), "encoder", 0.0)),
-            method=_get(en, "method", str, "encoder", "paper"),
+            method=_get(en, "method", str, "encoder", DEFAULT_METHOD),
             walls=_get(pl, "walls", str, "planner", "measured"),
             max_steps=_get(doc, "max_steps", int, "scenario", 1000),
             seed=_get(doc, "seed", int, "scenario", 0),

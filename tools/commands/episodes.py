@@ -281,8 +281,8 @@ def add_encoder_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--encoder",
         metavar="METHOD",
-        help="the Supporter's encoder method, paper or route (default: the scenario's "
-        "[encoder] method)",
+        help="the Supporter's encoder method, paper, route or guarded (default: the scenario's "
+        "[encoder] method, guarded unless it names one)",
     )
 
 
@@ -337,7 +337,9 @@ def register(sub: Any) -> None:
     s.add_argument("--json", metavar="PATH", help="write the points to this JSON file")
     s.add_argument("--plot", metavar="DIR", help="write the trade-off figure to DIR")
     s.add_argument(
-        "--methods", default="paper,route", help="encoder methods, one curve each (paper,route)"
+        "--methods",
+        default="paper,guarded",
+        help="encoder methods, one curve each (default paper,guarded; route also exists)",
     )
     add_cluster_arg(s)
     add_force_arg(s)

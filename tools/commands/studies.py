@@ -16,19 +16,24 @@ from .episodes import FRAMEWORKS_HELP, _check_counts, _write_json
 def cmd_suite(args: argparse.Namespace) -> int:
     _check_counts(args)
     check_output(args.json, args.force)
-    from tools.experiment import default_jobs
-    from tools.suite import format_suite, run_suite, suite_scenarios
+    from tools.experiment import default_jobs, parse_frameworks
+    from tools.suite import FRAMEWORKS, format_suite, markdown_suite, run_suite, suite_scenarios
 
+    frameworks = parse_frameworks(args.frameworks) if args.frameworks else FRAMEWORKS
     sources = args.scenarios or suite_scenarios()
     sims, steps, route = (2, 60, 12) if args.quick else (args.sims, None, None)
     if args.quick and not args.scenarios:
         sources = sources[:2]
     t0 = time.perf_counter()
-    rows = run_suite(sources, sims, args.seed, args.jobs or default_jobs(), steps, route)
+    rows = run_suite(
+        sources, sims, args.seed, args.jobs or default_jobs(), steps, route, frameworks
+    )
     print(
         f"suite: {len(rows)} scenarios, {sims} simulations each, {time.perf_counter() - t0:.1f} s"
     )
     print(format_suite(rows))
+    print()
+    print(markdown_suite(rows))
     if args.json:
         _write_json(args.json, rows, args.force)
     return EXIT_OK
@@ -86,13 +91,18 @@ def cmd_seeds(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     su = command(
-        sub, "suite", "the map suite: FI, every AS encoder method and U, one table per scenario"
+        sub, "suite", "the map suite: FI, the paper's and the default AS encoder and U, one table"
     )
     su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
     su.add_argument("--sims", type=int, default=100, help="simulations per scenario")
     su.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
     su.add_argument("--seed", type=int, default=0, help="the experiment seed")
     su.add_argument("--json", metavar="PATH", help="write the rows to this JSON file")
+    su.add_argument(
+        "--frameworks",
+        help="the frameworks run on every scenario (default: FI,AS:paper,AS:guarded,U; "
+        "e.g. FI,AS:paper,AS:route,AS:guarded,U)",
+    )
     su.add_argument(
         "--quick", action="store_true", help="2 short simulations of the first two scenarios"
     )
