@@ -6,7 +6,15 @@ from pathlib import Path
 
 import pytest
 
-from tools.suite import FRAMEWORKS, format_suite, run_suite, suite_scenarios
+from protocol.config import DEFAULT_METHOD
+from tools.suite import (
+    FRAMEWORKS,
+    criteria,
+    format_suite,
+    markdown_suite,
+    run_suite,
+    suite_scenarios,
+)
 from world.episode import run_config
 from world.scenario import load_scenario
 
@@ -35,7 +43,46 @@ def test_suite_quick_runs_every_variant_on_the_same_simulations(capsys) -> None:
     assert set(fw) == set(FRAMEWORKS) and rows[0]["seconds"] > 0
     assert all(0 <= fw[v]["r_bits"] < 1 for v in FRAMEWORKS if v.startswith("AS"))
     text = format_suite(rows)
-    assert "maze-tree" in text and "AS:route" in text and "r_oracle" in text
+    assert "maze-tree" in text and "AS:guarded" in text and "r_oracle" in text
+    table = markdown_suite(rows)
+    assert table.count("\n") == 2 and "| maze-tree | 1 |" in table
+
+
+def test_the_default_method_is_guarded_and_the_suite_compares_it_with_the_paper() -> None:
+    assert DEFAULT_METHOD == "guarded" and load_scenario("maze").method == "guarded"
+    assert FRAMEWORKS == ("FI", "AS:paper", "AS:guarded", "U")
+
+
+def _row(name: str, **r_oracle_bits_time: tuple[float, float, float]) -> dict:
+    fw = {
+        f.replace("_", ":"): {"r_oracle": o, "r_bits": b, "r_time": t}
+        for f, (o, b, t) in r_oracle_bits_time.items()
+    }
+    return {"scenario": name, "frameworks": fw}
+
+
+def test_criteria_fail_where_the_default_loses() -> None:
+    ok = _row(
+        "maze",
+        FI=(1.5, 1, 1.0),
+        AS_paper=(1.7, 0.5, 1.1),
+        AS_guarded=(1.6, 0.4, 1.05),
+        U=(2, 0, 1.3),
+    )
+    assert all(criteria(ok).values()) and len(criteria(ok)) == 5
+    worse_than_u = _row(
+        "x", FI=(1.5, 1, 1), AS_paper=(1.7, 0.5, 1), AS_guarded=(1.8, 0.4, 1), U=(1.75, 0, 1)
+    )
+    assert criteria(worse_than_u) == {
+        "r_oracle <= U": False,
+        "r_oracle <= paper": False,
+        "r_bits <= paper": True,
+    }
+    dear = _row(
+        "realistic", FI=(1, 1, 1), AS_paper=(1, 0.3, 1.1), AS_guarded=(1, 0.5, 1.1), U=(2, 0, 2)
+    )
+    failed = {k for k, v in criteria(dear).items() if not v}
+    assert failed == {"r_bits <= paper", "r_bits <= 0.45"}
 
 
 @pytest.mark.slow
