@@ -100,3 +100,26 @@ def test_seed_scan_finds_the_built_in_map_worst_for_u() -> None:
     truth = np.asarray(build_map(v.map))
     assert v.map.seed == 3 and truth[v.seeker_start] <= v.epsilon and truth[v.goal] <= v.epsilon
     assert v.seeker_start != load_scenario("realistic").seeker_start
+
+
+def test_seed_table_prints_mean_and_spread_per_framework(monkeypatch, capsys) -> None:
+    """The ten-seed table's summary is the mean and standard deviation over seeds of each seed's
+    figures (the experiment itself is replaced by fixed figures: the arithmetic is checked)."""
+    import tools.seeds as seeds
+    from tools.cli import main
+
+    figures = {40: (1.2, 2.0, 0.3), 41: (1.4, 3.0, 0.5)}  # r_time, r_oracle, r_bits of AS
+
+    def fake_tables(results, frameworks):
+        r_time, r_oracle, r_bits = figures[results]
+        fw = {f: {"r_time": r_time, "r_oracle": r_oracle} for f in frameworks}
+        fw["AS"]["r_bits"] = r_bits
+        return {"rows": [], "frameworks": fw}
+
+    monkeypatch.setattr(seeds, "run_experiment", lambda scen, *a, **k: scen.map.seed)
+    monkeypatch.setattr(seeds, "tables", fake_tables)
+    assert main(["seeds", "--table", "--seeds", "40-41", "--sims", "1", "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "2 map seeds x 1 simulations" in out
+    assert "   1.300 ±0.10" in out  # r_time: mean 1.3, spread 0.1
+    assert "   2.500 ±0.50" in out and "   0.400 ±0.10" in out  # r_oracle, r_bits
