@@ -56,9 +56,6 @@ FLIP_WEIGHT = 0.0
 # paper's a) outweighs any change of distortion a 7×7 window can make (49 cells, w ≤ 1, error
 # ≤ 1), so candidates are ranked by their route first and by the paper's J among equal routes
 ROUTE_WEIGHT = 1e4
-# the guarded method sends a candidate only if the Seeker's route on it is at most this much
-# longer than the shortest route round the walls the Supporter sensed (unknown cells free)
-ROUTE_SLACK = 0.1
 # the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
 # sensed infeasible (its route is then sound on everything the Supporter could tell it)
 GATE = True
@@ -120,7 +117,9 @@ def choose_route(
         price = np.where(seen, true_cost, ctx.a) * ROUTE_WEIGHT
     else:
         price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
-    floor = _cheapest(price.reshape(shape), start, goal)
+    to_go = _dist(price.reshape(shape), goal)  # the shortest way round the sensed walls
+    floor = float(to_go[start[0] * shape[1] + start[1]])
+    wall = seen & (truth > ctx.epsilon)
     if guard and GATE and not _hits_wall(seen, truth, ctx, shape[1]):
         nothing = _nothing(ready)
         if nothing is not None:  # the Seeker's route is sound on every cell the Supporter knows
@@ -162,15 +161,35 @@ def choose_route(
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             route = _route(plan_cost, start, goal, ctx.path)
-            route_price = float(price[route].sum())
-            if guard and rows.levels.size and route_price > floor * (1.0 + ROUTE_SLACK):
-                scored[key] = math.inf  # it sends the Seeker further round than it needs to go
-                continue
+            if guard:
+                route_price = _repaired(route, price, to_go, wall, start[0] * shape[1] + start[1])
+            else:
+                route_price = float(price[route].sum())
             scored[key] = distortion + route_price
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _repaired(
+    route: npt.NDArray[np.int64],
+    price: FloatArray,
+    to_go: FloatArray,
+    wall: npt.NDArray[np.bool_],
+    start: int,
+) -> float:
+    """The price of ``route`` repaired where it meets a wall the Supporter sensed: its cells up
+    to that wall, then the shortest way from the last of them round the sensed walls (what the
+    Seeker will do once it measures the wall). A route that meets none costs its own cells.
+
+    At least ``to_go[start]`` (a path from the start), so the pruning bound still holds."""
+    hit = np.flatnonzero(wall[route])
+    if not hit.size:
+        return float(price[route].sum())
+    i = int(hit[0])
+    before = int(route[i - 1]) if i else start
+    return float(price[route[:i]].sum()) + float(to_go[before])
 
 
 def _hits_wall(

@@ -77,11 +77,6 @@ def test_the_guarded_choice_never_misleads_on_a_sensed_cell(seed: int, lam: floa
     before = _wrong(_decode(ready, dec, nothing), truth, seen)
     after = _wrong(_decode(ready, dec, got.theta), truth, seen)
     assert not (after & ~before).any(), CB.templates[got.theta].name
-    # and its route enters no wall the Supporter sensed (the full window is a candidate)
-    x = _decode(ready, dec, got.theta)
-    cost = np.where(mirror.fixed & (x > EPS), cell_cost(x, A, EPS) * x.size, cell_cost(x, A, EPS))
-    route = _route(cost.reshape(SHAPE), seeker, goal)
-    assert not (seen[route] & (truth.ravel()[route] > EPS)).any()
 
 
 @pytest.mark.parametrize("guard", [False, True])
@@ -121,11 +116,11 @@ def test_nothing_is_sent_while_the_route_enters_no_sensed_wall() -> None:
     ready = candidates(CB, (7, 7), mirror, dec, sensed)
     got = choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True)
     assert CB.templates[got.theta].name == "nothing" and got.bits == CB.index_bits
-    # the same place with the Seeker heading straight at the wall: something is sent, and the
-    # route on the Seeker's new estimate goes round the wall it would have entered
-    sensed, mirror = _world(truth, (7, 7), (7, 5))
-    path = ((7, 5), (7, 6), (7, 7), (7, 8), (7, 9))
-    ctx = RouteContext(path, (7, 9), A, EPS, "measured")
+    # the Seeker far left of the wall, heading straight at it: something is sent, and the
+    # route on the Seeker's new estimate goes round the wall instead of walking up to it
+    sensed, mirror = _world(truth, (7, 7), (7, 1))
+    path = tuple((7, c) for c in range(1, 14))
+    ctx = RouteContext(path, (7, 13), A, EPS, "measured")
     ready = candidates(CB, (7, 7), mirror, dec, sensed)
     got = choose_route(
         ready, dec, sensed, path_weights(list(path), SHAPE, 3.33), 0.0, ctx, guard=True
@@ -133,6 +128,21 @@ def test_nothing_is_sent_while_the_route_enters_no_sensed_wall() -> None:
     assert got.bits > CB.index_bits
     x = _decode(ready, dec, got.theta)
     cost = np.where(mirror.fixed & (x > EPS), cell_cost(x, A, EPS) * x.size, cell_cost(x, A, EPS))
-    route = _route(cost.reshape(SHAPE), (7, 5), (7, 9))
+    route = _route(cost.reshape(SHAPE), (7, 1), (7, 13))
     seen = np.isfinite(sensed)
     assert not (seen[route] & (truth.ravel()[route] > EPS)).any()  # beyond the window: unknown
+
+
+def test_a_route_into_a_sensed_wall_is_priced_as_walked_up_to_it_then_round() -> None:
+    from supporter.route_aware import _dist, _repaired
+
+    price = np.full(SHAPE, 1.0)
+    price[:14, 7] = 1e6  # the sensed wall, its gap at the bottom row
+    wall = (price > 1.0).ravel()
+    to_go = _dist(price, (7, 9))
+    route = np.array([7 * 15 + c for c in range(6, 10)])  # from (7, 5): into the wall at (7, 7)
+    start = 7 * 15 + 5
+    # one cell walked, then the shortest way round from (7, 6): 7 down, 3 right, 7 up = 17
+    assert _repaired(route, price.ravel(), to_go, wall, start) == 1.0 + 17.0
+    assert _repaired(route[:1], price.ravel(), to_go, wall, start) == 1.0  # meets no wall
+    assert _repaired(route[1:], price.ravel(), to_go, wall, 7 * 15 + 6) == 17.0
