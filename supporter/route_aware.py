@@ -129,6 +129,7 @@ def choose_route(
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
+    silent = math.inf  # the route price of sending nothing (evaluated first: fewest bits)
     wrong0: npt.NDArray[np.bool_] | None = None  # the cells sending nothing leaves misleading
     if guard:
         x0 = ready.base.with_rows(Rows.empty())
@@ -163,6 +164,11 @@ def choose_route(
             route = _route(plan_cost, start, goal, ctx.path)
             if guard:
                 route_price = _repaired(route, price, to_go, wall, start[0] * shape[1] + start[1])
+                if not rows.levels.size:
+                    silent = min(silent, route_price)
+                elif route_price >= silent * (1.0 - TIE_TOL):
+                    scored[key] = math.inf  # it does not shorten the Seeker's way: not sent
+                    continue
             else:
                 route_price = float(price[route].sum())
             scored[key] = distortion + route_price

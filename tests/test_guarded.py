@@ -116,8 +116,10 @@ def test_nothing_is_sent_while_the_route_enters_no_sensed_wall() -> None:
     ready = candidates(CB, (7, 7), mirror, dec, sensed)
     got = choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True)
     assert CB.templates[got.theta].name == "nothing" and got.bits == CB.index_bits
-    # the Seeker far left of the wall, heading straight at it: something is sent, and the
-    # route on the Seeker's new estimate goes round the wall instead of walking up to it
+    # a pocket in the window, open to the west, the Seeker heading straight into it: walking in
+    # and out again is longer than going round at once, so something is sent, and the route on
+    # the Seeker's new estimate keeps out of the walls the Supporter saw
+    truth[4, 4:8] = truth[10, 4:8] = 1.0
     sensed, mirror = _world(truth, (7, 7), (7, 1))
     path = tuple((7, c) for c in range(1, 14))
     ctx = RouteContext(path, (7, 13), A, EPS, "measured")
@@ -126,6 +128,8 @@ def test_nothing_is_sent_while_the_route_enters_no_sensed_wall() -> None:
         ready, dec, sensed, path_weights(list(path), SHAPE, 3.33), 0.0, ctx, guard=True
     )
     assert got.bits > CB.index_bits
+    costs = [c for c in got.costs if np.isfinite(c)]
+    assert got.costs[-1] > min(costs)  # nothing was a candidate, and lost
     x = _decode(ready, dec, got.theta)
     cost = np.where(mirror.fixed & (x > EPS), cell_cost(x, A, EPS) * x.size, cell_cost(x, A, EPS))
     route = _route(cost.reshape(SHAPE), (7, 1), (7, 13))
@@ -146,3 +150,21 @@ def test_a_route_into_a_sensed_wall_is_priced_as_walked_up_to_it_then_round() ->
     assert _repaired(route, price.ravel(), to_go, wall, start) == 1.0 + 17.0
     assert _repaired(route[:1], price.ravel(), to_go, wall, start) == 1.0  # meets no wall
     assert _repaired(route[1:], price.ravel(), to_go, wall, 7 * 15 + 6) == 17.0
+
+
+def test_a_candidate_that_does_not_shorten_the_way_is_not_sent() -> None:
+    """A straight one-cell wall across the Seeker's way: walking up to it and going round costs
+    what going round at once costs, so no candidate shortens the way and nothing is sent (the
+    paper's J alone would send the full window here, at λ₀ = 0)."""
+    truth = np.zeros(SHAPE)
+    truth[:14, 7] = 1.0
+    sensed, mirror = _world(truth, (7, 7), (7, 1))
+    path = tuple((7, c) for c in range(1, 14))
+    ctx = RouteContext(path, (7, 13), A, EPS, "measured")
+    w = path_weights(list(path), SHAPE, 3.33)
+    dec = Decoder()
+    ready = candidates(CB, (7, 7), mirror, dec, sensed)
+    assert CB.templates[choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True).theta].name == (
+        "nothing"
+    )
+    assert choose_route(ready, dec, sensed, w, 0.0, ctx, guard=False).bits > CB.index_bits
