@@ -56,6 +56,9 @@ FLIP_WEIGHT = 0.0
 # paper's a) outweighs any change of distortion a 7×7 window can make (49 cells, w ≤ 1, error
 # ≤ 1), so candidates are ranked by their route first and by the paper's J among equal routes
 ROUTE_WEIGHT = 1e4
+# price a route that meets a sensed wall as walked up to it and then round it (:func:`_repaired`)
+# rather than through it at N(ε + a): measured and not adopted (docs/encoder.md)
+REPAIR = False
 # the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
 # sensed infeasible (its route is then sound on everything the Supporter could tell it)
 GATE = True
@@ -162,15 +165,16 @@ def choose_route(
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             route = _route(plan_cost, start, goal, ctx.path)
-            if guard:
+            if guard and REPAIR:
                 route_price = _repaired(route, price, to_go, wall, start[0] * shape[1] + start[1])
+            else:
+                route_price = float(price[route].sum())
+            if guard:
                 if not rows.levels.size:
                     silent = min(silent, route_price)
                 elif route_price >= silent * (1.0 - TIE_TOL):
                     scored[key] = math.inf  # it does not shorten the Seeker's way: not sent
                     continue
-            else:
-                route_price = float(price[route].sum())
             scored[key] = distortion + route_price
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))

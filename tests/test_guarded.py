@@ -153,18 +153,19 @@ def test_a_route_into_a_sensed_wall_is_priced_as_walked_up_to_it_then_round() ->
 
 
 def test_a_candidate_that_does_not_shorten_the_way_is_not_sent() -> None:
-    """A straight one-cell wall across the Seeker's way: walking up to it and going round costs
-    what going round at once costs, so no candidate shortens the way and nothing is sent (the
-    paper's J alone would send the full window here, at λ₀ = 0)."""
-    truth = np.zeros(SHAPE)
-    truth[:14, 7] = 1.0
-    sensed, mirror = _world(truth, (7, 7), (7, 1))
-    path = tuple((7, c) for c in range(1, 14))
-    ctx = RouteContext(path, (7, 13), A, EPS, "measured")
+    """The Seeker's route meets a wall the Supporter sensed far from its window (so the gate
+    opens), but no candidate changes that route: nothing is sent. The route-aware method lets
+    the paper's J decide such a tie and, at λ₀ = 0, sends the window."""
+    truth = _maze_window(1)
+    truth[12:, :] = 0.0
+    truth[14, 7] = 1.0  # a wall on the Seeker's way, sensed earlier (outside today's window)
+    sensed, mirror = _world(truth, (3, 7), (14, 1))
+    sensed[14 * 15 + 7] = 1.0
+    path = tuple((14, c) for c in range(1, 14))
+    ctx = RouteContext(path, (14, 13), A, EPS, "measured")
     w = path_weights(list(path), SHAPE, 3.33)
     dec = Decoder()
-    ready = candidates(CB, (7, 7), mirror, dec, sensed)
-    assert CB.templates[choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True).theta].name == (
-        "nothing"
-    )
+    ready = candidates(CB, (3, 7), mirror, dec, sensed)
+    got = choose_route(ready, dec, sensed, w, 0.0, ctx, guard=True)
+    assert CB.templates[got.theta].name == "nothing"
     assert choose_route(ready, dec, sensed, w, 0.0, ctx, guard=False).bits > CB.index_bits
