@@ -11,9 +11,11 @@ MODES = ("as", "fi", "u")
 WALLS = ("measured", "paper")
 # how the Supporter picks θ (supporter.encoder: "paper" is Algorithm 1; see supporter.route_aware)
 METHODS = ("paper", "route", "guarded")
-# a scenario's [encoder] method when it names none (docs/encoder.md); the wire's absent value
-# stays "paper" (protocol.sim), so a hello from before the guarded encoder decodes as it did
-DEFAULT_METHOD = "guarded"
+# a scenario's [encoder] method when it names none; "guarded" (docs/encoder.md) is not the
+# default: it did not beat the paper's encoder on both built-ins (README, "Encoders")
+DEFAULT_METHOD = "paper"
+# the method the suite compares with the paper's (issue 12's candidate for the default)
+CANDIDATE_METHOD = "guarded"
 Cell = tuple[int, int]
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from protocol.config import DEFAULT_METHOD
+from protocol.config import CANDIDATE_METHOD, DEFAULT_METHOD
 from tools.suite import (
     FRAMEWORKS,
     criteria,
@@ -48,8 +48,9 @@ def test_suite_quick_runs_every_variant_on_the_same_simulations(capsys) -> None:
     assert table.count("\n") == 2 and "| maze-tree | 1 |" in table
 
 
-def test_the_default_method_is_guarded_and_the_suite_compares_it_with_the_paper() -> None:
-    assert DEFAULT_METHOD == "guarded" and load_scenario("maze").method == "guarded"
+def test_the_default_method_stays_paper_and_the_suite_compares_guarded_with_it() -> None:
+    assert DEFAULT_METHOD == "paper" and load_scenario("maze").method == "paper"
+    assert CANDIDATE_METHOD == "guarded"
     assert FRAMEWORKS == ("FI", "AS:paper", "AS:guarded", "U")
 
 

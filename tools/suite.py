@@ -1,7 +1,7 @@
 """The map suite: every scenario of ``benchmarks/suite/`` plus the two built-ins, each encoder
 method on the very same simulations, in one table (scenario × variant: r_oracle, r_time, r_bits).
 
-Each scenario runs ``FI``, ``AS:paper``, ``AS:guarded`` (the default encoder) and ``U`` (or the
+Each scenario runs ``FI``, ``AS:paper``, ``AS:guarded`` (the candidate default) and ``U`` (or the
 ``frameworks`` given) through :func:`tools.experiment.run_experiment`; r_time and failures of a
 variant are counted in its own triple (FI, variant, U), r_oracle against the optimal path on
 the true map. :func:`criteria` checks issue 12's "what must hold" per scenario.
@@ -13,14 +13,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from protocol.config import DEFAULT_METHOD, METHODS
+from protocol.config import CANDIDATE_METHOD, METHODS
 from world.scenario import BUILTIN, Scenario, load_scenario
 
 from .experiment import run_experiment, tables
 
 SUITE_DIR = Path(__file__).resolve().parent.parent / "benchmarks" / "suite"
 VARIANTS = tuple(f"AS:{m}" for m in METHODS)  # every method: --frameworks FI,AS:paper,...,U
-FRAMEWORKS = ("FI", "AS:paper", f"AS:{DEFAULT_METHOD}", "U")  # what the suite runs by default
+FRAMEWORKS = ("FI", "AS:paper", f"AS:{CANDIDATE_METHOD}", "U")  # what the suite runs by default
 # the built-ins' findings the default must keep: r_bits bounds (issue 12)
 BITS_BOUND = {"realistic": 0.45, "maze": 0.65}
 
@@ -87,7 +87,7 @@ def format_suite(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def criteria(row: dict[str, Any], new: str = f"AS:{DEFAULT_METHOD}") -> dict[str, bool]:
+def criteria(row: dict[str, Any], new: str = f"AS:{CANDIDATE_METHOD}") -> dict[str, bool]:
     """Issue 12's checks on one scenario's row: the new variant's r_oracle no higher than U's and
     the paper's, its r_bits no higher than the paper's; on a built-in also r_time FI < AS < U
     and the built-in's r_bits bound. Absent frameworks are not checked."""

@@ -282,7 +282,7 @@ def add_encoder_arg(p: argparse.ArgumentParser) -> None:
         "--encoder",
         metavar="METHOD",
         help="the Supporter's encoder method, paper, route or guarded (default: the scenario's "
-        "[encoder] method, guarded unless it names one)",
+        "[encoder] method, paper unless it names one)",
     )
 
 

@@ -91,7 +91,7 @@ def cmd_seeds(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     su = command(
-        sub, "suite", "the map suite: FI, the paper's and the default AS encoder and U, one table"
+        sub, "suite", "the map suite: FI, the paper's and the guarded AS encoder and U, one table"
     )
     su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
     su.add_argument("--sims", type=int, default=100, help="simulations per scenario")
