@@ -10,7 +10,12 @@ MODES = ("as", "fi", "u")
 # how the Seeker prices a cell it has measured infeasible (seeker.planner.planning_cost)
 WALLS = ("measured", "paper")
 # how the Supporter picks θ (supporter.encoder: "paper" is Algorithm 1; see supporter.route_aware)
-METHODS = ("paper", "route")
+METHODS = ("paper", "route", "guarded")
+# a scenario's [encoder] method when it names none; "guarded" (docs/encoder.md) is not the
+# default: it did not beat the paper's encoder on both built-ins (README, "Encoders")
+DEFAULT_METHOD = "paper"
+# the method the suite compares with the paper's (issue 12's candidate for the default)
+CANDIDATE_METHOD = "guarded"
 Cell = tuple[int, int]
 
 

@@ -42,6 +42,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from protocol.decoder import Decoder
 from protocol.grid import MOVES, cell_cost
+from protocol.knowledge import Rows
 
 from .encoder import BOUND_MARGIN, Candidates, Choice, _bound, _rows_key
 
@@ -51,6 +52,16 @@ TIE_TOL = 1e-9
 # weight of a sensed cell whose estimate lies on the other side of ε from the truth, on top of
 # its squared error (feasibility-aware distortion); 0 is the paper's distortion
 FLIP_WEIGHT = 0.0
+# the guarded method's weight of the route's price: one cell more (a·ROUTE_WEIGHT = 250 at the
+# paper's a) outweighs any change of distortion a 7×7 window can make (49 cells, w ≤ 1, error
+# ≤ 1), so candidates are ranked by their route first and by the paper's J among equal routes
+ROUTE_WEIGHT = 1e4
+# price a route that meets a sensed wall as walked up to it and then round it (:func:`_repaired`)
+# rather than through it at N(ε + a): measured and not adopted (docs/encoder.md)
+REPAIR = False
+# the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
+# sensed infeasible (its route is then sound on everything the Supporter could tell it)
+GATE = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,8 +84,13 @@ def choose_route(
     lambda0: float,
     ctx: RouteContext,
     cells: npt.NDArray[np.int64] | None = None,
+    guard: bool = False,
 ) -> Choice:
     """The θ of least ``J_route`` (module docstring); ties to the lowest θ.
+
+    With ``guard`` (method ``"guarded"``), a candidate is admissible only if its estimate puts
+    no sensed cell on the other side of ε from the truth where sending nothing does not
+    (:func:`misleads`); the template that sends nothing is always admissible.
 
     ``weights`` is the map of path weights, or, with ``cells`` (the flat indices of every cell
     sensed so far, sorted), the weights of those cells only, as in ``encoder.choose_steps``.
@@ -100,11 +116,29 @@ def choose_route(
     # cheapest priced path is then a lower bound of every C(θ), and J_route(θ) >= the paper's
     # distortion bound + λ₀ n_θ + that: the paper's exact pruning carries over.
     prior = np.where(fixed & ~seen, np.where(on_path, 0.0, 0.5), 0.5)
-    price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
-    floor = _cheapest(price.reshape(shape), start, goal)
+    if guard:  # the route's length, known walls infeasible, at a weight that puts it first
+        price = np.where(seen, true_cost, ctx.a) * ROUTE_WEIGHT
+    else:
+        price = np.where(seen, true_cost, cell_cost(prior, ctx.a, ctx.epsilon))
+    to_go = _dist(price.reshape(shape), goal)  # the shortest way round the sensed walls
+    floor = float(to_go[start[0] * shape[1] + start[1]])
+    wall = seen & (truth > ctx.epsilon)
+    if guard and GATE and not _hits_wall(seen, truth, ctx, shape[1]):
+        nothing = _nothing(ready)
+        if nothing is not None:  # the Seeker's route is sound on every cell the Supporter knows
+            costs = [math.inf] * len(bits)
+            costs[nothing] = lambda0 * bits[nothing]
+            return Choice(nothing, [], ready.levels[nothing], bits[nothing], tuple(costs))
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
+    silent = math.inf  # the route price of sending nothing (evaluated first: fewest bits)
+    wrong0: npt.NDArray[np.bool_] | None = None  # the cells sending nothing leaves misleading
+    if guard:
+        x0 = ready.base.with_rows(Rows.empty())
+        for comp in x0.pending:
+            x0.x[comp.var_ids] = decoder.solve(comp)
+        wrong0 = _wrong_side(x0.x[cells], truth_at, ctx.epsilon)
     for theta in ready.order():
         rows = ready.rows(theta)
         key = _rows_key(rows)
@@ -125,14 +159,77 @@ def choose_route(
                 at = np.nan_to_num(x[cells], nan=0.0)
                 flip = (at > ctx.epsilon) != (truth_at > ctx.epsilon)
                 distortion += FLIP_WEIGHT * float(w2[flip].sum())
+            if wrong0 is not None and misleads(x[cells], truth_at, ctx.epsilon, wrong0):
+                scored[key] = math.inf  # inadmissible: it would mislead on a known cell
+                continue
             guess = np.where(np.isnan(x), prior, x)
             plan_cost = _planning_cost(guess, fixed, ctx).reshape(shape)
             route = _route(plan_cost, start, goal, ctx.path)
-            scored[key] = distortion + float(price[route].sum())
+            if guard and REPAIR:
+                route_price = _repaired(route, price, to_go, wall, start[0] * shape[1] + start[1])
+            else:
+                route_price = float(price[route].sum())
+            if guard:
+                if not rows.levels.size:
+                    silent = min(silent, route_price)
+                elif route_price >= silent * (1.0 - TIE_TOL):
+                    scored[key] = math.inf  # it does not shorten the Seeker's way: not sent
+                    continue
+            scored[key] = distortion + route_price
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _repaired(
+    route: npt.NDArray[np.int64],
+    price: FloatArray,
+    to_go: FloatArray,
+    wall: npt.NDArray[np.bool_],
+    start: int,
+) -> float:
+    """The price of ``route`` repaired where it meets a wall the Supporter sensed: its cells up
+    to that wall, then the shortest way from the last of them round the sensed walls (what the
+    Seeker will do once it measures the wall). A route that meets none costs its own cells.
+
+    At least ``to_go[start]`` (a path from the start), so the pruning bound still holds."""
+    hit = np.flatnonzero(wall[route])
+    if not hit.size:
+        return float(price[route].sum())
+    i = int(hit[0])
+    before = int(route[i - 1]) if i else start
+    return float(price[route[:i]].sum()) + float(to_go[before])
+
+
+def _hits_wall(
+    seen: npt.NDArray[np.bool_], truth: FloatArray, ctx: RouteContext, cols: int
+) -> bool:
+    """Whether the Seeker's path π*_t enters a cell the Supporter has sensed to be infeasible."""
+    ahead = np.array([r * cols + c for r, c in ctx.path[1:]], dtype=np.int64)
+    return bool(ahead.size and (seen[ahead] & (truth[ahead] > ctx.epsilon)).any())
+
+
+def _nothing(ready: Candidates) -> int | None:
+    """The lowest θ that sends no value now (``k_θ = 0``: the empty template, or one whose every
+    block the Seeker already knows), or ``None``."""
+    empty = [theta for theta in range(len(ready.bits)) if not ready.blocks[theta]]
+    return min(empty) if empty else None
+
+
+def _wrong_side(x: FloatArray, truth: FloatArray, epsilon: float) -> npt.NDArray[np.bool_]:
+    """Where the estimate ``x`` (NaN: the prior ½) and the truth lie on opposite sides of ε."""
+    guess = np.where(np.isnan(x), 0.5, x)
+    return (guess > epsilon) != (truth > epsilon)
+
+
+def misleads(
+    x: FloatArray, truth: FloatArray, epsilon: float, wrong0: npt.NDArray[np.bool_]
+) -> bool:
+    """Whether the estimate ``x`` of the sensed cells puts one on the other side of ε from
+    ``truth`` where ``wrong0`` (the estimate after sending nothing) does not: it would close a
+    corridor the Supporter has seen free, or open a wall it has seen."""
+    return bool((_wrong_side(x, truth, epsilon) & ~wrong0).any())
 
 
 def _planning_cost(x: FloatArray, fixed: npt.NDArray[np.bool_], ctx: RouteContext) -> FloatArray:
