@@ -275,11 +275,6 @@ def _dist(cost: FloatArray, goal: Cell, limit: float = np.inf) -> FloatArray:
     return np.asarray(d, dtype=np.float64)
 
 
-def _cheapest(cost: FloatArray, start: Cell, goal: Cell) -> float:
-    """The least cost of the cells a path from ``start`` to ``goal`` enters."""
-    return float(_dist(cost, goal)[start[0] * cost.shape[1] + start[1]])
-
-
 def _route(
     cost: FloatArray, start: Cell, goal: Cell, via: tuple[Cell, ...] = ()
 ) -> npt.NDArray[np.int64]:
