@@ -11,9 +11,10 @@ components (connected through shared unknown cells). Each is solved on its own:
 - a cell in no row keeps ½ (the prior mean);
 - a component with one row has a closed form: every unknown cell of the row takes ``s/u`` with
   ``s`` the point of ``[lo, hi] ∩ [0, u]`` closest to ``u/2`` (by symmetry all cells are equal);
-- a component with several rows is one Clarabel QP, after merging the cells that lie in exactly
-  the same rows (they are equal at the optimum), cached by content so an unchanged component is
-  never solved twice.
+- a component with several rows is one QP, after merging the cells that lie in exactly the same
+  rows (they are equal at the optimum), solved exactly by :mod:`protocol.qp` (DAQP warm-started
+  from the rows' last working set, canonically polished, Clarabel as the fallback) and cached
+  by content so an unchanged component is never solved twice.
 
 ``decode_reference`` keeps the naive formulation (one QP over every unknown cell) as the reference
 that tests and benchmarks compare against. Both sides of the link run this module, which is what
@@ -33,6 +34,8 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import SolverError
 from .knowledge import FloatArray, IndexArray, Knowledge, Rows
+from .qp import WarmStarts
+from .qp import solve as solve_exact
 from .quantize import half_step, levels
 
 PRIOR = 0.5
@@ -96,6 +99,7 @@ class Decoder:
     def __init__(self, cache_size: int = DEFAULT_CACHE_SIZE) -> None:
         self._cache: OrderedDict[bytes, FloatArray] = OrderedDict()
         self._cache_size = cache_size
+        self._warm = WarmStarts()  # the QPs' last working sets: speed only, never the result
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         """The estimate of eq. ``decod_paper`` for ``k`` plus the rows ``extra``."""
@@ -157,7 +161,15 @@ class Decoder:
             self._cache.move_to_end(comp.key)
             return got
         values = solve_component(
-            comp.row, comp.col, comp.lo.size, comp.var_ids.size, comp.lo, comp.hi
+            comp.row,
+            comp.col,
+            comp.lo.size,
+            comp.var_ids.size,
+            comp.lo,
+            comp.hi,
+            self._warm,
+            comp.row_ids,
+            comp.var_ids,
         )
         self._cache[comp.key] = values
         if len(self._cache) > self._cache_size:
@@ -184,6 +196,7 @@ class _Component:
     """One multi-row component: its variables, rows and bounds, and its cache key."""
 
     var_ids: IndexArray  # the unknown cells, sorted
+    row_ids: IndexArray  # the rows (their index in the knowledge, then the extra rows'), sorted
     row: IndexArray  # local row of each entry
     col: IndexArray  # local variable of each entry
     lo: FloatArray
@@ -198,7 +211,7 @@ class _Component:
         key = b"".join(
             (var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes())
         )
-        return _Component(var_ids, row, col, lo, hi, key)
+        return _Component(var_ids, row_ids, row, col, lo, hi, key)
 
 
 @dataclass(slots=True)
@@ -387,14 +400,24 @@ def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
 
 
 def solve_component(
-    row: IndexArray, col: IndexArray, n_rows: int, n_vars: int, lo: FloatArray, hi: FloatArray
+    row: IndexArray,
+    col: IndexArray,
+    n_rows: int,
+    n_vars: int,
+    lo: FloatArray,
+    hi: FloatArray,
+    warm: WarmStarts | None = None,
+    row_ids: IndexArray | None = None,
+    cell_ids: IndexArray | None = None,
 ) -> FloatArray:
     """Solve one component, first merging cells that lie in exactly the same rows.
 
     The objective and the box treat all cells alike and a row only sees the sum of its cells, so
     swapping two cells with the same rows maps the (unique) optimum onto itself: they are equal
     at the optimum. One variable per class, weighted by its size, gives the same solution from a
-    much smaller QP (exact, not an approximation).
+    much smaller QP (exact, not an approximation). The QP is solved by :func:`protocol.qp.solve`
+    (exact, history-independent), warm-started from ``warm`` (the states of the rows
+    ``row_ids`` and cells ``cell_ids`` in earlier solves), with Clarabel as its fallback.
     """
     order = np.lexsort((row, col))
     col_s, row_s = col[order], row[order]
@@ -409,14 +432,17 @@ def solve_component(
     cls = rank[inverse.ravel()]
     size = np.bincount(cls, minlength=first.size).astype(np.float64)
     rep = np.sort(first)  # the first variable of each class, in class order
-    # CSC of the class matrix, built directly: each class's rows are already sorted in ``lines``
-    r_idx = lines[rep].ravel()
-    keep = r_idx >= 0
-    indptr = np.zeros(rep.size + 1, dtype=np.int32)
-    np.cumsum(degree[rep], out=indptr[1:])
-    data = np.repeat(size, degree[rep])
-    a = sp.csc_matrix((data, r_idx[keep].astype(np.int32), indptr), shape=(n_rows, rep.size))
-    return solve_box_qp(a, lo, hi, size)[cls]
+    a = np.zeros((n_rows, rep.size))
+    a[row, cls[col]] = size[cls[col]]
+    rows0 = cols0 = None
+    if warm is not None and row_ids is not None and cell_ids is not None:
+        rows0, cols0 = warm.guess(row_ids, cell_ids[rep])
+    res = solve_exact(
+        a, lo, hi, size, lambda: solve_box_qp(sp.csc_matrix(a), lo, hi, size), rows0, cols0
+    )
+    if warm is not None and row_ids is not None and cell_ids is not None:
+        warm.remember(row_ids, cell_ids[rep], res.rows, res.cols)
+    return res.x[cls]
 
 
 def solve_box_qp(

@@ -1,6 +1,8 @@
-"""protocol.qp (not wired into the decoder yet): Clarabel's optimum, whatever the warm start."""
+"""protocol.qp: the exact optimum (KKT-certified), the same bytes whatever the warm start."""
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 import scipy.sparse as sp
@@ -11,9 +13,11 @@ from protocol import qp
 from protocol.decoder import solve_box_qp
 
 
-def _problem(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _problem(
+    seed: int, max_rows: int = 12, max_vars: int = 16
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
-    m, n = int(rng.integers(1, 12)), int(rng.integers(1, 16))
+    m, n = int(rng.integers(1, max_rows)), int(rng.integers(1, max_vars))
     a = (rng.random((m, n)) < 0.4) * rng.integers(1, 5, (m, n)).astype(float)
     a[:, ~a.any(axis=0)] = 1.0  # every variable in some row
     truth = np.where(rng.random(n) < 0.3, rng.integers(0, 2, n), rng.random(n))
@@ -22,37 +26,76 @@ def _problem(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     return a, lo, hi, rng.integers(1, 5, n).astype(float)
 
 
-@settings(max_examples=60, deadline=None)
+def _no_fallback() -> np.ndarray:
+    raise AssertionError("the exact solver fell back to Clarabel")
+
+
+def _objective(x: np.ndarray, w: np.ndarray) -> float:
+    return float(0.5 * np.sum(w * (x - 0.5) ** 2))
+
+
+@settings(max_examples=80, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1))
-def test_matches_clarabel_and_ignores_the_warm_start(seed: int, warm_seed: int) -> None:
+def test_exact_and_independent_of_the_warm_start(seed: int, warm_seed: int) -> None:
     a, lo, hi, w = _problem(seed)
     ref = np.clip(solve_box_qp(sp.csc_matrix(a), lo, hi, w), 0.0, 1.0)
-    cold = qp.solve(a, lo, hi, w, lambda: ref)
+    cold = qp.solve(a, lo, hi, w, _no_fallback)
     rng = np.random.default_rng(warm_seed)
     rows0 = rng.integers(-1, 2, a.shape[0]).astype(np.int8)
     cols0 = rng.integers(-1, 2, a.shape[1]).astype(np.int8)
-    warm = qp.solve(a, lo, hi, w, lambda: ref, rows0, cols0)
-    assert np.abs(cold.x - ref).max() <= 1e-6
+    warm = qp.solve(a, lo, hi, w, _no_fallback, rows0, cols0)
     assert cold.x.tobytes() == warm.x.tobytes()  # the result does not depend on the history
+    again = qp.solve(a, lo, hi, w, _no_fallback, cold.rows, cold.cols)  # its own working set
+    assert again.x.tobytes() == cold.x.tobytes()
     ax = a @ cold.x
-    assert (ax >= lo - 1e-7).all() and (ax <= hi + 1e-7).all()
+    assert (ax >= lo - 1e-9).all() and (ax <= hi + 1e-9).all()
+    assert (cold.x >= 0.0).all() and (cold.x <= 1.0).all()
+    # Clarabel (an interior point, tolerance 1e-10) is close, and never better
+    assert np.abs(cold.x - ref).max() <= 1e-4
+    assert _objective(cold.x, w) <= _objective(ref, w) + 1e-9
 
 
 def test_a_known_optimum() -> None:
     # x1 + x2 in [1.5, 1.6] with weights 1 and 3: the lighter variable moves more
     a = np.array([[1.0, 1.0]])
-    res = qp.solve(a, np.array([1.5]), np.array([1.6]), np.array([1.0, 3.0]), lambda: 1 / 0)
-    assert res.method == "active-set"
-    np.testing.assert_allclose(res.x, [0.5 + 0.5 * 0.75, 0.5 + 0.5 * 0.25], atol=1e-12)
+    res = qp.solve(a, np.array([1.5]), np.array([1.6]), np.array([1.0, 3.0]), _no_fallback)
+    assert res.method == "cold"
+    np.testing.assert_allclose(res.x, [0.5 + 0.5 * 0.75, 0.5 + 0.5 * 0.25], atol=1e-14)
 
 
 def test_nested_rows_dependent_at_the_optimum() -> None:
-    # a coarse row that is the sum of two fine rows, all three tight: the PDAS iteration stalls
-    # on such dependent working sets; the dual method must solve it exactly, without Clarabel
+    # a coarse row that is the sum of two fine rows, all three tight: a dependent active set,
+    # which the polish must solve exactly (pivoted Cholesky), without Clarabel
     a = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]])
-    lo, hi = np.array([1.6, 1.6, 3.0]), np.array([1.7, 1.7, 3.3])
+    lo, hi = np.array([1.6, 1.6, 3.2]), np.array([1.7, 1.7, 3.3])
     w = np.array([1.0, 2.0, 1.0, 3.0])
-    res = qp.solve(a, lo, hi, w, lambda: 1 / 0)
-    ref = np.clip(solve_box_qp(sp.csc_matrix(a), lo, hi, w), 0.0, 1.0)
-    assert res.method == "active-set"
-    assert np.abs(res.x - ref).max() <= 1e-6
+    res = qp.solve(a, lo, hi, w, _no_fallback)
+    rows, _ = qp.canonical(a, lo, hi, res.x)
+    assert (rows == -1).all()  # all three rows at lo: the coarse one is the sum of the fine
+    # the optimum of each fine row alone, at its lo (1.6): closed form 0.5 + w⁻¹·λ
+    # x = ½ + λ/w per fine row: 1 + λ(1 + ½) = 1.6 and 1 + λ(1 + ⅓) = 1.6
+    np.testing.assert_allclose(res.x, [0.9, 0.7, 0.95, 0.65], atol=1e-14)
+
+
+def test_matches_enumeration_of_active_sets() -> None:
+    # the optimum is the polish of some active set; the feasible one of least cost is it
+    for seed in range(25):
+        a, lo, hi, w = _problem(seed, max_rows=4, max_vars=5)
+        got = qp.solve(a, lo, hi, w, _no_fallback)
+        best = np.inf
+        for rs in itertools.product((-1, 0, 1), repeat=a.shape[0]):
+            for cs in itertools.product((-1, 0, 1), repeat=a.shape[1]):
+                x = qp.polish(a, lo, hi, w, np.array(rs, np.int8), np.array(cs, np.int8))
+                ax = a @ x
+                feasible = (ax >= lo - 1e-9).all() and (ax <= hi + 1e-9).all()
+                if feasible and (x >= -1e-12).all() and (x <= 1 + 1e-12).all():
+                    best = min(best, _objective(x, w))
+        assert abs(_objective(got.x, w) - best) <= 1e-9
+
+
+def test_falls_back_when_infeasible() -> None:
+    # inconsistent rows (x1 + x2 ≥ 3 with x ≤ 1): DAQP reports it, the fallback answers
+    a = np.array([[1.0, 1.0]])
+    res = qp.solve(a, np.array([3.0]), np.array([3.5]), np.ones(2), lambda: np.array([1.0, 1.0]))
+    assert res.method == "clarabel"
+    assert res.x.tolist() == [1.0, 1.0]
