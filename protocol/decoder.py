@@ -27,15 +27,13 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
-import clarabel
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import SolverError
 from .knowledge import FloatArray, IndexArray, Knowledge, Rows
-from .qp import WarmStarts
-from .qp import solve as solve_exact
+from .qp import WarmStarts, solve_box_qp, solve_component
 from .quantize import half_step, levels
 
 PRIOR = 0.5
@@ -397,105 +395,6 @@ def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
     )
     label = connected_components(g, directed=False)[1][m:]
     return np.unique(label, return_inverse=True)[1].ravel().astype(np.int64)  # 0, 1, ... in order
-
-
-def solve_component(
-    row: IndexArray,
-    col: IndexArray,
-    n_rows: int,
-    n_vars: int,
-    lo: FloatArray,
-    hi: FloatArray,
-    warm: WarmStarts | None = None,
-    row_ids: IndexArray | None = None,
-    cell_ids: IndexArray | None = None,
-) -> FloatArray:
-    """Solve one component, first merging cells that lie in exactly the same rows.
-
-    The objective and the box treat all cells alike and a row only sees the sum of its cells, so
-    swapping two cells with the same rows maps the (unique) optimum onto itself: they are equal
-    at the optimum. One variable per class, weighted by its size, gives the same solution from a
-    much smaller QP (exact, not an approximation). The QP is solved by :func:`protocol.qp.solve`
-    (exact, history-independent), warm-started from ``warm`` (the states of the rows
-    ``row_ids`` and cells ``cell_ids`` in earlier solves), with Clarabel as its fallback.
-    """
-    order = np.lexsort((row, col))
-    col_s, row_s = col[order], row[order]
-    # each variable's sorted rows as a padded line; identical lines = one class (exact grouping)
-    degree = np.bincount(col_s, minlength=n_vars)
-    start = np.concatenate(([0], np.cumsum(degree)[:-1]))
-    lines = np.full((n_vars, int(degree.max())), -1, dtype=np.int64)
-    lines[col_s, np.arange(col_s.size) - start[col_s]] = row_s
-    _, first, inverse = np.unique(lines, axis=0, return_index=True, return_inverse=True)
-    rank = np.empty(first.size, dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(first.size)  # classes in order of appearance
-    cls = rank[inverse.ravel()]
-    size = np.bincount(cls, minlength=first.size).astype(np.float64)
-    rep = np.sort(first)  # the first variable of each class, in class order
-    a = np.zeros((n_rows, rep.size))
-    a[row, cls[col]] = size[cls[col]]
-    rows0 = cols0 = None
-    if warm is not None and row_ids is not None and cell_ids is not None:
-        rows0, cols0 = warm.guess(row_ids, cell_ids[rep])
-    res = solve_exact(
-        a, lo, hi, size, lambda: solve_box_qp(sp.csc_matrix(a), lo, hi, size), rows0, cols0
-    )
-    if warm is not None and row_ids is not None and cell_ids is not None:
-        warm.remember(row_ids, cell_ids[rep], res.rows, res.cols)
-    return res.x[cls]
-
-
-def solve_box_qp(
-    a: sp.csc_matrix, lo: FloatArray, hi: FloatArray, weight: FloatArray | None = None
-) -> FloatArray:
-    """``argmin Σ w_j (x_j − ½)²`` s.t. ``lo ≤ A x ≤ hi``, ``0 ≤ x ≤ 1`` (Clarabel)."""
-    m, n = a.shape
-    w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
-    g = _stack_constraints(a if isinstance(a, sp.csc_matrix) else sp.csc_matrix(a))
-    h = np.concatenate((hi, -lo, np.ones(n), np.zeros(n)))
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
-    settings.tol_feas = 1e-10
-    settings.max_iter = 200
-    try:
-        solver = clarabel.DefaultSolver(
-            sp.csc_matrix((w, np.arange(n), np.arange(n + 1)), shape=(n, n)),
-            -PRIOR * w,
-            g,
-            h,
-            [clarabel.NonnegativeConeT(2 * m + 2 * n)],
-            settings,
-        )
-        sol = solver.solve()
-    except BaseException as exn:  # the Rust extension raises its own (Panic) types
-        raise SolverError(f"Clarabel failed on a {m}x{n} decoder QP: {exn}") from exn
-    status = str(sol.status)
-    if status not in ("Solved", "AlmostSolved"):
-        raise SolverError(
-            f"Clarabel returned {status} on a {m}x{n} decoder QP; the rows are inconsistent "
-            "(a level outside what its cells allow); check the quantization width n_m"
-        )
-    x = np.clip(np.asarray(sol.x, dtype=np.float64), 0.0, 1.0)
-    return x
-
-
-def _stack_constraints(a: sp.csc_matrix) -> sp.csc_matrix:
-    """``[A; −A; I; −I]`` in CSC, built column by column without scipy's generic stacking."""
-    m, n = a.shape
-    a.sort_indices()
-    nnz = np.diff(a.indptr)
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(2 * nnz + 2, out=indptr[1:])
-    col = np.repeat(np.arange(n), nnz)
-    pos = indptr[col] + (np.arange(a.indices.size) - a.indptr[col])
-    indices = np.empty(indptr[-1], dtype=np.int32)
-    data = np.empty(indptr[-1])
-    indices[pos], data[pos] = a.indices, a.data
-    indices[pos + nnz[col]], data[pos + nnz[col]] = a.indices + m, -a.data
-    indices[indptr[1:] - 2], data[indptr[1:] - 2] = 2 * m + np.arange(n), 1.0
-    indices[indptr[1:] - 1], data[indptr[1:] - 1] = 2 * m + n + np.arange(n), -1.0
-    return sp.csc_matrix((data, indices, indptr), shape=(2 * m + 2 * n, n))
 
 
 def decode_reference(k: Knowledge, extra: Rows | None = None) -> FloatArray:
