@@ -198,6 +198,7 @@ def run_robot(
             return _serve(role, node, inbox, publish, peer_timeout_s)
         except KeyboardInterrupt:
             _say(f"commap {role}: stopped by a signal; the run is aborted")
+            _exit_within(SIGNAL_EXIT_S, EXIT_PEER_LOST)
             _abort(publish, f"{role}: stopped by a signal")
             return EXIT_PEER_LOST
         finally:
@@ -205,6 +206,25 @@ def run_robot(
             world.undeclare()
             for s in subs:
                 s.undeclare()
+
+
+# a signal's exception can land inside a Zenoh call and leave the session unable to publish or
+# close (seen once in CI: a robot hung after its one line for over 20 s); the shutdown is bounded
+SIGNAL_EXIT_S = 3.0
+
+
+def _exit_within(seconds: float, code: int) -> None:
+    """Exit with ``code`` after ``seconds`` if the clean shutdown has not ended the process by
+    then (a daemon timer: a shutdown that finishes first exits normally). Robots record nothing,
+    so nothing is lost; the world, which records, never takes this path."""
+
+    def force() -> None:
+        sys.stderr.flush()
+        os._exit(code)
+
+    timer = threading.Timer(seconds, force)
+    timer.daemon = True
+    timer.start()
 
 
 def _say(line: str) -> None:
