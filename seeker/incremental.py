@@ -29,19 +29,31 @@ Why the paths are exactly the reference's, tie-breaking included:
    compares the same values.
 
 Costs come in as changes (:meth:`IncrementalPlanner.update`); the first :meth:`plan` runs one
-full scipy Dijkstra to start from, and so does a plan after a change of more than an eighth of
-the cells (on a small map a full search is cheaper than a repair; both give the same values).
+full Dijkstra from the goal to start from, and so does a plan after a change of more than an
+eighth of the cells (a full search is then cheaper than a repair; both give the same values).
+That Dijkstra is the compiled :func:`seeker._kernels.dijkstra`, not scipy's, and gives scipy's
+bits: with costs ``≥ 0`` and a float addition that is monotone (``a ≤ b ⇒ fl(a + c) ≤ fl(b + c)``,
+``fl(a + c) ≥ a``), every exact Dijkstra settles each cell at the least, over the paths to the
+goal, of the path's float sum accumulated from the goal (the usual proof goes through with
+``≥`` for ``>``), a number that depends on the costs only, not on the queue or its ties; it is
+also the float Bellman solution of (1).
+
+The state lives in numpy arrays (``cost``, ``g``, ``rhs`` and an indexed heap, one entry per
+cell) and the loops (the repair, the vertex updates of :meth:`~IncrementalPlanner.update`, the
+walk, the Dijkstra) are numba kernels in :mod:`seeker._kernels`, doing the same float operations
+as the interpreted loops they replaced; :func:`seeker.planner.plan` (scipy) stays the reference
+the tests compare with.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 import numpy.typing as npt
 
-from .planner import TIE_TOL, Plan, cost_to_go
+from . import _kernels
+from .planner import TIE_TOL, Plan
 
 Cell = tuple[int, int]
 FloatArray = npt.NDArray[np.float64]
@@ -50,7 +62,6 @@ IndexArray = npt.NDArray[np.int64]
 STOP_MARGIN = 1e-7
 # when more than 1/RESTART_FRACTION of the cells change at once, start again from a full search
 RESTART_FRACTION = 8
-_INF = math.inf
 
 
 class IncrementalPlanner:
@@ -63,159 +74,78 @@ class IncrementalPlanner:
     def __init__(self, cost: FloatArray, goal: Cell) -> None:
         if np.isnan(cost).any():
             raise ValueError("the cost map holds NaN; every cell needs a cost (see planning_cost)")
-        self.shape = (int(cost.shape[0]), int(cost.shape[1]))
+        rows, cols = int(cost.shape[0]), int(cost.shape[1])
+        self.shape = (rows, cols)
+        self.size = rows * cols
+        if not (0 <= goal[0] < rows and 0 <= goal[1] < cols):
+            raise ValueError(f"goal {goal} is off the {rows}x{cols} map")
         self.goal = goal
-        self._goal = goal[0] * self.shape[1] + goal[1]
-        self._cost0: FloatArray | None = np.asarray(cost, dtype=np.float64)
-        self.cost: list[float] = []
-        self.g: list[float] = []
-        self.rhs: list[float] = []
-        self.heap: list[tuple[float, int]] = []
+        self._goal = int(goal[0]) * cols + int(goal[1])
+        self.cost: FloatArray = np.array(cost, dtype=np.float64).ravel()
+        self.g: FloatArray = np.full(self.size, math.inf)
+        self.rhs: FloatArray = np.full(self.size, math.inf)
+        # the indexed heap of the inconsistent cells (see seeker._kernels)
+        self._hkey: FloatArray = np.empty(self.size, dtype=np.float64)
+        self._hid: IndexArray = np.empty(self.size, dtype=np.int64)
+        self._pos: IndexArray = np.full(self.size, -1, dtype=np.int64)
+        self._hsize: IndexArray = np.zeros(1, dtype=np.int64)
+        self._fresh = True  # the next plan starts from a full search
         self.expanded = 0  # cells popped by the last repair (for tests and benchmarks)
+
+    @property
+    def queued(self) -> int:
+        """The number of inconsistent cells waiting in the queue."""
+        return int(self._hsize[0])
 
     def _start(self) -> None:
         """The first search: a full Dijkstra (every cell consistent, nothing queued)."""
-        assert self._cost0 is not None
-        cost0, self._cost0 = self._cost0, None
-        self.cost = cost0.ravel().tolist()
-        self.g = cost_to_go(cost0, self.goal).ravel().tolist()
-        self.rhs = list(self.g)
+        rows, cols = self.shape
+        self.g = _kernels.dijkstra(self.cost, self._goal, rows, cols)
+        self.rhs = self.g.copy()
+        self._pos[self._hid[: self.queued]] = -1
+        self._hsize[0] = 0
+        self._fresh = False
 
     def update(self, cells: IndexArray, costs: FloatArray) -> None:
         """Set the cost of the flat ``cells`` to ``costs`` (an unchanged value costs nothing)."""
+        cells = np.ascontiguousarray(cells, dtype=np.int64).ravel()
+        costs = np.ascontiguousarray(costs, dtype=np.float64).ravel()
+        if cells.size != costs.size:
+            raise ValueError(f"{cells.size} cells but {costs.size} costs")
         if np.isnan(costs).any():
             raise ValueError("the cost map holds NaN; every cell needs a cost (see planning_cost)")
-        if self._cost0 is None and RESTART_FRACTION * np.size(cells) > len(self.cost):
+        if cells.size and (cells.min() < 0 or cells.max() >= self.size):
+            raise ValueError(f"a cell index is off the map of {self.size} cells")
+        if RESTART_FRACTION * cells.size > self.size:
             # most of a small map changed: one full search is cheaper than repairing it
-            self._cost0 = np.asarray(self.cost, dtype=np.float64).reshape(self.shape)
-            self.heap = []
-        if self._cost0 is not None:
-            self._cost0.ravel()[cells] = costs
+            self._fresh = True
+        if self._fresh:
+            self.cost[cells] = costs
             return
-        cost = self.cost
-        for d, c in zip(np.asarray(cells).tolist(), np.asarray(costs).tolist(), strict=True):
-            if cost[d] != c:
-                cost[d] = c
-                for n in self._neighbours(d):
-                    self._update_vertex(n)
-
-    def _neighbours(self, i: int) -> list[int]:
         rows, cols = self.shape
-        r, c = divmod(i, cols)
-        out = []
-        if r > 0:
-            out.append(i - cols)
-        if r < rows - 1:
-            out.append(i + cols)
-        if c > 0:
-            out.append(i - 1)
-        if c < cols - 1:
-            out.append(i + 1)
-        return out
+        _kernels.update(
+            cells, costs, self._goal, rows, cols, self.g, self.rhs, self.cost, *self._heap()
+        )
 
-    def _update_vertex(self, n: int) -> None:
-        if n == self._goal:
-            return
-        g, cost = self.g, self.cost
-        best = _INF
-        for m in self._neighbours(n):
-            v = g[m] + cost[m]
-            if v < best:
-                best = v
-        self.rhs[n] = best
-        if g[n] != best:
-            heapq.heappush(self.heap, (min(g[n], best), n))
-
-    def _repair(self, start: int) -> None:
-        """LPA*'s ComputeShortestPath, run until the bound of the module docstring holds.
-
-        The hot loop of the planner: the neighbour updates are inlined (same arithmetic as
-        :meth:`_update_vertex`)."""
-        g, rhs, heap, cost = self.g, self.rhs, self.heap, self.cost
-        rows, cols = self.shape
-        goal = self._goal
-        last = rows * cols - cols  # first cell of the last row
-        push, pop = heapq.heappush, heapq.heappop
-        expanded = 0
-        while heap:
-            key, i = heap[0]
-            gi, ri = g[i], rhs[i]
-            if gi == ri or key != (gi if gi < ri else ri):
-                pop(heap)  # stale entry
-                continue
-            gs = g[start]
-            if gs == rhs[start] and key > gs * (1.0 + STOP_MARGIN) + STOP_MARGIN:
-                break
-            pop(heap)
-            expanded += 1
-            if gi > ri:
-                g[i] = ri
-                todo: tuple[int, ...] = ()
-            else:
-                g[i] = _INF
-                todo = (i,)
-            c = i % cols
-            if i >= cols:
-                todo += (i - cols,)
-            if i < last:
-                todo += (i + cols,)
-            if c > 0:
-                todo += (i - 1,)
-            if c < cols - 1:
-                todo += (i + 1,)
-            for n in todo:
-                if n == goal:
-                    continue
-                cn = n % cols
-                best = _INF
-                if n >= cols:
-                    v = g[n - cols] + cost[n - cols]
-                    if v < best:
-                        best = v
-                if n < last:
-                    v = g[n + cols] + cost[n + cols]
-                    if v < best:
-                        best = v
-                if cn > 0:
-                    v = g[n - 1] + cost[n - 1]
-                    if v < best:
-                        best = v
-                if cn < cols - 1:
-                    v = g[n + 1] + cost[n + 1]
-                    if v < best:
-                        best = v
-                rhs[n] = best
-                gn = g[n]
-                if gn != best:
-                    push(heap, (gn if gn < best else best, n))
-        self.expanded = expanded
+    def _heap(self) -> tuple[FloatArray, IndexArray, IndexArray, IndexArray]:
+        return self._hkey, self._hid, self._pos, self._hsize
 
     def plan(self, start: Cell) -> Plan:
         """Eq. ``path`` on the current costs: exactly :func:`seeker.planner.plan`'s result."""
-        if self._cost0 is not None:
-            self._start()
         rows, cols = self.shape
-        s = start[0] * cols + start[1]
-        self._repair(s)
-        g, cost = self.g, self.cost
+        if not (0 <= start[0] < rows and 0 <= start[1] < cols):
+            raise ValueError(f"start {start} is off the {rows}x{cols} map")
+        if self._fresh:
+            self._start()
+        s = int(start[0]) * cols + int(start[1])
+        g, rhs, cost = self.g, self.rhs, self.cost
+        self.expanded = int(
+            _kernels.repair(s, STOP_MARGIN, self._goal, rows, cols, g, rhs, cost, *self._heap())
+        )
         if not math.isfinite(g[s]):
             raise ValueError(f"goal {self.goal} is unreachable from {start}")
-        path = [start]
-        i, total = s, 0.0
-        while i != self._goal:
-            r, c = divmod(i, cols)
-            # MOVES order: UP, DOWN, LEFT, RIGHT; off the map counts inf
-            opts = (
-                (i - cols, g[i - cols] + cost[i - cols]) if r > 0 else (-1, _INF),
-                (i + cols, g[i + cols] + cost[i + cols]) if r < rows - 1 else (-1, _INF),
-                (i - 1, g[i - 1] + cost[i - 1]) if c > 0 else (-1, _INF),
-                (i + 1, g[i + 1] + cost[i + 1]) if c < cols - 1 else (-1, _INF),
-            )
-            best = min(v for _, v in opts)
-            limit = best + TIE_TOL * max(1.0, best)
-            i = next(n for n, v in opts if n >= 0 and v <= limit)
-            path.append(divmod(i, cols))
-            total += cost[i]
-            if len(path) > rows * cols:
-                raise RuntimeError("path extraction did not terminate; costs must be positive")
-        return Plan(tuple(path), total)
+        cells, total = _kernels.walk(s, self._goal, rows, cols, TIE_TOL, g, cost)
+        if cells.size == 0:
+            raise RuntimeError("path extraction did not terminate; costs must be positive")
+        r, c = np.divmod(cells[1:], cols)
+        return Plan((start, *zip(r.tolist(), c.tolist(), strict=True)), float(total))
