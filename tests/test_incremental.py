@@ -7,8 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from seeker import _kernels
 from seeker.incremental import IncrementalPlanner
-from seeker.planner import plan, planning_cost
+from seeker.planner import Plan, cost_to_go, plan, planning_cost
 
 # values on a coarse lattice make ties frequent; 0.9 and 1.0 are infeasible (ε = 0.501)
 LEVELS = (0.0, 0.0, 0.25, 0.5, 0.5, 0.9, 1.0)
@@ -84,3 +85,120 @@ def test_a_nan_cost_is_refused() -> None:
     inc = IncrementalPlanner(np.ones((3, 3)), (2, 2))
     with pytest.raises(ValueError, match="NaN"):
         inc.update(np.array([1]), np.array([np.nan]))
+
+
+def test_a_large_change_restarts_from_a_full_search() -> None:
+    """More than an eighth of the cells at once: a full Dijkstra, then repairs from there."""
+    rng = np.random.default_rng(3)
+    cost = rng.choice([0.025, 0.525, 9.0], size=(16, 16))
+    inc = IncrementalPlanner(cost, (15, 15))
+    assert inc.plan((0, 0)) == plan(cost, (0, 0), (15, 15))
+    cells = rng.choice(256, size=100, replace=False)
+    cost.ravel()[cells] = rng.choice([0.025, 0.525, 9.0], size=100)
+    inc.update(cells, cost.ravel()[cells])
+    assert inc.plan((0, 1)) == plan(cost, (0, 1), (15, 15))
+    assert inc.expanded == 0 and inc.queued == 0  # the full search left nothing to repair
+    cost.ravel()[[17, 18]] = 9.0
+    inc.update(np.array([17, 18]), np.array([9.0, 9.0]))
+    assert inc.plan((0, 1)) == plan(cost, (0, 1), (15, 15))
+
+
+def test_an_unreachable_goal_is_reported_and_repairs_after() -> None:
+    cost = np.ones((4, 5))
+    cost[:, 2] = np.inf  # a wall no path crosses
+    inc = IncrementalPlanner(cost, (3, 4))
+    with pytest.raises(ValueError, match=r"goal \(3, 4\) is unreachable from \(0, 0\)"):
+        inc.plan((0, 0))
+    with pytest.raises(ValueError, match="unreachable"):
+        plan(cost, (0, 0), (3, 4))
+    cost[1, 2] = 2.0
+    inc.update(np.array([1 * 5 + 2]), np.array([2.0]))
+    assert inc.plan((0, 0)) == plan(cost, (0, 0), (3, 4))
+    cost[1, 2] = np.inf  # closed again: the repair raises the cells behind it back to inf
+    inc.update(np.array([1 * 5 + 2]), np.array([np.inf]))
+    with pytest.raises(ValueError, match="unreachable"):
+        inc.plan((0, 1))
+    assert inc.plan((3, 3)) == plan(cost, (3, 3), (3, 4))
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (7, 1)])
+def test_thin_maps_and_goal_at_start(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    cost = rng.choice([0.025, 0.525], size=shape)
+    goal = (shape[0] - 1, shape[1] - 1)
+    inc = IncrementalPlanner(cost, goal)
+    for start in [(0, 0), goal, (shape[0] // 2, shape[1] // 2)]:
+        inc.update(np.array([start[0] * shape[1] + start[1]]), np.array([0.9]))
+        cost[start] = 0.9
+        got = inc.plan(start)
+        assert got == plan(cost, start, goal)
+    assert inc.plan(goal) == plan(cost, goal, goal)
+    assert inc.plan(goal).path == (goal,) and inc.plan(goal).cost == 0.0
+
+
+def test_cells_off_the_map_are_refused() -> None:
+    inc = IncrementalPlanner(np.ones((3, 3)), (2, 2))
+    with pytest.raises(ValueError, match="off the map"):
+        inc.update(np.array([9]), np.array([1.0]))
+    with pytest.raises(ValueError, match="off the map"):
+        inc.update(np.array([-1]), np.array([1.0]))
+    with pytest.raises(ValueError, match=r"start \(3, 0\) is off the 3x3 map"):
+        inc.plan((3, 0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 20),
+    st.integers(1, 20),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([(0.025, 0.525), (0.025, 0.525, 276.0, 1.1e6), (1e-3, 1e9, np.inf)]),
+)
+def test_compiled_dijkstra_has_scipys_bits(rows: int, cols: int, seed: int, levels: tuple) -> None:
+    """The first search (compiled) against scipy's Dijkstra: the same floats, inf included."""
+    rng = np.random.default_rng(seed)
+    cost = rng.choice(levels, size=(rows, cols)) * rng.choice([1.0, 1.0 + 2**-40], (rows, cols))
+    goal = (int(rng.integers(rows)), int(rng.integers(cols)))
+    got = _kernels.dijkstra(cost.ravel(), goal[0] * cols + goal[1], rows, cols)
+    assert np.array_equal(got, cost_to_go(cost, goal).ravel())
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 30), st.sampled_from([0.0, 0.5, 1.0, 2.0, None]))))
+def test_indexed_heap_pops_the_least_key_then_cell(ops: list) -> None:
+    """Queue, re-key and remove in any order: the pops come out sorted by (key, cell), the order
+    the lazy heapq list gave."""
+    n = 31
+    hkey, hid = np.empty(n), np.empty(n, np.int64)
+    pos, hsize = np.full(n, -1, np.int64), np.zeros(1, np.int64)
+    live: dict[int, float] = {}
+    for cell, key in ops:
+        if key is None:
+            _kernels._heap_remove(hkey, hid, pos, hsize, cell)
+            live.pop(cell, None)
+        else:
+            _kernels._heap_set(hkey, hid, pos, hsize, cell, key)
+            live[cell] = key
+    popped = []
+    while hsize[0]:
+        popped.append((float(hkey[0]), int(_kernels._pop(hkey, hid, pos, hsize))))
+    assert popped == sorted((k, c) for c, k in live.items())
+    assert (pos == -1).all()
+
+
+def test_every_replan_of_an_episode_matches_full_dijkstra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A whole AS episode (maze): at every replan the incremental plan is the reference's."""
+    from tools.experiment import simulate
+    from world.scenario import load_scenario
+
+    calls = []
+    inner = IncrementalPlanner.plan
+
+    def checked(self: IncrementalPlanner, start: tuple[int, int]) -> Plan:
+        got = inner(self, start)
+        assert got == plan(self.cost.reshape(self.shape), start, self.goal)
+        calls.append(got)
+        return got
+
+    monkeypatch.setattr(IncrementalPlanner, "plan", checked)
+    simulate(load_scenario("maze"), 0, 0, ("AS",))
+    assert len(calls) > 50
