@@ -4,13 +4,16 @@ Every function here does, operation for operation, the float arithmetic the inte
 did (``g[m] + cost[m]``, the tie limit ``best + TIE_TOL·max(1, best)``, the path total summed from
 the start), compiled with ``@njit(cache=True)`` and without ``fastmath``: LLVM then neither
 reassociates nor contracts a multiply and an add into an FMA, so the bits are IEEE's, the same as
-numpy's and CPython's. Nothing here checks its arguments: :class:`IncrementalPlanner` validates
-indices and costs before calling (an index off the map would read or write outside an array).
+numpy's and CPython's (the tests compare the bits with scipy's Dijkstra and with the reference
+walk). Only :func:`check` checks arguments: :class:`IncrementalPlanner` calls it before handing
+indices to the others (an index off the map would read or write outside an array).
 
 The grid is 4-connected and row-major with ``cols`` columns; a cell's neighbours are visited in
 ``MOVES`` order (UP, DOWN, LEFT, RIGHT). The priority queue is an indexed binary min-heap over
 ``(key, cell)`` (``key`` first, the cell index breaking ties): three arrays of one entry per cell
-(``hkey``, ``hid``, and ``pos``, the heap slot of a cell or -1) and ``hsize[0]`` the number queued.
+(``hkey``, ``hid``, and ``pos``, the heap slot of a cell or -1) and the number queued, ``hn``,
+which the helpers take and return as a scalar (between calls it is kept in ``hsize[0]``: a
+scalar in a register, not an array element, is what makes the loops fast).
 It holds each cell at most once; its pop order is a function of the queued set alone (the least
 ``(key, cell)``), which is the order ``heapq`` gave the lazy list of ``(key, cell)`` tuples it
 replaces once its stale entries are skipped, so LPA* expands the same cells in the same order.
@@ -25,88 +28,66 @@ _INF = np.inf
 
 
 @njit(cache=True)
-def _less(k1: float, i1: int, k2: float, i2: int) -> bool:
-    return k1 < k2 or (k1 == k2 and i1 < i2)
-
-
-@njit(cache=True)
-def _sift_up(hkey, hid, pos, j):
-    k, i = hkey[j], hid[j]
+def _place(hkey, hid, pos, hn, j, k, i):
+    """Put ``(k, i)`` into the hole at slot ``j`` of the heap of ``hn`` entries, sifting it up or
+    down to where the heap order holds."""
     while j > 0:
         p = (j - 1) >> 1
-        if not _less(k, i, hkey[p], hid[p]):
+        if not (k < hkey[p] or (k == hkey[p] and i < hid[p])):
             break
-        hkey[j], hid[j] = hkey[p], hid[p]
+        hkey[j] = hkey[p]
+        hid[j] = hid[p]
         pos[hid[j]] = j
         j = p
-    hkey[j], hid[j] = k, i
-    pos[i] = j
-
-
-@njit(cache=True)
-def _sift_down(hkey, hid, pos, size, j):
-    k, i = hkey[j], hid[j]
     while True:
         c = 2 * j + 1
-        if c >= size:
+        if c >= hn:
             break
-        if c + 1 < size and _less(hkey[c + 1], hid[c + 1], hkey[c], hid[c]):
+        if c + 1 < hn and (
+            hkey[c + 1] < hkey[c] or (hkey[c + 1] == hkey[c] and hid[c + 1] < hid[c])
+        ):
             c += 1
-        if not _less(hkey[c], hid[c], k, i):
+        if not (hkey[c] < k or (hkey[c] == k and hid[c] < i)):
             break
-        hkey[j], hid[j] = hkey[c], hid[c]
+        hkey[j] = hkey[c]
+        hid[j] = hid[c]
         pos[hid[j]] = j
         j = c
-    hkey[j], hid[j] = k, i
+    hkey[j] = k
+    hid[j] = i
     pos[i] = j
 
 
 @njit(cache=True)
-def _heap_set(hkey, hid, pos, hsize, n, key):
-    """Queue cell ``n`` with ``key``, or move it there if it is queued already."""
+def _queue(hkey, hid, pos, hn, n, key):
+    """Queue cell ``n`` with ``key`` (or re-key it); returns the new size."""
     j = pos[n]
     if j < 0:
-        j = hsize[0]
-        hsize[0] = j + 1
-        hkey[j], hid[j] = key, n
-        pos[n] = j
-        _sift_up(hkey, hid, pos, j)
-    elif key != hkey[j]:
-        hkey[j] = key
-        _sift_up(hkey, hid, pos, j)
-        _sift_down(hkey, hid, pos, hsize[0], pos[n])
+        _place(hkey, hid, pos, hn + 1, hn, key, n)
+        return hn + 1
+    _place(hkey, hid, pos, hn, j, key, n)
+    return hn
 
 
 @njit(cache=True)
-def _heap_remove(hkey, hid, pos, hsize, n):
+def _dequeue(hkey, hid, pos, hn, n):
+    """Take cell ``n`` out of the queue if it is there; returns the new size."""
     j = pos[n]
     if j < 0:
-        return
+        return hn
     pos[n] = -1
-    last = hsize[0] - 1
-    hsize[0] = last
-    if j == last:
-        return
-    moved = hid[last]
-    hkey[j], hid[j] = hkey[last], moved
-    pos[moved] = j
-    _sift_up(hkey, hid, pos, j)
-    _sift_down(hkey, hid, pos, last, pos[moved])
+    hn -= 1
+    if j < hn:
+        _place(hkey, hid, pos, hn, j, hkey[hn], hid[hn])
+    return hn
 
 
 @njit(cache=True)
-def _pop(hkey, hid, pos, hsize):
-    n = hid[0]
-    _heap_remove(hkey, hid, pos, hsize, n)
-    return n
-
-
-@njit(cache=True)
-def _update_vertex(n, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
+def _update_vertex(n, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn):
     """LPA*'s UpdateVertex: ``rhs(n) = min over neighbours m of g(m) + cost(m)``, queued by
-    ``min(g, rhs)`` while inconsistent."""
+    ``min(g, rhs)`` while inconsistent. Returns the queue's new size."""
     if n == goal:
-        return
+        return hn
     best = _INF
     c = n % cols
     if n >= cols:
@@ -128,33 +109,46 @@ def _update_vertex(n, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
     rhs[n] = best
     gn = g[n]
     if gn != best:
-        _heap_set(hkey, hid, pos, hsize, n, gn if gn < best else best)
-    else:
-        _heap_remove(hkey, hid, pos, hsize, n)
+        return _queue(hkey, hid, pos, hn, n, gn if gn < best else best)
+    return _dequeue(hkey, hid, pos, hn, n)
 
 
 @njit(cache=True)
-def _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
+def _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn):
     """UpdateVertex on the neighbours of ``d`` (whose cost or ``g`` changed), in MOVES order."""
     c = d % cols
     if d >= cols:
-        _update_vertex(d - cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+        hn = _update_vertex(d - cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
     if d < rows * cols - cols:
-        _update_vertex(d + cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+        hn = _update_vertex(d + cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
     if c > 0:
-        _update_vertex(d - 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+        hn = _update_vertex(d - 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
     if c < cols - 1:
-        _update_vertex(d + 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+        hn = _update_vertex(d + 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+    return hn
+
+
+@njit(cache=True)
+def check(cells, costs, size):
+    """0 if every cell is on the map and every cost a number, 1 for a NaN, 2 for a cell off it."""
+    for k in range(cells.size):
+        if costs[k] != costs[k]:
+            return 1
+        if cells[k] < 0 or cells[k] >= size:
+            return 2
+    return 0
 
 
 @njit(cache=True)
 def update(cells, costs, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
     """Set ``cost[cells[k]] = costs[k]`` in order; each real change updates the neighbours."""
+    hn = hsize[0]
     for k in range(cells.size):
         d = cells[k]
         if cost[d] != costs[k]:
             cost[d] = costs[k]
-            _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+            hn = _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+    hsize[0] = hn
 
 
 @njit(cache=True)
@@ -162,51 +156,90 @@ def repair(start, margin, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
     """LPA*'s ComputeShortestPath until ``start`` is consistent and the least key exceeds
     ``g(start)·(1 + margin) + margin``. Returns the number of cells expanded."""
     expanded = 0
-    while hsize[0] > 0:
-        key = hkey[0]
+    hn = hsize[0]
+    while hn > 0:
         gs = g[start]
-        if gs == rhs[start] and key > gs * (1.0 + margin) + margin:
+        if gs == rhs[start] and hkey[0] > gs * (1.0 + margin) + margin:
             break
-        i = _pop(hkey, hid, pos, hsize)
+        i = hid[0]
+        hn = _dequeue(hkey, hid, pos, hn, i)
         expanded += 1
         if g[i] > rhs[i]:
             g[i] = rhs[i]
         else:
             g[i] = _INF
-            _update_vertex(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
-        _update_around(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
+            hn = _update_vertex(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+        hn = _update_around(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+    hsize[0] = hn
     return expanded
 
 
 @njit(cache=True)
 def dijkstra(cost, goal, rows, cols):
     """Every cell's cost-to-go: ``d(goal) = 0`` and ``d(n) = min over neighbours m of
-    d(m) + cost[m]`` (``inf`` where the goal cannot be reached), by Dijkstra from the goal."""
+    d(m) + cost[m]`` (``inf`` where the goal cannot be reached), by Dijkstra from the goal.
+
+    The heap is written out here rather than through :func:`_queue` / :func:`_dequeue`: the
+    calls, with their arrays, cost a third of the time on the full search."""
     size = rows * cols
     dist = np.full(size, _INF)
     hkey = np.empty(size)
     hid = np.empty(size, np.int64)
     pos = np.full(size, -1, np.int64)
-    hsize = np.zeros(1, np.int64)
     dist[goal] = 0.0
-    _heap_set(hkey, hid, pos, hsize, goal, 0.0)
+    hkey[0], hid[0], pos[goal], hn = 0.0, goal, 0, 1
     last = size - cols
-    while hsize[0] > 0:
-        n = _pop(hkey, hid, pos, hsize)
+    while hn > 0:
+        n = hid[0]  # settled: its distance is final
+        hn -= 1
+        if hn > 0:  # the last entry into the root's hole, sifted down
+            k, i, j = hkey[hn], hid[hn], 0
+            while True:
+                c = 2 * j + 1
+                if c >= hn:
+                    break
+                if c + 1 < hn and (
+                    hkey[c + 1] < hkey[c] or (hkey[c + 1] == hkey[c] and hid[c + 1] < hid[c])
+                ):
+                    c += 1
+                if not (hkey[c] < k or (hkey[c] == k and hid[c] < i)):
+                    break
+                hkey[j], hid[j] = hkey[c], hid[c]
+                pos[hid[j]] = j
+                j = c
+            hkey[j], hid[j], pos[i] = k, i, j
         v = dist[n] + cost[n]  # entering n from any of its neighbours
-        c = n % cols
-        if n >= cols and v < dist[n - cols]:
-            dist[n - cols] = v
-            _heap_set(hkey, hid, pos, hsize, n - cols, v)
-        if n < last and v < dist[n + cols]:
-            dist[n + cols] = v
-            _heap_set(hkey, hid, pos, hsize, n + cols, v)
-        if c > 0 and v < dist[n - 1]:
-            dist[n - 1] = v
-            _heap_set(hkey, hid, pos, hsize, n - 1, v)
-        if c < cols - 1 and v < dist[n + 1]:
-            dist[n + 1] = v
-            _heap_set(hkey, hid, pos, hsize, n + 1, v)
+        cn = n % cols
+        for t in range(4):  # MOVES order
+            if t == 0:
+                if n < cols:
+                    continue
+                m = n - cols
+            elif t == 1:
+                if n >= last:
+                    continue
+                m = n + cols
+            elif t == 2:
+                if cn == 0:
+                    continue
+                m = n - 1
+            else:
+                if cn == cols - 1:
+                    continue
+                m = n + 1
+            if v < dist[m]:  # a settled m has dist[m] <= dist[n] <= v
+                dist[m] = v
+                j = pos[m]
+                if j < 0:
+                    j, hn = hn, hn + 1
+                while j > 0:  # a lower key only moves up
+                    p = (j - 1) >> 1
+                    if not (v < hkey[p] or (v == hkey[p] and m < hid[p])):
+                        break
+                    hkey[j], hid[j] = hkey[p], hid[p]
+                    pos[hid[j]] = j
+                    j = p
+                hkey[j], hid[j], pos[m] = v, m, j
     return dist
 
 

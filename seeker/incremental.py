@@ -108,13 +108,14 @@ class IncrementalPlanner:
 
     def update(self, cells: IndexArray, costs: FloatArray) -> None:
         """Set the cost of the flat ``cells`` to ``costs`` (an unchanged value costs nothing)."""
-        cells = np.ascontiguousarray(cells, dtype=np.int64).ravel()
-        costs = np.ascontiguousarray(costs, dtype=np.float64).ravel()
+        cells = np.ascontiguousarray(cells, dtype=np.int64).reshape(-1)
+        costs = np.ascontiguousarray(costs, dtype=np.float64).reshape(-1)
         if cells.size != costs.size:
             raise ValueError(f"{cells.size} cells but {costs.size} costs")
-        if np.isnan(costs).any():
+        bad = _kernels.check(cells, costs, self.size)
+        if bad == 1:
             raise ValueError("the cost map holds NaN; every cell needs a cost (see planning_cost)")
-        if cells.size and (cells.min() < 0 or cells.max() >= self.size):
+        if bad == 2:
             raise ValueError(f"a cell index is off the map of {self.size} cells")
         if RESTART_FRACTION * cells.size > self.size:
             # most of a small map changed: one full search is cheaper than repairing it

@@ -169,18 +169,20 @@ def test_indexed_heap_pops_the_least_key_then_cell(ops: list) -> None:
     the lazy heapq list gave."""
     n = 31
     hkey, hid = np.empty(n), np.empty(n, np.int64)
-    pos, hsize = np.full(n, -1, np.int64), np.zeros(1, np.int64)
+    pos, hn = np.full(n, -1, np.int64), 0
     live: dict[int, float] = {}
     for cell, key in ops:
         if key is None:
-            _kernels._heap_remove(hkey, hid, pos, hsize, cell)
+            hn = _kernels._dequeue(hkey, hid, pos, hn, cell)
             live.pop(cell, None)
         else:
-            _kernels._heap_set(hkey, hid, pos, hsize, cell, key)
+            hn = _kernels._queue(hkey, hid, pos, hn, cell, key)
             live[cell] = key
     popped = []
-    while hsize[0]:
-        popped.append((float(hkey[0]), int(_kernels._pop(hkey, hid, pos, hsize))))
+    while hn:
+        cell = int(hid[0])
+        popped.append((float(hkey[0]), cell))
+        hn = _kernels._dequeue(hkey, hid, pos, hn, cell)
     assert popped == sorted((k, c) for c, k in live.items())
     assert (pos == -1).all()
 
