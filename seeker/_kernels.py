@@ -83,48 +83,59 @@ def _dequeue(hkey, hid, pos, hn, n):
 
 
 @njit(cache=True)
-def _update_vertex(n, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn):
-    """LPA*'s UpdateVertex: ``rhs(n) = min over neighbours m of g(m) + cost(m)``, queued by
-    ``min(g, rhs)`` while inconsistent. Returns the queue's new size."""
-    if n == goal:
-        return hn
-    best = _INF
-    c = n % cols
-    if n >= cols:
-        v = g[n - cols] + cost[n - cols]
-        if v < best:
-            best = v
-    if n < rows * cols - cols:
-        v = g[n + cols] + cost[n + cols]
-        if v < best:
-            best = v
+def _around(i, cols, last, todo, nt):
+    """Append the neighbours of ``i`` to ``todo[nt:]`` in MOVES order; returns the new count."""
+    c = i % cols
+    if i >= cols:
+        todo[nt] = i - cols
+        nt += 1
+    if i < last:
+        todo[nt] = i + cols
+        nt += 1
     if c > 0:
-        v = g[n - 1] + cost[n - 1]
-        if v < best:
-            best = v
+        todo[nt] = i - 1
+        nt += 1
     if c < cols - 1:
-        v = g[n + 1] + cost[n + 1]
-        if v < best:
-            best = v
-    rhs[n] = best
-    gn = g[n]
-    if gn != best:
-        return _queue(hkey, hid, pos, hn, n, gn if gn < best else best)
-    return _dequeue(hkey, hid, pos, hn, n)
+        todo[nt] = i + 1
+        nt += 1
+    return nt
 
 
 @njit(cache=True)
-def _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn):
-    """UpdateVertex on the neighbours of ``d`` (whose cost or ``g`` changed), in MOVES order."""
-    c = d % cols
-    if d >= cols:
-        hn = _update_vertex(d - cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
-    if d < rows * cols - cols:
-        hn = _update_vertex(d + cols, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
-    if c > 0:
-        hn = _update_vertex(d - 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
-    if c < cols - 1:
-        hn = _update_vertex(d + 1, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+def _revise(todo, nt, goal, cols, last, g, rhs, cost, hkey, hid, pos, hn):
+    """LPA*'s UpdateVertex on ``todo[:nt]`` in order: ``rhs(n) = min over neighbours m of
+    g(m) + cost(m)``, queued by ``min(g, rhs)`` while inconsistent. Returns the queue's size.
+
+    :func:`update` calls it once for all its cells (a call per cell, with its arrays, is slow).
+    """
+    for t in range(nt):
+        n = todo[t]
+        if n == goal:
+            continue
+        best = _INF
+        c = n % cols
+        if n >= cols:
+            v = g[n - cols] + cost[n - cols]
+            if v < best:
+                best = v
+        if n < last:
+            v = g[n + cols] + cost[n + cols]
+            if v < best:
+                best = v
+        if c > 0:
+            v = g[n - 1] + cost[n - 1]
+            if v < best:
+                best = v
+        if c < cols - 1:
+            v = g[n + 1] + cost[n + 1]
+            if v < best:
+                best = v
+        rhs[n] = best
+        gn = g[n]
+        if gn == best:
+            hn = _dequeue(hkey, hid, pos, hn, n)  # consistent: out of the queue
+            continue
+        hn = _queue(hkey, hid, pos, hn, n, gn if gn < best else best)
     return hn
 
 
@@ -141,35 +152,86 @@ def check(cells, costs, size):
 
 @njit(cache=True)
 def update(cells, costs, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
-    """Set ``cost[cells[k]] = costs[k]`` in order; each real change updates the neighbours."""
-    hn = hsize[0]
+    """Set ``cost[cells[k]] = costs[k]``; the neighbours of each real change get UpdateVertex,
+    once all costs are set (their final ``rhs`` is the same as updating after each change)."""
+    last = rows * cols - cols
+    todo = np.empty(4 * cells.size + 1, np.int64)
+    nt = 0
     for k in range(cells.size):
         d = cells[k]
         if cost[d] != costs[k]:
             cost[d] = costs[k]
-            hn = _update_around(d, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
-    hsize[0] = hn
+            nt = _around(d, cols, last, todo, nt)
+    hsize[0] = _revise(todo, nt, goal, cols, last, g, rhs, cost, hkey, hid, pos, hsize[0])
 
 
 @njit(cache=True)
 def repair(start, margin, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
     """LPA*'s ComputeShortestPath until ``start`` is consistent and the least key exceeds
-    ``g(start)·(1 + margin) + margin``. Returns the number of cells expanded."""
+    ``g(start)·(1 + margin) + margin``. Returns the number of cells expanded.
+
+    The hot loop, so UpdateVertex (:func:`_revise`) and the queue's operations are written out
+    here around :func:`_place`: each level of calls, with its arrays, costs about as much as the
+    work (measured: this loop is twice as fast as the same one through the helpers)."""
     expanded = 0
     hn = hsize[0]
+    last = rows * cols - cols
+    todo = np.empty(5, np.int64)
     while hn > 0:
         gs = g[start]
         if gs == rhs[start] and hkey[0] > gs * (1.0 + margin) + margin:
             break
         i = hid[0]
-        hn = _dequeue(hkey, hid, pos, hn, i)
+        pos[i] = -1
+        hn -= 1
+        if hn > 0:
+            _place(hkey, hid, pos, hn, 0, hkey[hn], hid[hn])
         expanded += 1
+        nt = 0
         if g[i] > rhs[i]:
-            g[i] = rhs[i]
+            g[i] = rhs[i]  # consistent now: only its neighbours need UpdateVertex
         else:
-            g[i] = _INF
-            hn = _update_vertex(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
-        hn = _update_around(i, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hn)
+            g[i] = _INF  # itself and its neighbours
+            todo[0] = i
+            nt = 1
+        nt = _around(i, cols, last, todo, nt)
+        for t in range(nt):
+            n = todo[t]
+            if n == goal:
+                continue
+            best = _INF
+            c = n % cols
+            if n >= cols:
+                v = g[n - cols] + cost[n - cols]
+                if v < best:
+                    best = v
+            if n < last:
+                v = g[n + cols] + cost[n + cols]
+                if v < best:
+                    best = v
+            if c > 0:
+                v = g[n - 1] + cost[n - 1]
+                if v < best:
+                    best = v
+            if c < cols - 1:
+                v = g[n + 1] + cost[n + 1]
+                if v < best:
+                    best = v
+            rhs[n] = best
+            gn = g[n]
+            j = pos[n]
+            if gn != best:
+                key = gn if gn < best else best
+                if j < 0:
+                    hn += 1
+                    _place(hkey, hid, pos, hn, hn - 1, key, n)
+                elif key != hkey[j]:
+                    _place(hkey, hid, pos, hn, j, key, n)
+            elif j >= 0:
+                pos[n] = -1
+                hn -= 1
+                if j < hn:
+                    _place(hkey, hid, pos, hn, j, hkey[hn], hid[hn])
     hsize[0] = hn
     return expanded
 
