@@ -15,7 +15,9 @@ Why the paths are exactly the reference's, tie-breaking included:
    positive costs the float Bellman equation ``d(n) = min_m fl(d(m) + cost[m])``, ``d(goal) = 0``
    has one solution (take the least value where two solutions differ: its minimising neighbour
    is strictly smaller, so both agree there, a contradiction), and Dijkstra's result is that
-   solution, so a consistent cell's ``g`` is the reference's distance to the bit.
+   solution, so a consistent cell's ``g`` is the reference's distance to the bit. ("Positive"
+   means no sum rounds back to its first term, ``fl(d + c) > d``: with every cost ``≥ a`` this
+   holds while distances stay below ``a·2⁵³``, ≈ 2·10¹⁴ for ``a = 0.025``.)
 2. *Every cell the walk can compare is exact.* The search stops only when the start is
    consistent and the queue's least key exceeds ``L = g(start)·(1 + STOP_MARGIN) + STOP_MARGIN``.
    By LPA*'s invariant, a cell whose ``g`` is below the least key is consistent and exact; and a
@@ -36,7 +38,8 @@ bits: with costs ``≥ 0`` and a float addition that is monotone (``a ≤ b ⇒ 
 ``fl(a + c) ≥ a``), every exact Dijkstra settles each cell at the least, over the paths to the
 goal, of the path's float sum accumulated from the goal (the usual proof goes through with
 ``≥`` for ``>``), a number that depends on the costs only, not on the queue or its ties; it is
-also the float Bellman solution of (1).
+also the float Bellman solution of (1). The repair's queue pops the least ``(key, cell)`` as the
+``heapq`` list of tuples did, so even the cells it expands are the interpreted code's.
 
 The state lives in numpy arrays (``cost``, ``g``, ``rhs`` and an indexed heap, one entry per
 cell) and the loops (the repair, the vertex updates of :meth:`~IncrementalPlanner.update`, the
