@@ -50,9 +50,15 @@ T_MAX = 60
 
 
 def _free_near(truth: np.ndarray, cell: tuple[int, int], eps: float) -> tuple[int, int]:
-    """The free cell (x ≤ ε, not on the border) nearest to ``cell``."""
+    """The free cell (x ≤ ε, not on the border) nearest to ``cell`` in the largest 4-connected
+    free region, so that a start and a goal picked this way are joined (a scaled map's rooms need
+    not connect where the 64² map's did)."""
+    from scipy.ndimage import label
+
     free = truth <= eps
     free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+    lab, _ = label(free)  # the default structure is the 4-neighbourhood
+    free = lab == np.argmax(np.bincount(lab.ravel())[1:]) + 1
     r, c = np.nonzero(free)
     i = int(np.argmin((r - cell[0]) ** 2 + (c - cell[1]) ** 2))
     return int(r[i]), int(c[i])
@@ -78,10 +84,9 @@ def scaled_doc(size: int, after: int, t_max: int = T_MAX) -> dict[str, Any]:
     }
     truth = build_map(MapSpec(generator="realistic", size=(size, size), seed=base.map.seed))
     scale = lambda c: (round(c[0] * k), round(c[1] * k))  # noqa: E731
-    doc["seeker"] |= {
-        "start": list(_free_near(truth, scale(base.seeker_start), base.epsilon)),
-        "goal": list(_free_near(truth, scale(base.goal), base.epsilon)),
-    }
+    start = _free_near(truth, scale(base.seeker_start), base.epsilon)
+    goal = _free_near(truth, scale(base.goal), base.epsilon)
+    doc["seeker"] |= {"start": list(start), "goal": list(goal)}
     doc["supporter"]["start"] = list(scale(base.supporter_route[0]))
     return doc
 
