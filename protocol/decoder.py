@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
+from . import grouping
 from .errors import SolverError
 from .knowledge import FloatArray, IndexArray, Knowledge, Rows
 from .qp import WarmStarts, solve_box_qp, solve_component
@@ -133,7 +133,7 @@ class Decoder:
         if multi.any():
             e_rid, e_cell = red.rid[multi], red.cell[multi]
             e_lab = row_label[e_rid]
-            order = np.lexsort((e_cell, e_rid, e_lab))
+            order = grouping.by_label(e_rid, e_cell, e_lab, len(rows))  # by (label, row, cell)
             e_rid, e_cell, e_lab = e_rid[order], e_cell[order], e_lab[order]
             cuts = np.flatnonzero(np.diff(e_lab)) + 1
             for r_part, c_part in zip(np.split(e_rid, cuts), np.split(e_cell, cuts), strict=True):
@@ -203,8 +203,7 @@ class _Component:
 
     @staticmethod
     def of(rid: IndexArray, cell: IndexArray, lo_all: FloatArray, hi_all: FloatArray) -> _Component:
-        var_ids, col = np.unique(cell, return_inverse=True)
-        row_ids, row = np.unique(rid, return_inverse=True)
+        var_ids, col, row_ids, row = grouping.component_index(rid, cell)  # rid non-decreasing
         lo, hi = lo_all[row_ids], hi_all[row_ids]
         key = b"".join(
             (var_ids.tobytes(), rid.tobytes(), cell.tobytes(), lo.tobytes(), hi.tobytes())
@@ -267,13 +266,15 @@ class Base:
             one = self.single[red.rid]
             x[red.cell[one]] = (s / u)[red.rid[one]]
             e_lab = label[red.rid]
-            self.label_cells, first = np.unique(red.cell, return_index=True)
-            self.labels = e_lab[first]  # every entry of a cell has the cell's one label
-            order = np.lexsort((red.cell, red.rid, e_lab))
+            self.label_cells, at = grouping.dense(red.cell)
+            self.labels = np.empty(self.label_cells.size, dtype=np.int64)
+            self.labels[at] = e_lab  # every entry of a cell has the cell's one label
+            order = grouping.by_label(red.rid, red.cell, e_lab, self.n_rows)
             self.rid, self.cell, e_lab = red.rid[order], red.cell[order], e_lab[order]
             # entries of label L are rid/cell[start[L]:start[L+1]], sorted by (row, cell)
             self.start = np.searchsorted(e_lab, np.arange(self.n_rows + 1))
-            for lab in np.unique(e_lab[~self.single[self.rid]]).tolist():
+            multi = np.bincount(e_lab[~self.single[self.rid]], minlength=self.n_rows)
+            for lab in np.flatnonzero(multi).tolist():
                 a, b = self.start[lab], self.start[lab + 1]
                 self.multi[lab] = _Component.of(self.rid[a:b], self.cell[a:b], red.lo, red.hi)
         self.x = x
@@ -300,9 +301,9 @@ class Base:
         # group the new rows with the components they touch: nodes are new rows, then the
         # touched components and the new unknown cells that no old row holds
         node = np.where(touched_lab >= 0, touched_lab, n_base + red.cell)
-        keys, inv = np.unique(node, return_inverse=True)
+        keys, inv = grouping.dense(node)
         n_new = len(extra)
-        group = np.asarray(_union_find(n_new + keys.size, red.rid, n_new + inv.ravel()))
+        group = np.asarray(_union_find(n_new + keys.size, red.rid, n_new + inv))
         active = red.u > 0
         lo_all, hi_all = np.concatenate((self.lo, red.lo)), np.concatenate((self.hi, red.hi))
         touched_set: set[int] = set()
@@ -322,7 +323,9 @@ class Base:
                 continue
             touched_set.update(labels)
             closed_form -= int(sum(self.single[self.rid[self.start[lab]]] for lab in labels))
-            mine = np.isin(red.rid, new_rows)
+            flag = np.zeros(n_new, dtype=bool)
+            flag[new_rows] = True
+            mine = flag[red.rid]
             rid = np.concatenate(
                 [self.rid[self.start[lab] : self.start[lab + 1]] for lab in labels]
                 + [red.rid[mine] + n_base]
@@ -331,7 +334,7 @@ class Base:
                 [self.cell[self.start[lab] : self.start[lab + 1]] for lab in labels]
                 + [red.cell[mine]]
             )
-            order = np.lexsort((cell, rid))
+            order = grouping.pair_order(rid, cell)  # by (row, cell)
             comp = _Component.of(rid[order], cell[order], lo_all, hi_all)
             cached += self.decoder._place(comp, x, pending)
         return self._untouched(x, touched_set, pending, cached, closed_form, t0)
@@ -375,26 +378,12 @@ def _union_find(n: int, a: IndexArray, b: IndexArray) -> list[int]:
 def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:
     """The component of every row (rows sharing an unknown cell, transitively).
 
-    The graph holds only the unknown cells some row contains (numbered in cell order, so the
-    components come out in the order a graph over every cell of the map would give them): its
-    size follows the rows, not the map. ``n_cells`` is kept for the callers.
+    Labels are numbered in the order of each component's smallest unknown cell (then the rows
+    without an unknown cell, in row order), or are the row index when no unknown cell lies in
+    two rows (e.g. FI). Union-find over the rows' entries (:func:`protocol.grouping.row_labels`):
+    the work follows the rows, not the map. ``n_cells`` is kept for the callers.
     """
-    cells, inverse = np.unique(red.cell, return_inverse=True)
-    if cells.size == red.cell.size:
-        return np.arange(n_rows)  # no unknown cell in two rows (e.g. FI): one row per component
-    m = cells.size
-    inverse = inverse.ravel()
-    # bipartite graph cells (0..M-1) — rows (M..M+R-1); CSR built directly: node c < M lists
-    # the rows holding cell c
-    order = np.argsort(inverse, kind="stable")
-    indptr = np.zeros(m + n_rows + 1, dtype=np.int32)
-    np.cumsum(np.bincount(inverse, minlength=m + n_rows), out=indptr[1:])
-    g = sp.csr_matrix(
-        (np.ones(red.cell.size), (m + red.rid[order]).astype(np.int32), indptr),
-        shape=(m + n_rows, m + n_rows),
-    )
-    label = connected_components(g, directed=False)[1][m:]
-    return np.unique(label, return_inverse=True)[1].ravel().astype(np.int64)  # 0, 1, ... in order
+    return grouping.row_labels(red.rid, red.cell, n_rows)
 
 
 def decode_reference(k: Knowledge, extra: Rows | None = None) -> FloatArray:

@@ -47,6 +47,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack, solve_triangular
 
 from .errors import SolverError
+from .grouping import cell_classes
 
 FloatArray = npt.NDArray[np.float64]
 StateArray = npt.NDArray[np.int8]  # −1 at the lower bound, 0 free, +1 at the upper bound
@@ -86,13 +87,15 @@ def solve(
 ) -> QPResult:
     """The exact optimum, canonically polished (module docstring); ``fallback()`` is Clarabel."""
     m, n = a.shape
-    u_rows = a / np.sqrt(w)
+    s = np.sqrt(w)
+    u_rows = a / s
+    mid = PRIOR * a.sum(axis=1)
     iterations = 0
     tries: list[tuple[str, StateArray | None, StateArray | None]] = [("cold", None, None)]
     if rows0 is not None and cols0 is not None and (rows0.any() or cols0.any()):
         tries.insert(0, ("warm", rows0, cols0))
     for method, r0, c0 in tries:
-        got = _daqp(a, u_rows, lo, hi, w, r0, c0)
+        got = _daqp(u_rows, s, mid, lo, hi, r0, c0)
         if got is None:
             continue
         x1, lam, it = got
@@ -107,20 +110,19 @@ def solve(
 
 
 def _daqp(
-    a: FloatArray,
     u_rows: FloatArray,
+    s: FloatArray,
+    mid: FloatArray,
     lo: FloatArray,
     hi: FloatArray,
-    w: FloatArray,
     rows0: StateArray | None,
     cols0: StateArray | None,
 ) -> tuple[FloatArray, FloatArray, int] | None:
     """DAQP on ``min ½|u|²``, ``u = √w (x − ½)``: ``(x, λ, iterations)`` or ``None``.
 
-    λ is DAQP's (bounds first, then rows; positive at an upper bound)."""
-    m, n = a.shape
-    s = np.sqrt(w)
-    mid = PRIOR * a.sum(axis=1)
+    ``u_rows = A / √w``, ``s = √w``, ``mid = ½·A·1``. λ is DAQP's (bounds first, then rows;
+    positive at an upper bound)."""
+    m, n = u_rows.shape
     upper = np.concatenate((PRIOR * s, hi - mid))
     lower = np.concatenate((-PRIOR * s, lo - mid))
     sense = np.zeros(n + m, dtype=np.intc)
@@ -151,23 +153,34 @@ def _certified(
 ) -> FloatArray | None:
     """The canonical polish of an exact answer ``x1`` (row multipliers ``lam``), or ``None``
     unless ``x1`` satisfies the KKT conditions and the polish is consistent with it."""
-    if not kkt_ok(a, lo, hi, w, x1, lam):
+    ax1 = a @ x1  # each point's row sums, formed once for every test below
+    if not kkt_ok(a, lo, hi, w, x1, lam, ax1):
         return None
-    rows, cols = canonical(a, lo, hi, x1)
+    rows, cols = canonical(a, lo, hi, x1, ax=ax1)
     x = polish(a, lo, hi, w, rows, cols)
-    if np.abs(x - x1).max() > ACTIVE_TOL or not _feasible(a, lo, hi, x, KKT_TOL):
+    if np.abs(x - x1).max() > ACTIVE_TOL:
         return None
-    again = canonical(a, lo, hi, x)
+    ax = a @ x
+    if not _feasible(a, lo, hi, x, KKT_TOL, ax):
+        return None
+    again = canonical(a, lo, hi, x, ax=ax)
     if not (np.array_equal(again[0], rows) and np.array_equal(again[1], cols)):
         return None
     return np.clip(x, 0.0, 1.0)
 
 
 def canonical(
-    a: FloatArray, lo: FloatArray, hi: FloatArray, x: FloatArray, tol: float = ACTIVE_TOL
+    a: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    x: FloatArray,
+    tol: float = ACTIVE_TOL,
+    ax: FloatArray | None = None,
 ) -> tuple[StateArray, StateArray]:
-    """The active set read off a solution ``x``: every constraint within ``tol``."""
-    ax = a @ x
+    """The active set read off a solution ``x``: every constraint within ``tol``
+    (``ax``: ``a @ x`` if the caller has it)."""
+    if ax is None:
+        ax = a @ x
     rows = np.where(ax >= hi - tol, 1, np.where(ax <= lo + tol, -1, 0)).astype(np.int8)
     cols = np.where(x >= 1.0 - tol, 1, np.where(x <= tol, -1, 0)).astype(np.int8)
     return rows, cols
@@ -209,14 +222,21 @@ def polish(
 
 
 def kkt_ok(
-    a: FloatArray, lo: FloatArray, hi: FloatArray, w: FloatArray, x: FloatArray, lam: FloatArray
+    a: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    w: FloatArray,
+    x: FloatArray,
+    lam: FloatArray,
+    ax: FloatArray | None = None,
 ) -> bool:
     """``x`` with the row multipliers ``lam`` satisfies the KKT conditions (to :data:`KKT_TOL`);
-    the bounds' multipliers follow from stationarity."""
-    if not _feasible(a, lo, hi, x, KKT_TOL):
+    the bounds' multipliers follow from stationarity (``ax``: ``a @ x`` if the caller has it)."""
+    if ax is None:
+        ax = a @ x
+    if not _feasible(a, lo, hi, x, KKT_TOL, ax):
         return False
     scale = _scale(lo, hi)
-    ax = a @ x
     lscale = 1.0 + np.abs(lam).max()
     tol = KKT_TOL * lscale
     at_hi, at_lo = ax >= hi - KKT_TOL * scale, ax <= lo + KKT_TOL * scale
@@ -234,8 +254,9 @@ def _scale(lo: FloatArray, hi: FloatArray) -> float:
     return 1.0 + float(np.abs(hi).max()) + float(np.abs(lo).max())
 
 
-def _feasible(a: FloatArray, lo: FloatArray, hi: FloatArray, x: FloatArray, tol: float) -> bool:
-    ax = a @ x
+def _feasible(
+    a: FloatArray, lo: FloatArray, hi: FloatArray, x: FloatArray, tol: float, ax: FloatArray
+) -> bool:
     slack = tol * _scale(lo, hi)
     return bool(
         (ax >= lo - slack).all()
@@ -286,21 +307,12 @@ def solve_component(
     (exact, history-independent), warm-started from ``warm`` (the states of the rows
     ``row_ids`` and cells ``cell_ids`` in earlier solves), with Clarabel as its fallback.
     """
-    order = np.lexsort((row, col))
-    col_s, row_s = col[order], row[order]
-    # each variable's sorted rows as a padded line; identical lines = one class (exact grouping)
-    degree = np.bincount(col_s, minlength=n_vars)
-    start = np.concatenate(([0], np.cumsum(degree)[:-1]))
-    lines = np.full((n_vars, int(degree.max())), -1, dtype=np.int64)
-    lines[col_s, np.arange(col_s.size) - start[col_s]] = row_s
-    _, first, inverse = np.unique(lines, axis=0, return_index=True, return_inverse=True)
-    rank = np.empty(first.size, dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(first.size)  # classes in order of appearance
-    cls = rank[inverse.ravel()]
-    size = np.bincount(cls, minlength=first.size).astype(np.float64)
-    rep = np.sort(first)  # the first variable of each class, in class order
+    # classes (variables with identical row sets) in order of their first variable, exact
+    cls, rep = cell_classes(row, col, n_rows, n_vars)
+    size = np.bincount(cls, minlength=rep.size).astype(np.float64)
     a = np.zeros((n_rows, rep.size))
-    a[row, cls[col]] = size[cls[col]]
+    c_of = cls[col]
+    a[row, c_of] = size[c_of]
     rows0 = cols0 = None
     if warm is not None and row_ids is not None and cell_ids is not None:
         rows0, cols0 = warm.guess(row_ids, cell_ids[rep])
