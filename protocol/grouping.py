@@ -24,23 +24,103 @@ def _find(parent: IndexArray, i: int) -> int:
     return i
 
 
-@njit(cache=True)
+def _span_ok(key: IndexArray) -> tuple[int, int] | None:
+    """``(min, max − min + 1)`` of ``key`` when a counting pass over that range is cheap."""
+    lo, hi = int(key.min()), int(key.max())
+    span = hi - lo + 1
+    return (lo, span) if span <= 8 * key.size + 4096 else None
+
+
 def dense(cell: IndexArray) -> tuple[IndexArray, IndexArray]:
-    """``np.unique(cell, return_inverse=True)``: the sorted distinct cells and each entry's."""
-    order = np.argsort(cell, kind="mergesort")
-    inverse = np.empty(cell.size, dtype=np.int64)
+    """``np.unique(cell, return_inverse=True)``: the sorted distinct cells and each entry's
+    index among them (flags over the cells' range, or ``np.unique`` where that range is wide)."""
+    if not cell.size:
+        return cell.copy(), np.zeros(0, dtype=np.int64)
+    got = _span_ok(cell)
+    if got is None:
+        uniq, inverse = np.unique(cell, return_inverse=True)
+        return uniq, inverse.ravel()
+    return _dense_flags(cell, got[0], got[1])
+
+
+@njit(cache=True)
+def _dense_flags(cell: IndexArray, lo: int, span: int) -> tuple[IndexArray, IndexArray]:
+    slot = np.zeros(span, dtype=np.int64)
+    for k in range(cell.size):
+        slot[cell[k] - lo] = 1
     uniq = np.empty(cell.size, dtype=np.int64)
     m = 0
-    for k in range(order.size):
-        c = cell[order[k]]
-        if m == 0 or uniq[m - 1] != c:
-            uniq[m] = c
+    for j in range(span):
+        if slot[j]:
+            uniq[m] = lo + j
+            slot[j] = m
             m += 1
-        inverse[order[k]] = m - 1
+    inverse = np.empty(cell.size, dtype=np.int64)
+    for k in range(cell.size):
+        inverse[k] = slot[cell[k] - lo]
     return uniq[:m].copy(), inverse
 
 
 @njit(cache=True)
+def _counting(key: IndexArray, lo: int, span: int, order: IndexArray) -> IndexArray:
+    """``order`` stably re-sorted by ``key`` (a counting sort over ``[lo, lo + span)``)."""
+    count = np.zeros(span + 1, dtype=np.int64)
+    for k in range(order.size):
+        count[key[order[k]] - lo + 1] += 1
+    for j in range(span):
+        count[j + 1] += count[j]
+    out = np.empty(order.size, dtype=np.int64)
+    for k in range(order.size):
+        e = order[k]
+        at = key[e] - lo
+        out[count[at]] = e
+        count[at] += 1
+    return out
+
+
+def lex_order(*keys: IndexArray) -> IndexArray:
+    """``np.lexsort(keys)`` (the last key primary, ties in position order): one stable counting
+    pass per key, or ``np.lexsort`` itself where a key's range is wide."""
+    n = keys[0].size
+    if not n:
+        return np.zeros(0, dtype=np.int64)
+    spans = [_span_ok(k) for k in keys]
+    if any(sp is None for sp in spans):
+        return np.lexsort(keys)
+    order = np.arange(n)
+    for k, sp in zip(keys, spans, strict=True):
+        assert sp is not None
+        order = _counting(k, sp[0], sp[1], order)
+    return order
+
+
+@njit(cache=True)
+def _presorted(major: IndexArray, minor: IndexArray) -> bool:
+    """The pairs ``(major, minor)`` strictly increase (already in lexicographic order)."""
+    for k in range(1, major.size):
+        if major[k] < major[k - 1] or (major[k] == major[k - 1] and minor[k] <= minor[k - 1]):
+            return False
+    return True
+
+
+def pair_order(major: IndexArray, minor: IndexArray) -> IndexArray:
+    """``np.lexsort((minor, major))`` (the identity when the pairs are in order already)."""
+    if _presorted(major, minor):
+        return np.arange(major.size)
+    return np.lexsort((minor, major))
+
+
+def by_label(rid: IndexArray, cell: IndexArray, lab: IndexArray, n_rows: int) -> IndexArray:
+    """``np.lexsort((cell, rid, lab))`` (``n_rows`` is kept for the callers): when the entries
+    are in (row, cell) order already, as the rows' entries usually are, a single stable counting
+    pass by label."""
+    if rid.size and _presorted(rid, cell):
+        got = _span_ok(lab)
+        if got is not None:
+            return _counting(lab, got[0], got[1], np.arange(rid.size))
+    return lex_order(cell, rid, lab)
+
+
 def row_labels(rid: IndexArray, cell: IndexArray, n_rows: int) -> IndexArray:
     """The component label of every row: rows sharing a cell are joined, transitively.
 
@@ -51,9 +131,13 @@ def row_labels(rid: IndexArray, cell: IndexArray, n_rows: int) -> IndexArray:
     cells, inverse = dense(cell)
     if cells.size == cell.size:
         return np.arange(n_rows)
-    m = cells.size
+    return _union_rows(rid, inverse, cells.size, n_rows)
+
+
+@njit(cache=True)
+def _union_rows(rid: IndexArray, inverse: IndexArray, m: int, n_rows: int) -> IndexArray:
     parent = np.arange(m + n_rows)
-    for k in range(cell.size):  # union by the smaller root: a root is its component's minimum
+    for k in range(rid.size):  # union by the smaller root: a root is its component's minimum
         ri, rj = _find(parent, inverse[k]), _find(parent, m + rid[k])
         if ri != rj:
             if ri < rj:
@@ -72,65 +156,16 @@ def row_labels(rid: IndexArray, cell: IndexArray, n_rows: int) -> IndexArray:
     return out
 
 
-@njit(cache=True)
-def by_label(rid: IndexArray, cell: IndexArray, lab: IndexArray, n_labels: int) -> IndexArray:
-    """``np.lexsort((cell, rid, lab))`` for ``rid`` non-decreasing: sort each row's run by
-    cell (stably), then a stable counting sort by label."""
-    n = rid.size
-    pre = np.empty(n, dtype=np.int64)
-    a = 0
-    while a < n:
-        b = a + 1
-        while b < n and rid[b] == rid[a]:
-            b += 1
-        pre[a:b] = a + np.argsort(cell[a:b], kind="mergesort")
-        a = b
-    count = np.zeros(n_labels + 1, dtype=np.int64)
-    for k in range(n):
-        count[lab[k] + 1] += 1
-    for j in range(n_labels):
-        count[j + 1] += count[j]
-    out = np.empty(n, dtype=np.int64)
-    for k in range(n):
-        e = pre[k]
-        out[count[lab[e]]] = e
-        count[lab[e]] += 1
-    return out
-
-
-@njit(cache=True)
 def component_index(
     rid: IndexArray, cell: IndexArray
 ) -> tuple[IndexArray, IndexArray, IndexArray, IndexArray]:
-    """``np.unique`` with ``return_inverse`` of the cells and of ``rid`` (non-decreasing):
-    ``(var_ids, col, row_ids, row)``."""
+    """``np.unique`` with ``return_inverse`` of the cells and of ``rid`` (non-decreasing, not
+    empty): ``(var_ids, col, row_ids, row)``."""
     var_ids, col = dense(cell)
-    n = rid.size
-    row = np.empty(n, dtype=np.int64)
-    row_ids = np.empty(n, dtype=np.int64)
-    m = 0
-    for k in range(n):
-        if m == 0 or row_ids[m - 1] != rid[k]:
-            row_ids[m] = rid[k]
-            m += 1
-        row[k] = m - 1
-    return var_ids, col, row_ids[:m].copy(), row
-
-
-@njit(cache=True)
-def pair_order(major: IndexArray, minor: IndexArray) -> IndexArray:
-    """``np.lexsort((minor, major))``: a stable sort by ``major``, then each run by ``minor``."""
-    order = np.argsort(major, kind="mergesort")
-    n = order.size
-    a = 0
-    while a < n:
-        b = a + 1
-        while b < n and major[order[b]] == major[order[a]]:
-            b += 1
-        run = order[a:b].copy()
-        order[a:b] = run[np.argsort(minor[run], kind="mergesort")]
-        a = b
-    return order
+    new = np.empty(rid.size, dtype=bool)
+    new[0] = True
+    np.not_equal(rid[1:], rid[:-1], out=new[1:])
+    return var_ids, col, rid[new], np.cumsum(new) - 1
 
 
 @njit(cache=True)
@@ -145,7 +180,15 @@ def cell_classes(
     stamp = np.full(cap, -1, dtype=np.int64)  # the row that last split a class ...
     split = np.empty(cap, dtype=np.int64)  # ... and the class its members moved to
     seen = np.full(n_vars, -1, dtype=np.int64)
-    order = np.argsort(row, kind="mergesort")
+    count = np.zeros(n_rows + 1, dtype=np.int64)  # entries by row: a counting sort
+    for k in range(row.size):
+        count[row[k] + 1] += 1
+    for r in range(n_rows):
+        count[r + 1] += count[r]
+    order = np.empty(row.size, dtype=np.int64)
+    for k in range(row.size):
+        order[count[row[k]]] = k
+        count[row[k]] += 1
     fresh = 1
     for k in range(order.size):
         r, v = row[order[k]], col[order[k]]

@@ -16,6 +16,8 @@ def _rows(rng: np.random.Generator, n_rows: int, n_cells: int) -> tuple[np.ndarr
     for r in range(n_rows):
         k = int(rng.integers(0, 6))
         cs = rng.choice(n_cells, size=min(k, n_cells), replace=False)
+        if r % 2:  # the rows' usual case: cells in order (the compiled fast paths)
+            cs = np.sort(cs)
         rid += [r] * cs.size
         cell += cs.tolist()
     return np.array(rid, dtype=np.int64), np.array(cell, dtype=np.int64)
@@ -36,6 +38,10 @@ def test_kernels_match_numpy(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n_rows, n_cells = int(rng.integers(1, 30)), int(rng.integers(1, 40))
     rid, cell = _rows(rng, n_rows, n_cells)
+    if seed % 3 == 0:  # every row's cells in order: the presorted paths
+        cell = cell[np.lexsort((cell, rid))]
+    if seed % 5 == 0:  # cells far apart: the wide-range fallbacks
+        cell = cell * 100_003
     lab = grouping.row_labels(rid, cell, n_rows)
     assert np.array_equal(lab, _labels_numpy(rid, cell, n_rows))
     e_lab = lab[rid]
@@ -55,3 +61,6 @@ def test_kernels_match_numpy(seed: int) -> None:
     assert cls.tolist() == want
     assert rep.tolist() == [want.index(c) for c in range(len(first))]
     assert np.array_equal(grouping.pair_order(e_lab, cell), np.lexsort((cell, e_lab)))
+    assert np.array_equal(grouping.pair_order(rid, cell), np.lexsort((cell, rid)))
+    keys = (cell, rid, rng.integers(0, 7, rid.size))
+    assert np.array_equal(grouping.lex_order(*keys), np.lexsort(keys))
