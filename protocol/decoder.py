@@ -303,7 +303,7 @@ class Base:
         node = np.where(touched_lab >= 0, touched_lab, n_base + red.cell)
         keys, inv = grouping.dense(node)
         n_new = len(extra)
-        group = np.asarray(_union_find(n_new + keys.size, red.rid, n_new + inv))
+        group = grouping.union_roots(n_new + keys.size, red.rid, n_new + inv)
         active = red.u > 0
         lo_all, hi_all = np.concatenate((self.lo, red.lo)), np.concatenate((self.hi, red.hi))
         touched_set: set[int] = set()
@@ -353,26 +353,6 @@ class Base:
             if lab not in touched:
                 cached += self.decoder._place(comp, x, pending)
         return Partial(x, pending, cached, closed_form, t0)
-
-
-def _union_find(n: int, a: IndexArray, b: IndexArray) -> list[int]:
-    """The component root of each of ``n`` nodes joined by the edges ``a[i] — b[i]``.
-
-    For the few dozen nodes of one candidate, plain Python beats building a scipy graph.
-    """
-    parent = list(range(n))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in zip(a.tolist(), b.tolist(), strict=True):
-        ri, rj = find(i), find(j)
-        if ri != rj:
-            parent[max(ri, rj)] = min(ri, rj)
-    return [find(i) for i in range(n)]
 
 
 def _row_labels(red: _Reduced, n_rows: int, n_cells: int) -> IndexArray:

@@ -135,6 +135,20 @@ def row_labels(rid: IndexArray, cell: IndexArray, n_rows: int) -> IndexArray:
 
 
 @njit(cache=True)
+def union_roots(n: int, a: IndexArray, b: IndexArray) -> IndexArray:
+    """The component root (its smallest node) of each of ``n`` nodes joined by ``a[i] — b[i]``."""
+    parent = np.arange(n)
+    for k in range(a.size):
+        ri, rj = _find(parent, a[k]), _find(parent, b[k])
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        out[i] = _find(parent, i)
+    return out
+
+
+@njit(cache=True)
 def _union_rows(rid: IndexArray, inverse: IndexArray, m: int, n_rows: int) -> IndexArray:
     parent = np.arange(m + n_rows)
     for k in range(rid.size):  # union by the smaller root: a root is its component's minimum

@@ -61,6 +61,7 @@ class Knowledge:
     _blocks: list[IndexArray] = field(init=False, default_factory=list)
     _levels: list[int] = field(init=False, default_factory=list)
     _rows: Rows | None = field(init=False, default=None)
+    _rows_n: int = field(init=False, default=0)  # how many of ``_blocks`` ``_rows`` holds
     # flat indices added since the sorted sets below were last formed (kept incrementally, so
     # a step's work follows the cells it adds, not the map's size)
     _new_fixed: list[IndexArray] = field(init=False, default_factory=list)
@@ -93,7 +94,7 @@ class Knowledge:
     def fixed_cells(self) -> IndexArray:
         """The flat indices of the fixed cells, sorted (``np.flatnonzero(fixed)``)."""
         if self._new_fixed:
-            self._fixed_cells = np.union1d(self._fixed_cells, np.concatenate(self._new_fixed))
+            self._fixed_cells = _merge(self._fixed_cells, self._new_fixed)
             self._new_fixed = []
         return self._fixed_cells
 
@@ -102,7 +103,7 @@ class Knowledge:
         """The flat indices of every cell fixed or in a row, sorted: the only cells whose decoded
         value can differ from the prior (every other cell keeps ½)."""
         if self._new_touched:
-            self._touched = np.union1d(self._touched, np.concatenate(self._new_touched))
+            self._touched = _merge(self._touched, self._new_touched)
             self._new_touched = []
         return self._touched
 
@@ -133,13 +134,21 @@ class Knowledge:
             self._new_touched.append(
                 np.concatenate([np.asarray(b, dtype=np.int64) for b in blocks])
             )
-        self._rows = None
 
     @property
     def rows(self) -> Rows:
-        """All rows so far, in the order they were added."""
-        if self._rows is None:
-            self._rows = Rows.from_blocks(self._blocks, self._levels)
+        """All rows so far, in the order they were added (extended by the rows added since the
+        last call, not rebuilt: the same arrays as ``Rows.from_blocks`` of every block)."""
+        if self._rows is None or self._rows_n != len(self._blocks):
+            new = Rows.from_blocks(self._blocks[self._rows_n :], self._levels[self._rows_n :])
+            old = self._rows
+            if old is not None and len(old):
+                new = Rows(
+                    ptr=np.concatenate((old.ptr, new.ptr[1:] + old.ptr[-1])),
+                    cells=np.concatenate((old.cells, new.cells)),
+                    levels=np.concatenate((old.levels, new.levels)),
+                )
+            self._rows, self._rows_n = new, len(self._blocks)
         return self._rows
 
     def copy(self) -> Knowledge:
@@ -149,6 +158,19 @@ class Knowledge:
         other.known = self.known.copy()
         other._blocks = list(self._blocks)
         other._levels = list(self._levels)
-        other._rows = self._rows
+        other._rows, other._rows_n = self._rows, self._rows_n
         other._fixed_cells, other._touched = self.fixed_cells, self.touched
         return other
+
+
+def _merge(have: IndexArray, new: list[IndexArray]) -> IndexArray:
+    """``np.union1d(have, concatenate(new))`` for ``have`` sorted and distinct: only the new
+    cells are sorted, then inserted (a step's work follows the cells it adds)."""
+    add = np.unique(np.concatenate(new))
+    if have.size:
+        at = np.searchsorted(have, add)
+        add = add[have[np.minimum(at, have.size - 1)] != add]
+        if not add.size:
+            return have
+        return np.insert(have, np.searchsorted(have, add), add)
+    return add.astype(np.int64)

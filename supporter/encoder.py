@@ -43,8 +43,23 @@ def candidate(
 ) -> tuple[list[IndexArray], npt.NDArray[np.int64]]:
     """Abstractions(L_B, θ): the blocks θ sends now and their quantized means."""
     blocks = codebook.sent_blocks(theta, center, mirror.shape, mirror.known)
-    means = np.array([sensed[b].mean() for b in blocks])
-    return blocks, quantize(np.clip(means, 0.0, 1.0), mirror.n_m)
+    return blocks, quantize(np.clip(_means(blocks, sensed), 0.0, 1.0), mirror.n_m)
+
+
+def _means(blocks: list[IndexArray], sensed: FloatArray) -> FloatArray:
+    """``[sensed[b].mean() for b in blocks]``, one ``mean(axis=1)`` per block size: a row of a
+    C-ordered matrix is reduced exactly as the 1-D array of its values (same sums, same bits)."""
+    means = np.empty(len(blocks))
+    by_size: dict[int, list[int]] = {}
+    for i, blk in enumerate(blocks):
+        by_size.setdefault(blk.size, []).append(i)
+    for size, at in by_size.items():
+        if size == 0 or len(at) == 1:
+            for i in at:
+                means[i] = sensed[blocks[i]].mean()
+            continue
+        means[at] = sensed[np.stack([blocks[i] for i in at])].mean(axis=1)
+    return means
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,12 +211,15 @@ def _bits(codebook: Codebook, blocks_sent: list[int], n_m: int) -> list[int]:
 
 
 def _bound(part: Partial, w2: FloatArray, truth: FloatArray, cells: IndexArray) -> float:
-    """A lower bound of the distortion over the sensed ``cells``: the exact terms of every cell
-    whose value is known.
+    """A lower bound of the distortion over the sensed ``cells`` (sorted): the exact terms of
+    every cell whose value is known.
 
     The cells of unsolved components count 0, the least a squared error can be, so the bound
     never exceeds the distortion the QPs would give: pruning on it is exact.
     """
     err = truth - np.nan_to_num(part.x[cells], nan=0.0)
-    err[np.isin(cells, part.pending_cells(), assume_unique=False)] = 0.0
+    pending = part.pending_cells()  # located in the sorted ``cells``: work follows the rows
+    at = np.minimum(np.searchsorted(cells, pending), max(cells.size - 1, 0))
+    if cells.size:
+        err[at[cells[at] == pending]] = 0.0
     return float(np.dot(w2, err * err))

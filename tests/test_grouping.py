@@ -62,5 +62,11 @@ def test_kernels_match_numpy(seed: int) -> None:
     assert rep.tolist() == [want.index(c) for c in range(len(first))]
     assert np.array_equal(grouping.pair_order(e_lab, cell), np.lexsort((cell, e_lab)))
     assert np.array_equal(grouping.pair_order(rid, cell), np.lexsort((cell, rid)))
+    m = want_v.size
+    roots = grouping.union_roots(n_rows + m, rid, n_rows + col)
+    g = sp.coo_matrix((np.ones(rid.size), (rid, n_rows + col)), shape=(roots.size, roots.size))
+    comp = connected_components(g.tocsr(), directed=False)[1]
+    smallest = {int(c): int(np.flatnonzero(comp == c)[0]) for c in np.unique(comp)}
+    assert roots.tolist() == [smallest[int(c)] for c in comp]
     keys = (cell, rid, rng.integers(0, 7, rid.size))
     assert np.array_equal(grouping.lex_order(*keys), np.lexsort(keys))
