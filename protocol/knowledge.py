@@ -164,13 +164,12 @@ class Knowledge:
 
 
 def _merge(have: IndexArray, new: list[IndexArray]) -> IndexArray:
-    """``np.union1d(have, concatenate(new))`` for ``have`` sorted and distinct: only the new
-    cells are sorted, then inserted (a step's work follows the cells it adds)."""
-    add = np.unique(np.concatenate(new))
-    if have.size:
-        at = np.searchsorted(have, add)
-        add = add[have[np.minimum(at, have.size - 1)] != add]
-        if not add.size:
-            return have
-        return np.insert(have, np.searchsorted(have, add), add)
-    return add.astype(np.int64)
+    """``np.union1d(have, concatenate(new))``: one plain sort of the (mostly sorted)
+    concatenation, then the repeats dropped."""
+    s = np.sort(np.concatenate([have, *new]).astype(np.int64, copy=False))
+    if not s.size:
+        return s
+    keep = np.empty(s.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]

@@ -268,23 +268,38 @@ def _feasible(
 
 class WarmStarts:
     """The last working-set state of every row (by global row id) and every cell, for the next
-    warm start. Only the speed of :func:`solve` depends on this memory, never its result."""
+    warm start. Only the speed of :func:`solve` depends on this memory, never its result.
+
+    Two arrays indexed by id (0 where nothing is remembered), grown on demand."""
 
     def __init__(self) -> None:
-        self._rows: dict[int, int] = {}
-        self._cells: dict[int, int] = {}
+        self._rows = np.zeros(0, dtype=np.int8)
+        self._cells = np.zeros(0, dtype=np.int8)
 
     def guess(self, row_ids: IntArray, cell_ids: IntArray) -> tuple[StateArray, StateArray]:
-        get_r, get_c = self._rows.get, self._cells.get
-        rows = np.array([get_r(r, 0) for r in row_ids.tolist()], dtype=np.int8)
-        cols = np.array([get_c(c, 0) for c in cell_ids.tolist()], dtype=np.int8)
-        return rows, cols
+        return _recall(self._rows, row_ids), _recall(self._cells, cell_ids)
 
     def remember(
         self, row_ids: IntArray, cell_ids: IntArray, rows: StateArray, cols: StateArray
     ) -> None:
-        self._rows.update(zip(row_ids.tolist(), rows.tolist(), strict=True))
-        self._cells.update(zip(cell_ids.tolist(), cols.tolist(), strict=True))
+        self._rows = _store(self._rows, row_ids, rows)
+        self._cells = _store(self._cells, cell_ids, cols)
+
+
+def _recall(memory: StateArray, ids: IntArray) -> StateArray:
+    out = np.zeros(ids.size, dtype=np.int8)
+    known = ids < memory.size
+    out[known] = memory[ids[known]]
+    return out
+
+
+def _store(memory: StateArray, ids: IntArray, states: StateArray) -> StateArray:
+    if ids.size and int(ids.max()) >= memory.size:
+        grown = np.zeros(max(2 * memory.size, int(ids.max()) + 1), dtype=np.int8)
+        grown[: memory.size] = memory
+        memory = grown
+    memory[ids] = states
+    return memory
 
 
 def solve_component(
