@@ -1,10 +1,14 @@
-"""The decoder's integer bookkeeping, compiled: components, entry orders, cell classes.
+"""The decoder's integer bookkeeping: components, entry orders, cell classes.
 
-Each kernel is the exact equivalent of the numpy formulation it replaced (``np.unique``,
-``np.lexsort``, ``scipy.sparse.csgraph.connected_components``), written as direct counting and
-union-find loops over the rows' entries, so the work follows the rows, never the map. They only
-move integers: no floating-point value of the decoder passes through them, so compiling them
-cannot change a byte of an estimate.
+Each function is the exact equivalent of the numpy formulation it replaced (``np.unique`` with
+``return_inverse``, ``np.lexsort``, ``scipy.sparse.csgraph.connected_components``, the padded
+``np.unique(lines, axis=0)`` of the class merging): flag arrays and stable counting passes over
+the keys' range (the rows' cells are a compact range), a check that skips a sort when the
+entries are in order already (the rows' usual case), and union-find and partition refinement
+compiled with numba. Where a key's range is too wide for a counting pass, the numpy function
+itself is used. They only move integers: no floating-point value of the decoder passes through
+them, so they cannot change a byte of an estimate (``tests/test_grouping.py`` checks each
+against the numpy original).
 """
 
 from __future__ import annotations
