@@ -98,6 +98,7 @@ class Decoder:
         self._cache: OrderedDict[bytes, FloatArray] = OrderedDict()
         self._cache_size = cache_size
         self._warm = WarmStarts()  # the QPs' last working sets: speed only, never the result
+        grouping.load()  # the compiled bookkeeping, loaded now rather than inside a tick
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         """The estimate of eq. ``decod_paper`` for ``k`` plus the rows ``extra``."""
