@@ -11,6 +11,7 @@ from protocol.knowledge import Knowledge
 from protocol.link import SeekerModel
 from protocol.messages import Path, encode_path
 
+from . import incremental
 from .incremental import IncrementalPlanner
 from .planner import Plan, move_of, planning_cost
 
@@ -19,6 +20,7 @@ Cell = tuple[int, int]
 
 class SeekerAgent:
     def __init__(self, cfg: RunConfig) -> None:
+        incremental.load()  # the compiled planner, before the run rather than in its first tick
         self.cfg = cfg
         self.model = SeekerModel(cfg)
         self.decoder = Decoder()

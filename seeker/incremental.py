@@ -153,3 +153,19 @@ class IncrementalPlanner:
             raise RuntimeError("path extraction did not terminate; costs must be positive")
         r, c = np.divmod(cells[1:], cols)
         return Plan((start, *zip(r.tolist(), c.tolist(), strict=True)), float(total))
+
+
+_loaded = [False]
+
+
+def load() -> None:
+    """Every planner kernel loaded now (compiled once per machine, then read from numba's cache):
+    :class:`seeker.agent.SeekerAgent` calls this when it is made, so a Seeker pays it while it
+    sets up its run rather than in its first tick, where its peers are waiting for its Path."""
+    if _loaded[0]:
+        return
+    planner = IncrementalPlanner(np.ones((2, 3)), (1, 2))
+    planner.plan((0, 0))
+    planner.update(np.array([1], dtype=np.int64), np.array([2.0]))
+    planner.plan((0, 0))
+    _loaded[0] = True

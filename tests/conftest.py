@@ -8,6 +8,22 @@ import pytest
 from .procs import SMALL_SCENARIO, Procs
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the numba kernels once, before xdist starts its workers: on a fresh checkout the
+    cache is empty, and every worker and every robot process a test starts would otherwise
+    compile them at once (seconds each on 2 cores, past the tests' short peer timeouts). Later
+    processes read the cache."""
+    if hasattr(config, "workerinput"):
+        return  # an xdist worker: the controller has compiled them already
+    from protocol import grouping
+    from seeker import incremental
+
+    grouping.load()
+    incremental.load()
+
+
 SHARED = REPO.parent / "shared"
 
 
