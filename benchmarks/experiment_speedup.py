@@ -70,12 +70,13 @@ def main(argv: list[str] | None = None) -> None:
                 f"experiment_speedup: cannot check out {args.baseline!r}: {add.stderr.strip()}"
             )
         try:
-            for scenario in args.scenarios.split(","):
+            for i, scenario in enumerate(args.scenarios.split(",")):
+                # one output file per run: the experiment refuses to replace one
                 old_wall, old_cpu, old_rows = _experiment(
-                    old, scenario, args.sims, args.jobs, Path(tmp) / "old.json"
+                    old, scenario, args.sims, args.jobs, Path(tmp) / f"old-{i}.json"
                 )
                 new_wall, new_cpu, new_rows = _experiment(
-                    ROOT, scenario, args.sims, args.jobs, Path(tmp) / "new.json"
+                    ROOT, scenario, args.sims, args.jobs, Path(tmp) / f"new-{i}.json"
                 )
                 same = sum(a == b for a, b in zip(old_rows, new_rows, strict=True))
                 print(f"{scenario}: {args.sims} simulations, {args.jobs} jobs")
