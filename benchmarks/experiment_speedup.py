@@ -51,10 +51,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--scenarios", default="realistic,maze")
     p.add_argument("--sims", type=int, default=40)
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--quick", action="store_true", help="realistic, 1 simulation, 1 job (tests)")
+    p.add_argument(
+        "--quick", action="store_true", help="realistic and maze, 1 simulation, 1 job (tests)"
+    )
     args = p.parse_args(argv)
     if args.quick:
-        args.scenarios, args.sims, args.jobs = "realistic", 1, 1
+        args.scenarios, args.sims, args.jobs = "realistic,maze", 1, 1
     if not (ROOT / ".git").exists():
         raise SystemExit(f"experiment_speedup: {ROOT} is not a git checkout; run it from a clone")
     with tempfile.TemporaryDirectory(prefix="commap-baseline-") as tmp:

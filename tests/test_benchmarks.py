@@ -20,7 +20,11 @@ ROOT = Path(__file__).resolve().parent.parent
 BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
     ("encoder_step.py", (), r"speed-up: [0-9.]+x\s+same θ chosen on (\d+)/\1 ticks"),
     ("distributed_overhead.py", (), r"distributed \(default\):\s+[0-9.]+ ms\s+added"),
-    ("experiment_speedup.py", (), r"speed-up: [0-9.]+x"),
+    (
+        "experiment_speedup.py",
+        (),
+        r"(?s)realistic: .*speed-up: [0-9.]+x.*maze: .*speed-up: [0-9.]+x",
+    ),
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
 ]
