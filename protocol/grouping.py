@@ -13,6 +13,8 @@ against the numpy original).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import numpy.typing as npt
 from numba import njit
@@ -231,16 +233,12 @@ def cell_classes(
     return cls, rep[:n_cls].copy()
 
 
-_loaded = [False]
-
-
+@functools.cache
 def load() -> None:
     """Every kernel loaded now (compiled once per machine, then from numba's cache; ≈ 2 s on a
     loaded machine): :class:`protocol.decoder.Decoder` calls this when it is made, so a robot
     pays it as it sets up its run, not in the middle of a tick, where its peers time out, and a
     process that never decodes never pays it."""
-    if _loaded[0]:
-        return
     rid = np.array([0, 0, 1, 1], dtype=np.int64)
     cell = np.array([3, 5, 5, 7], dtype=np.int64)
     row_labels(rid, cell, 2)
@@ -249,4 +247,3 @@ def load() -> None:
     union_roots(4, rid, rid + 2)
     component_index(rid, cell)
     cell_classes(rid, np.array([0, 1, 1, 2], dtype=np.int64), 2, 3)
-    _loaded[0] = True

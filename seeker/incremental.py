@@ -50,6 +50,7 @@ the tests compare with.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -155,17 +156,15 @@ class IncrementalPlanner:
         return Plan((start, *zip(r.tolist(), c.tolist(), strict=True)), float(total))
 
 
-_loaded = [False]
-
-
+@functools.cache
 def load() -> None:
     """Every planner kernel loaded now (compiled once per machine, then read from numba's cache):
     :class:`seeker.agent.SeekerAgent` calls this when it is made, so a Seeker pays it while it
-    sets up its run rather than in its first tick, where its peers are waiting for its Path."""
-    if _loaded[0]:
-        return
-    planner = IncrementalPlanner(np.ones((2, 3)), (1, 2))
+    sets up its run rather than in its first tick, where its peers are waiting for its Path.
+
+    The map is large enough (9 cells) that one changed cell is repaired, not restarted from a
+    full search, so the repair-side kernels are loaded too."""
+    planner = IncrementalPlanner(np.ones((3, 3)), (2, 2))
     planner.plan((0, 0))
     planner.update(np.array([1], dtype=np.int64), np.array([2.0]))
     planner.plan((0, 0))
-    _loaded[0] = True
