@@ -31,7 +31,9 @@ off the same set and compute the same bytes. The result is then *certified*: DAQ
 must satisfy the KKT conditions at its point (to :data:`KKT_TOL`), the polished point must be
 feasible, within :data:`ACTIVE_TOL` of it, and read off the same set again. Anything else falls
 back to the next solver, and Clarabel's answer (accurate to ~1e-5 only) is returned as it is.
-As everywhere in the decoder, identical bytes assume the same numpy/LAPACK build on both sides.
+As everywhere in the decoder, identical bytes assume the same numpy/LAPACK build on both sides,
+and the same BLAS thread count (one, the default: ``tools/threads.py``), since the polish's
+matrix product rounds as its threads split it.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from tools.threads import THREAD_VARS, limit_threads
+from tools.threads import THREAD_VARS, bit_identity_warning, limit_threads
 
 # a long dot product is what made OpenBLAS wake a thread per core
 PROBE = (
@@ -45,3 +45,16 @@ def test_the_user_s_own_setting_wins() -> None:
 def test_a_bad_setting_is_one_clear_error() -> None:
     with pytest.raises(SystemExit, match="COMMAP_NUM_THREADS"):
         limit_threads({"COMMAP_NUM_THREADS": "many"})
+
+
+def test_a_robot_with_blas_threads_is_warned_of_its_bytes() -> None:
+    env: dict[str, str] = {}
+    limit_threads(env)
+    assert bit_identity_warning(env) is None  # the default: one thread, identical bytes
+    env = {"COMMAP_NUM_THREADS": "auto"}
+    limit_threads(env)
+    why = bit_identity_warning(env)
+    assert why is not None and "OPENBLAS_NUM_THREADS=unset" in why and "set them to 1" in why
+    env = {"COMMAP_NUM_THREADS": "2"}
+    limit_threads(env)
+    assert "OMP_NUM_THREADS=2" in (bit_identity_warning(env) or "")

@@ -36,6 +36,7 @@ from protocol import keys, sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError, ProtocolError
 
+from ..threads import bit_identity_warning
 from .net import DEFAULT_PEER_TIMEOUT_S, connect_client
 from .tcpstats import tcp_counters
 
@@ -150,6 +151,8 @@ def run_robot(
         assert isinstance(hello, sim.Hello)
         run = hello.run_id
         log.info("joined run %s (mode %s)", run, hello.config.mode.upper())
+        if (why := bit_identity_warning()) is not None:
+            log.warning("%s", why)
         node = make_node(hello.config)
         pubs: dict[str, zenoh.Publisher] = {}
 
