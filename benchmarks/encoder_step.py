@@ -21,8 +21,10 @@ import statistics
 import time
 from typing import Any
 
+import numpy as np
+
 import supporter.agent as agent_mod
-from protocol.decoder import Estimate, Partial, decode_reference
+from protocol.decoder import Estimate, Partial, WarmState, decode_reference
 from protocol.knowledge import Knowledge, Rows
 from supporter.encoder import Candidates, Choice, candidates, choose_from
 from tools.experiment import run_experiment
@@ -36,6 +38,12 @@ class NaiveDecoder:
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         return Estimate(decode_reference(k, extra), 1, 0, 0, 0.0)
+
+    def checkpoint(self) -> WarmState:  # no warm starts to keep: Clarabel starts cold
+        return np.zeros(0, np.int8), np.zeros(0, np.int8)
+
+    def rollback(self, state: WarmState) -> None:
+        pass
 
     def base(self, k: Knowledge) -> NaiveDecoder._Base:
         return NaiveDecoder._Base(k)

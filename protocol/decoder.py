@@ -33,11 +33,12 @@ import scipy.sparse as sp
 from . import grouping
 from .errors import SolverError
 from .knowledge import FloatArray, IndexArray, Knowledge, Rows
-from .qp import WarmStarts, solve_box_qp, solve_component
+from .qp import StateArray, WarmStarts, solve_box_qp, solve_component
 from .quantize import half_step, levels
 
 PRIOR = 0.5
 DEFAULT_CACHE_SIZE = 4096
+WarmState = tuple[StateArray, StateArray]  # a snapshot of the QPs' warm-start memory
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,6 +175,17 @@ class Decoder:
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return values
+
+    def checkpoint(self) -> WarmState:
+        """The QPs' warm-start memory, to :meth:`rollback` to (speed only, never a result).
+
+        The encoder solves each candidate from the memory the tick started with (the states
+        its base had in the last solve, i.e. the optimum the Seeker holds), not from the last
+        candidate's, whose rows the next candidate does not have, and keeps the winner's."""
+        return self._warm.snapshot()
+
+    def rollback(self, state: WarmState) -> None:
+        self._warm.restore(state)
 
     def base(self, k: Knowledge) -> Base:
         """``k`` decomposed once, to :meth:`Base.with_rows` many candidate row sets cheaply."""

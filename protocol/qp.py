@@ -287,6 +287,13 @@ class WarmStarts:
         self._rows = _store(self._rows, row_ids, rows)
         self._cells = _store(self._cells, cell_ids, cols)
 
+    def snapshot(self) -> tuple[StateArray, StateArray]:
+        """The whole memory, to :meth:`restore` later (copies: the memory is updated in place)."""
+        return self._rows.copy(), self._cells.copy()
+
+    def restore(self, snap: tuple[StateArray, StateArray]) -> None:
+        self._rows, self._cells = snap[0].copy(), snap[1].copy()
+
 
 def _recall(memory: StateArray, ids: IntArray) -> StateArray:
     out = np.zeros(ids.size, dtype=np.int8)

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.codebook import Codebook, IndexArray
-from protocol.decoder import Base, Decoder, Partial
+from protocol.decoder import Base, Decoder, Partial, WarmState
 from protocol.knowledge import Knowledge, Rows
 from protocol.quantize import quantize
 
@@ -177,6 +177,8 @@ def choose_steps(
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))  # (J, θ): lowest J, then lowest θ
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
+    warm0 = decoder.checkpoint()  # every candidate's QPs warm-start from the tick's memory
+    after: dict[bytes, WarmState] = {}  # and the winner's memory is kept (speed only)
     # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
     # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
     for theta in ready.order():
@@ -190,14 +192,19 @@ def choose_steps(
                 1.0 + BOUND_MARGIN
             ):
                 continue  # cannot win even if its unsolved cells were reconstructed exactly
+            if part.pending:
+                decoder.rollback(warm0)
             for comp in part.pending:
                 part.x[comp.var_ids] = decoder.solve(comp)
                 yield
+            if part.pending:
+                after[key] = decoder.checkpoint()
             err = truth - np.nan_to_num(part.x[cells], nan=0.0)
             distortion[key] = float(np.dot(w2, err * err))
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
+    decoder.rollback(after.get(_rows_key(ready.rows(theta)), warm0))
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
 
 

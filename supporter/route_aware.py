@@ -40,7 +40,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from protocol.decoder import Decoder
+from protocol.decoder import Decoder, WarmState
 from protocol.grid import MOVES, cell_cost
 from protocol.knowledge import Rows
 
@@ -139,6 +139,8 @@ def choose_route(
         for comp in x0.pending:
             x0.x[comp.var_ids] = decoder.solve(comp)
         wrong0 = _wrong_side(x0.x[cells], truth_at, ctx.epsilon)
+    warm0 = decoder.checkpoint()  # warm starts as in encoder.choose_steps (speed only)
+    after: dict[bytes, WarmState] = {}
     for theta in ready.order():
         rows = ready.rows(theta)
         key = _rows_key(rows)
@@ -150,8 +152,11 @@ def choose_route(
                 theta
             ] > best[0] * (1.0 + BOUND_MARGIN):
                 continue  # cannot win even with an exact reconstruction and the cheapest path
-            for comp in part.pending:
-                part.x[comp.var_ids] = decoder.solve(comp)
+            if part.pending:
+                decoder.rollback(warm0)
+                for comp in part.pending:
+                    part.x[comp.var_ids] = decoder.solve(comp)
+                after[key] = decoder.checkpoint()
             x = part.x
             err = truth_at - np.nan_to_num(x[cells], nan=0.0)
             distortion = float(np.dot(w2, err * err))
@@ -179,6 +184,7 @@ def choose_route(
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
+    decoder.rollback(after.get(_rows_key(ready.rows(theta)), warm0))
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
 
 

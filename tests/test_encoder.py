@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+import protocol.qp
 from protocol.codebook import load_codebook
 from protocol.decoder import Decoder
 from protocol.knowledge import Knowledge, Rows
@@ -125,3 +126,47 @@ def test_choose_steps_and_decode_all_change_no_choice(seed: int, monkeypatch) ->
             for mine, theirs in zip(c.costs, want.costs, strict=True):
                 assert mine == theirs or math.inf in (mine, theirs)
         mirror.add_rows(want.blocks, want.levels)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_each_candidate_warm_starts_from_the_tick_s_memory_and_the_winner_s_is_kept(
+    seed: int, monkeypatch
+) -> None:
+    """Every candidate's QPs start from the memory the tick began with (not from the candidate
+    tried before, whose rows it lacks), and the choice leaves the winner's memory behind: the
+    memory of solving the winner alone from the tick's start (speed only, never a result)."""
+    cb = load_codebook()
+    decoder = Decoder(cache_size=0)  # no cache: every candidate that is not pruned is solved
+    before_qp: list[tuple[bytes, ...]] = []
+    real_solve = protocol.qp.solve
+
+    def memory(d: Decoder) -> tuple[bytes, ...]:
+        return tuple(a.tobytes() for a in d.checkpoint())
+
+    def remembering(*args, **kw):
+        before_qp.append(memory(decoder))
+        return real_solve(*args, **kw)
+
+    monkeypatch.setattr(protocol.qp, "solve", remembering)
+    checked = 0
+    for center, mirror, sensed, w in _flight(seed):
+        ready = candidates(cb, center, mirror, decoder, sensed)
+        start, snap = memory(decoder), decoder.checkpoint()
+        before_qp.clear()
+        got = choose_from(ready, decoder, sensed, w, 0.0005)
+        solved = {
+            ready.rows(t).cells.tobytes() + ready.rows(t).levels.tobytes()
+            for t, c in enumerate(got.costs)
+            if math.isfinite(c) and ready.base.with_rows(ready.rows(t)).pending
+        }
+        assert before_qp.count(start) >= len(solved)  # each solved candidate began from it
+        kept = memory(decoder)
+        part = ready.base.with_rows(Rows.from_blocks(got.blocks, got.levels))
+        alone = Decoder(cache_size=0)
+        alone.rollback(snap)
+        for comp in part.pending:
+            alone.solve(comp)
+        assert memory(alone) == kept
+        checked += len(solved) > 1
+        mirror.add_rows(got.blocks, got.levels)
+    assert checked  # some tick had several candidates to solve
