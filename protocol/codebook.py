@@ -68,6 +68,9 @@ class Codebook:
     _offset_memo: dict[tuple[int, int], list[IndexArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
+    _packed_memo: dict[tuple[int, int], tuple[IndexArray, IndexArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         _validate(self.window, self.templates)
@@ -127,7 +130,30 @@ class Codebook:
         (``known`` is the receiver's flat mask of cells it knows). Sender and receiver both call
         this with the same ``known`` mask, so they agree on ``k_θ`` without sending it.
         """
+        half = self.window // 2
+        rows, cols = shape
+        r0, c0 = center[0] - half, center[1] - half
+        if r0 >= 0 and c0 >= 0 and r0 + self.window <= rows and c0 + self.window <= cols:
+            # the common case, one gather for the whole window: blocks with an unknown cell
+            offsets, flat, starts = self._packed(theta, cols)
+            if not starts.size:
+                return []
+            shift = r0 * cols + c0
+            unknown = np.add.reduceat(~known[flat + shift], starts)
+            return [offsets[i] + shift for i in np.flatnonzero(unknown).tolist()]
         return [b for b in self.blocks_at(theta, center, shape) if b.size and not known[b].all()]
+
+    def _packed(self, theta: int, cols: int) -> tuple[list[IndexArray], IndexArray, IndexArray]:
+        """:meth:`_offsets`, also concatenated, with each block's first position in that
+        concatenation (memoized too)."""
+        offsets = self._offsets(theta, cols)
+        got = self._packed_memo.get((theta, cols))
+        if got is None:
+            sizes = np.array([o.size for o in offsets], dtype=np.int64)
+            starts = np.concatenate(([0], np.cumsum(sizes)[:-1])) if sizes.size else sizes
+            flat = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
+            got = self._packed_memo[(theta, cols)] = (flat, starts)
+        return offsets, got[0], got[1]
 
 
 def _validate(window: int, templates: tuple[Template, ...]) -> None:

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from protocol.codebook import codebook_from_dict, codebook_to_dict, full_resolution, load_codebook
 from protocol.errors import CodebookError
@@ -122,3 +124,26 @@ def test_blocks_at_equals_the_definition_at_every_center(shape: tuple[int, int])
                         if 0 <= r - half + i < rows and 0 <= c - half + j < cols
                     ]
                     assert cells.dtype == np.int64 and cells.tolist() == want
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    shape=st.tuples(st.integers(1, 20), st.integers(1, 20)),
+    center=st.tuples(st.integers(-3, 22), st.integers(-3, 22)),
+    p_known=st.sampled_from([0.0, 0.5, 0.9, 1.0]),
+)
+def test_sent_blocks_are_the_blocks_with_an_unknown_in_map_cell(
+    seed: int, shape: tuple[int, int], center: tuple[int, int], p_known: float
+) -> None:
+    """The window-at-once path (whole window in the map) and the border path give the
+    definition: every block of θ, in template order, with an in-map cell not yet known."""
+    cb = load_codebook()
+    known = np.random.default_rng(seed).random(shape[0] * shape[1]) < p_known
+    for theta in range(len(cb)):
+        want = [b for b in cb.blocks_at(theta, center, shape) if b.size and not known[b].all()]
+        got = cb.sent_blocks(theta, center, shape, known)
+        assert len(got) == len(want)
+        assert all(
+            np.array_equal(g, w) and g.dtype == w.dtype for g, w in zip(got, want, strict=True)
+        )
