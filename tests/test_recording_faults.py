@@ -215,3 +215,17 @@ def test_a_tick_that_lost_its_path(files: dict[str, Path]) -> None:
     v = commap("replay", str(cut), "--verify")
     assert v.returncode == 3
     assert "DIVERGED at tick 5, path (no such message recorded): expected nothing" in v.stderr
+
+
+def test_filter_copies_and_names_the_bad_messages(files: dict[str, Path]) -> None:
+    for name, code in (("clean", 0), ("bad", 3)):
+        out = files["tmp"] / f"filtered-{name}.mcap"
+        r = commap("filter", str(files[name]), str(out), "--force")
+        assert r.returncode == code and out.exists(), r.stdout + r.stderr
+        assert "kept " in r.stdout
+        if name == "bad":
+            _check_problem_lines(r.stderr, "filter", files["bad"])
+            copy = commap("cat", str(out))  # the copy holds the same messages, read alike
+            assert copy.returncode == 3 and "read with 5 problems" in copy.stderr
+        else:
+            assert r.stderr == ""

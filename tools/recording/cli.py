@@ -192,15 +192,19 @@ def cmd_cat(args: argparse.Namespace) -> int:
 def cmd_filter(args: argparse.Namespace) -> int:
     check_output(args.out, args.force, inputs=[args.recording])
     from .filter import filter_recording, parse_ticks
+    from .grouping import ticks
     from .model import RecordingError, open_recording
 
     try:
         span = parse_ticks(args.ticks) if args.ticks else None
     except ValueError as exn:
         raise RecordingError(str(exn)) from None
-    f = filter_recording(open_recording(args.recording), args.out, args.topics, span, args.force)
+    rec = open_recording(args.recording)
+    f = filter_recording(rec, args.out, args.topics, span, args.force)
     print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}")
-    return EXIT_OK
+    # the copy is made either way; the source's left-out messages are named as every reader does
+    ticks(rec)
+    return _problems("filter", rec)
 
 
 @_guarded("render")

@@ -8,6 +8,9 @@ last tick. The writer's ``summary`` metadata is dropped when any message is, sin
 longer describe the file. ``replay --verify`` accepts the output when whole ticks from 0 are kept
 (fresh agents need every earlier tick); so do ``info`` and ``cat`` (they group the messages
 by tick from tick 0), while ``cat --raw``, ``doctor`` and any MCAP reader read any selection.
+Messages left out of the run (a stranger's, malformed or unexpected bytes) are copied as
+recorded when they match, and ``commap filter`` names each one and exits 3, as the other
+readers do (the copy is written all the same).
 """
 
 from __future__ import annotations
