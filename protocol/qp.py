@@ -46,7 +46,7 @@ import daqp
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
-from scipy.linalg import lapack, solve_triangular
+from scipy.linalg import lapack
 
 from .errors import SolverError
 from .grouping import cell_classes
@@ -62,6 +62,7 @@ KKT_TOL = 1e-9  # primal feasibility, stationarity and multiplier signs, scaled 
 PRIMAL_TOL = 1e-11  # DAQP's primal feasibility tolerance (its default, 1e-6, is not exact)
 RANK_TOL = 1e-10  # relative pivot below which an active row is dependent on the others
 ITER_LIMIT = 5000
+_trtrs = lapack.get_lapack_funcs("trtrs", dtype=np.float64)  # the routine solve_triangular calls
 # DAQP's constraint flags: active at the upper bound / at the lower bound
 _ACTIVE, _LOWER = 1, 2
 
@@ -216,9 +217,15 @@ def polish(
     gram = (af * winv) @ af.T
     factor, piv, rank, _ = lapack.dpstrf(gram, lower=1, tol=RANK_TOL * gram.diagonal().max())
     p = piv[:rank] - 1
-    low = np.tril(factor[:rank, :rank])
-    y = solve_triangular(low, r[p], lower=True, check_finite=False)
-    lam = solve_triangular(low.T, y, lower=False, check_finite=False)
+    # L Lᵀ λ = r[p], as two calls of LAPACK's dtrtrs on U = Lᵀ in Fortran order ('U', first
+    # transposed, then not): the calls scipy's solve_triangular(tril(L), ·, lower=True) and
+    # solve_triangular(tril(L).T, ·) make; dtrtrs reads U's upper triangle only, so the copy
+    # needs no zeroing (whatever dpstrf left above L's diagonal lies below U's)
+    upper = np.asfortranarray(factor[:rank, :rank].T)
+    y, info = _trtrs(upper, r[p], lower=0, trans=1)
+    lam, info2 = _trtrs(upper, y, lower=0, trans=0)
+    if info or info2:
+        raise np.linalg.LinAlgError(f"polish: a singular pivot ({info}, {info2})")
     x[free] = PRIOR + winv * (af[p].T @ lam)
     return x
 
