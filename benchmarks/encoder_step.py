@@ -15,6 +15,9 @@ decode replaced by ``decode_reference``. Exits non-zero if a θ differs.
 
 from __future__ import annotations
 
+import tools  # noqa: F401  first: one BLAS thread per process, as in every commap command
+
+# isort: split
 import argparse
 import dataclasses
 import statistics
@@ -74,14 +77,16 @@ def main(argv: list[str] | None = None) -> None:
     scen = load_scenario(args.scenario)
     fast: list[float] = []
     naive: list[float] = []
+    fast_cpu: list[float] = []  # CPU time too: steadier than the wall clock on a shared machine
+    naive_cpu: list[float] = []
     agree = 0
     tick = 0
-    pending_candidates = [0.0]  # time of the last candidates() call, part of the step
+    pending_candidates = [0.0, 0.0]  # wall and CPU time of the last candidates() call
 
     def timed_candidates(*a: Any, **kw: Any) -> Candidates:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         got = candidates(*a, **kw)
-        pending_candidates[0] = time.perf_counter() - t0
+        pending_candidates[:] = [time.perf_counter() - t0, time.process_time() - c0]
         return got
 
     def timed_choose_from(
@@ -93,16 +98,19 @@ def main(argv: list[str] | None = None) -> None:
         cells: Any = None,
     ) -> Choice:
         nonlocal agree, tick
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         got = choose_from(ready, decoder, sensed, weights, lambda0, cells)
         fast_t = time.perf_counter() - t0 + pending_candidates[0]
+        fast_c = time.process_time() - c0 + pending_candidates[1]
         room = not args.max_ticks or len(fast) < args.max_ticks
         if tick % args.every == 0 and ready.base is not None and room:
             fast.append(fast_t)
-            t0 = time.perf_counter()
+            fast_cpu.append(fast_c)
+            t0, c0 = time.perf_counter(), time.process_time()
             ref_ready = dataclasses.replace(ready, base=NaiveDecoder._Base(ready.mirror))
             ref = choose_from(ref_ready, NaiveDecoder(), sensed, weights, lambda0, cells)  # type: ignore[arg-type]
             naive.append(time.perf_counter() - t0)
+            naive_cpu.append(time.process_time() - c0)
             agree += ref.theta == got.theta
         tick += 1
         return got
@@ -129,6 +137,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  naive reference (one QP over all unknown cells per candidate): {mn * 1e3:9.1f} ms")
     print(f"  project decoder path:                                          {mf * 1e3:9.1f} ms")
     print(f"  speed-up: {mn / mf:.1f}x   same θ chosen on {agree}/{len(fast)} ticks")
+    cf, cn = statistics.median(fast_cpu), statistics.median(naive_cpu)
+    print(f"  CPU time, median: naive {cn * 1e3:.1f} ms, project {cf * 1e3:.1f} ms: {cn / cf:.1f}x")
     if agree != len(fast):
         raise SystemExit(f"encoder_step: θ differs from the reference on {len(fast) - agree} ticks")
 

@@ -26,6 +26,9 @@ smaller than 512², and this is how the benchmark runs one at 512² or more (den
 
 from __future__ import annotations
 
+import tools  # noqa: F401  first: one BLAS thread per process, as in every commap command
+
+# isort: split
 import argparse
 import json
 import os

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+import tools  # noqa: F401  before numpy: the tests compute single-threaded, as the robots do
+
 from .procs import SMALL_SCENARIO, Procs
 
 REPO = Path(__file__).resolve().parents[1]

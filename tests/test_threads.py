@@ -58,3 +58,11 @@ def test_a_robot_with_blas_threads_is_warned_of_its_bytes() -> None:
     env = {"COMMAP_NUM_THREADS": "2"}
     limit_threads(env)
     assert "OMP_NUM_THREADS=2" in (bit_identity_warning(env) or "")
+
+
+def test_the_tests_compute_as_the_robots_do() -> None:
+    """The test session is single-threaded too (tests/conftest.py imports tools first), so an
+    in-process episode here gives the bytes a robot process gives (the polish rounds by threads)."""
+    env = {"COMMAP_NUM_THREADS": os.environ.get("COMMAP_NUM_THREADS", "1")}
+    limit_threads(env)
+    assert all(os.environ.get(v) == env.get(v) for v in THREAD_VARS)
