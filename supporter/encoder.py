@@ -179,13 +179,14 @@ def choose_steps(
     distortion: dict[bytes, float] = {}  # templates that send the same rows decode the same map
     warm0 = decoder.checkpoint()  # every candidate's QPs warm-start from the tick's memory
     after: dict[bytes, WarmState] = {}  # and the winner's memory is kept (speed only)
+    key_of: dict[int, bytes] = {}
     # cheapest first: J(θ) >= λ₀ n_θ, so a template whose bandwidth alone exceeds the best J so
     # far cannot win and is not decoded (exact pruning; its cost is reported as inf)
     for theta in ready.order():
         if lambda0 * bits[theta] > best[0]:
             continue
         rows = ready.rows(theta)
-        key = _rows_key(rows)
+        key = key_of[theta] = _rows_key(rows)
         if key not in distortion:
             part = ready.base.with_rows(rows)
             if part.pending and _bound(part, w2, truth, cells) + lambda0 * bits[theta] > best[0] * (
@@ -204,7 +205,7 @@ def choose_steps(
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
-    decoder.rollback(after.get(_rows_key(ready.rows(theta)), warm0))
+    decoder.rollback(after.get(key_of.get(theta, b""), warm0))
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
 
 

@@ -141,9 +141,10 @@ def choose_route(
         wrong0 = _wrong_side(x0.x[cells], truth_at, ctx.epsilon)
     warm0 = decoder.checkpoint()  # warm starts as in encoder.choose_steps (speed only)
     after: dict[bytes, WarmState] = {}
+    key_of: dict[int, bytes] = {}
     for theta in ready.order():
         rows = ready.rows(theta)
-        key = _rows_key(rows)
+        key = key_of[theta] = _rows_key(rows)
         if key not in scored:
             if floor + lambda0 * bits[theta] > best[0]:
                 continue
@@ -184,7 +185,7 @@ def choose_route(
         costs[theta] = scored[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
-    decoder.rollback(after.get(_rows_key(ready.rows(theta)), warm0))
+    decoder.rollback(after.get(key_of.get(theta, b""), warm0))
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
 
 
