@@ -106,17 +106,23 @@ def decode_all(ready: Candidates, decoder: Decoder) -> Iterator[None]:
     if ready.base is None:
         return
     done: set[bytes] = set()
-    for theta in ready.order():
-        rows = ready.rows(theta)
-        key = _rows_key(rows)
-        if key in done:
-            continue
-        done.add(key)
-        part = ready.base.with_rows(rows)
-        yield
-        for comp in part.pending:
-            decoder.solve(comp)
+    warm0 = decoder.checkpoint()  # each from the memory it began with, as choose_steps does
+    try:
+        for theta in ready.order():
+            rows = ready.rows(theta)
+            key = _rows_key(rows)
+            if key in done:
+                continue
+            done.add(key)
+            part = ready.base.with_rows(rows)
             yield
+            if part.pending:
+                decoder.rollback(warm0)
+            for comp in part.pending:
+                decoder.solve(comp)
+                yield
+    finally:  # and the memory it began with is left for the real choice (speed only)
+        decoder.rollback(warm0)
 
 
 def choose(

@@ -170,3 +170,21 @@ def test_each_candidate_warm_starts_from_the_tick_s_memory_and_the_winner_s_is_k
         checked += len(solved) > 1
         mirror.add_rows(got.blocks, got.levels)
     assert checked  # some tick had several candidates to solve
+
+
+def test_decode_all_leaves_the_warm_memory_as_it_found_it() -> None:
+    """Speculation decodes every template, each from the memory it began with, and leaves that
+    memory for the real choice (speed only), also when it is stopped half-way."""
+    cb = load_codebook()
+    decoder = Decoder(cache_size=0)
+    for i, (center, mirror, sensed, w) in enumerate(_flight(0)):
+        ready = candidates(cb, center, mirror, decoder, sensed)
+        before = tuple(a.tobytes() for a in decoder.checkpoint())
+        steps = decode_all(ready, decoder)
+        for n, _ in enumerate(steps):
+            if i % 2 and n == 3:  # stopped half-way on odd ticks
+                break
+        steps.close()
+        assert tuple(a.tobytes() for a in decoder.checkpoint()) == before
+        got = choose_from(ready, decoder, sensed, w, 0.0005)
+        mirror.add_rows(got.blocks, got.levels)
