@@ -124,3 +124,26 @@ def test_seed_table_prints_mean_and_spread_per_framework(monkeypatch, capsys) ->
     assert "2 map seeds x 1 simulations" in out
     assert "   1.300 ±0.10" in out  # r_time: mean 1.3, spread 0.1
     assert "   2.500 ±0.50" in out and "   0.400 ±0.10" in out  # r_oracle, r_bits
+
+
+def test_seed_table_columns_stay_apart_with_long_variant_names(monkeypatch, capsys) -> None:
+    import tools.seeds as seeds
+    from tools.cli import main
+
+    def fake_tables(results, frameworks):
+        fw = {f: {"r_time": 1.0, "r_oracle": 12.345} for f in frameworks}
+        for f in frameworks:
+            if f.startswith("AS"):
+                fw[f]["r_bits"] = 0.25
+        return {"rows": [], "frameworks": fw}
+
+    monkeypatch.setattr(seeds, "run_experiment", lambda scen, *a, **k: scen.map.seed)
+    monkeypatch.setattr(seeds, "tables", fake_tables)
+    fws = "FI,AS:paper,AS:guarded,U"
+    argv = ["seeds", "--table", "--seeds", "40", "--sims", "1", "--jobs", "1", "--frameworks", fws]
+    assert main(argv) == 0
+    out = capsys.readouterr().out.splitlines()
+    header = next(ln for ln in out if "FI" in ln and "U" in ln)
+    assert header.split() == fws.split(",")  # every name its own column
+    row = next(ln for ln in out if ln.split()[:1] == ["40"])
+    assert row.split() == ["40"] + ["12.345"] * 4

@@ -72,18 +72,21 @@ def cmd_seeds(args: argparse.Namespace) -> int:
         print(
             f"{len(seeds)} map seeds x {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
         )
-        print(f"{'seed':>6}" + "".join(f"{f + ' r_or':>15}" for f in frameworks))
+        w = max(15, max(len(f) for f in frameworks) + 2)  # a column per framework
+        print(f"{'':>8}" + "".join(f"{f:>{w}}" for f in frameworks))
+        print("r_oracle by map seed:")
         for p in out["per_seed"]:
             print(
-                f"{p['seed']:>6}"
-                + "".join(f"{p['frameworks'][f]['r_oracle']:>15.3f}" for f in frameworks)
+                f"{p['seed']:>8}"
+                + "".join(f"{p['frameworks'][f]['r_oracle']:>{w}.3f}" for f in frameworks)
             )
+        print("over the seeds, mean ± standard deviation:")
         for k in ("r_time", "r_oracle", "r_bits"):
             cells = []
             for f in frameworks:
                 v = out["summary"][f].get(k)
-                cells.append(f"{'-':>15}" if v is None else f"{v['mean']:>8.3f} ±{v['std']:<5.2f}")
-            print(f"{k:>6}" + "".join(f"{c:>15}" for c in cells))
+                cells.append("-" if v is None else f"{v['mean']:.3f} ±{v['std']:.2f}")
+            print(f"{k:>8}" + "".join(f"{c:>{w}}" for c in cells))
     if args.json:
         _write_json(args.json, out, args.force)
     return EXIT_OK
