@@ -37,6 +37,7 @@ MAX_WINDOW = 31
 DEFAULT_CODEBOOK = "default"
 
 IndexArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -69,6 +70,9 @@ class Codebook:
         default_factory=dict, init=False, repr=False, compare=False
     )
     _packed_memo: dict[tuple[int, int], tuple[IndexArray, IndexArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    _size_memo: dict[tuple[int, int], list[tuple[IndexArray, IndexArray]]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
@@ -130,18 +134,77 @@ class Codebook:
         (``known`` is the receiver's flat mask of cells it knows). Sender and receiver both call
         this with the same ``known`` mask, so they agree on ``k_θ`` without sending it.
         """
+        at = self.sent_indices(theta, center, shape, known)
+        if at is None:  # the window crosses the map's border
+            return [
+                b for b in self.blocks_at(theta, center, shape) if b.size and not known[b].all()
+            ]
+        return self.blocks_of(theta, center, shape, at)
+
+    def blocks_of(
+        self, theta: int, center: tuple[int, int], shape: tuple[int, int], at: list[int]
+    ) -> list[IndexArray]:
+        """The flat map indices of the blocks ``at`` of ``theta``, the window inside the map."""
+        offsets, shift = self._offsets(theta, shape[1]), self._shift(center, shape)
+        if shift is None:
+            raise ValueError(f"the window at {center} leaves the {shape[0]}x{shape[1]} map")
+        return [offsets[i] + shift for i in at]
+
+    def sent_indices(
+        self,
+        theta: int,
+        center: tuple[int, int],
+        shape: tuple[int, int],
+        known: npt.NDArray[np.bool_],
+    ) -> list[int] | None:
+        """The template indices of :meth:`sent_blocks`, when the whole window lies inside the
+        map (the common case: one gather for the whole window); ``None`` when it does not."""
+        shift = self._shift(center, shape)
+        if shift is None:
+            return None
+        _, flat, starts = self._packed(theta, shape[1])
+        if not starts.size:
+            return []
+        unknown = np.add.reduceat(~known[flat + shift], starts)
+        return np.flatnonzero(unknown).tolist()
+
+    def block_means(
+        self, theta: int, center: tuple[int, int], shape: tuple[int, int], values: FloatArray
+    ) -> FloatArray | None:
+        """The mean of ``values`` (flat, over the map) on every block of ``theta``, when the
+        window lies inside the map (else ``None``): one gather and one ``mean(axis=1)`` per block
+        size. A row of a C-ordered matrix is reduced exactly as the 1-D array of its values, so
+        each mean has the bits of ``values[block].mean()``."""
+        shift = self._shift(center, shape)
+        if shift is None:
+            return None
+        out = np.empty(len(self.templates[theta].blocks))
+        for at, offs in self._by_size(theta, shape[1]):
+            out[at] = values[offs + shift].mean(axis=1)
+        return out
+
+    def _shift(self, center: tuple[int, int], shape: tuple[int, int]) -> int | None:
+        """The flat index of the window's top-left cell, if the whole window is in the map."""
         half = self.window // 2
         rows, cols = shape
         r0, c0 = center[0] - half, center[1] - half
         if r0 >= 0 and c0 >= 0 and r0 + self.window <= rows and c0 + self.window <= cols:
-            # the common case, one gather for the whole window: blocks with an unknown cell
-            offsets, flat, starts = self._packed(theta, cols)
-            if not starts.size:
-                return []
-            shift = r0 * cols + c0
-            unknown = np.add.reduceat(~known[flat + shift], starts)
-            return [offsets[i] + shift for i in np.flatnonzero(unknown).tolist()]
-        return [b for b in self.blocks_at(theta, center, shape) if b.size and not known[b].all()]
+            return r0 * cols + c0
+        return None
+
+    def _by_size(self, theta: int, cols: int) -> list[tuple[IndexArray, IndexArray]]:
+        """The blocks of ``theta`` grouped by size: their indices and their offsets as rows of
+        one matrix (memoized)."""
+        got = self._size_memo.get((theta, cols))
+        if got is None:
+            offsets = self._offsets(theta, cols)
+            sizes = sorted({o.size for o in offsets})
+            got = []
+            for size in sizes:
+                at = np.array([i for i, o in enumerate(offsets) if o.size == size], dtype=np.int64)
+                got.append((at, np.stack([offsets[i] for i in at.tolist()])))
+            self._size_memo[(theta, cols)] = got
+        return got
 
     def _packed(self, theta: int, cols: int) -> tuple[list[IndexArray], IndexArray, IndexArray]:
         """:meth:`_offsets`, also concatenated, with each block's first position in that

@@ -42,8 +42,13 @@ def candidate(
     codebook: Codebook, theta: int, center: tuple[int, int], mirror: Knowledge, sensed: FloatArray
 ) -> tuple[list[IndexArray], npt.NDArray[np.int64]]:
     """Abstractions(L_B, θ): the blocks θ sends now and their quantized means."""
-    blocks = codebook.sent_blocks(theta, center, mirror.shape, mirror.known)
-    return blocks, quantize(np.clip(_means(blocks, sensed), 0.0, 1.0), mirror.n_m)
+    at = codebook.sent_indices(theta, center, mirror.shape, mirror.known)
+    means = None if at is None else codebook.block_means(theta, center, mirror.shape, sensed)
+    if at is None or means is None:  # the window crosses the map's border
+        blocks = codebook.sent_blocks(theta, center, mirror.shape, mirror.known)
+        return blocks, quantize(np.clip(_means(blocks, sensed), 0.0, 1.0), mirror.n_m)
+    blocks = codebook.blocks_of(theta, center, mirror.shape, at)
+    return blocks, quantize(np.clip(means[at], 0.0, 1.0), mirror.n_m)
 
 
 def _means(blocks: list[IndexArray], sensed: FloatArray) -> FloatArray:
@@ -206,13 +211,20 @@ def choose_steps(
                 yield
             if part.pending:
                 after[key] = decoder.checkpoint()
-            err = truth - np.nan_to_num(part.x[cells], nan=0.0)
+            err = truth - _known(part.x, cells)
             distortion[key] = float(np.dot(w2, err * err))
         costs[theta] = distortion[key] + lambda0 * bits[theta]
         best = min(best, (costs[theta], theta))
     theta = best[1]
     decoder.rollback(after.get(key_of.get(theta, b""), warm0))
     return Choice(theta, ready.blocks[theta], ready.levels[theta], bits[theta], tuple(costs))
+
+
+def _known(x: FloatArray, cells: IndexArray) -> FloatArray:
+    """``np.nan_to_num(x[cells], nan=0.0)`` for an ``x`` in [0, 1] or NaN (a cheaper call)."""
+    out = x[cells]
+    out[np.isnan(out)] = 0.0
+    return out
 
 
 def _rows_key(rows: Rows) -> bytes:
@@ -231,7 +243,7 @@ def _bound(part: Partial, w2: FloatArray, truth: FloatArray, cells: IndexArray) 
     The cells of unsolved components count 0, the least a squared error can be, so the bound
     never exceeds the distortion the QPs would give: pruning on it is exact.
     """
-    err = truth - np.nan_to_num(part.x[cells], nan=0.0)
+    err = truth - _known(part.x, cells)
     pending = part.pending_cells()  # located in the sorted ``cells``: work follows the rows
     at = np.minimum(np.searchsorted(cells, pending), max(cells.size - 1, 0))
     if cells.size:

@@ -147,3 +147,27 @@ def test_sent_blocks_are_the_blocks_with_an_unknown_in_map_cell(
         assert all(
             np.array_equal(g, w) and g.dtype == w.dtype for g, w in zip(got, want, strict=True)
         )
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), center=st.tuples(st.integers(0, 40), st.integers(0, 40)))
+def test_block_means_have_the_bits_of_each_block_s_own_mean(
+    seed: int, center: tuple[int, int]
+) -> None:
+    """One gather and one mean(axis=1) per block size give, bit for bit, each block's
+    values[block].mean() (what the encoder quantizes), and None once the window leaves the map."""
+    cb = load_codebook()
+    shape = (41, 41)
+    values = np.random.default_rng(seed).random(shape[0] * shape[1])
+    for theta in range(len(cb)):
+        got = cb.block_means(theta, center, shape, values)
+        blocks = cb.blocks_at(theta, center, shape)
+        inside = cb.sent_indices(theta, center, shape, np.zeros(values.size, bool)) is not None
+        if not inside:
+            assert got is None
+            continue
+        assert got is not None
+        want = np.array([values[b].mean() for b in blocks])
+        assert got.tobytes() == want.tobytes()
+        every = cb.blocks_of(theta, center, shape, list(range(len(blocks))))
+        assert all(np.array_equal(a, b) for a, b in zip(every, blocks, strict=True))
