@@ -162,7 +162,7 @@ class Codebook:
         shift = self._shift(center, shape)
         if shift is None:
             return None
-        _, flat, starts = self._packed(theta, shape[1])
+        flat, starts = self._packed(theta, shape[1])
         if not starts.size:
             return []
         unknown = np.add.reduceat(~known[flat + shift], starts)
@@ -206,17 +206,17 @@ class Codebook:
             self._size_memo[(theta, cols)] = got
         return got
 
-    def _packed(self, theta: int, cols: int) -> tuple[list[IndexArray], IndexArray, IndexArray]:
-        """:meth:`_offsets`, also concatenated, with each block's first position in that
-        concatenation (memoized too)."""
-        offsets = self._offsets(theta, cols)
+    def _packed(self, theta: int, cols: int) -> tuple[IndexArray, IndexArray]:
+        """:meth:`_offsets` concatenated, and each block's first position in that concatenation
+        (memoized too)."""
         got = self._packed_memo.get((theta, cols))
         if got is None:
+            offsets = self._offsets(theta, cols)
             sizes = np.array([o.size for o in offsets], dtype=np.int64)
             starts = np.concatenate(([0], np.cumsum(sizes)[:-1])) if sizes.size else sizes
             flat = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
             got = self._packed_memo[(theta, cols)] = (flat, starts)
-        return offsets, got[0], got[1]
+        return got
 
 
 def _validate(window: int, templates: tuple[Template, ...]) -> None:

@@ -43,12 +43,13 @@ def candidate(
 ) -> tuple[list[IndexArray], npt.NDArray[np.int64]]:
     """Abstractions(L_B, θ): the blocks θ sends now and their quantized means."""
     at = codebook.sent_indices(theta, center, mirror.shape, mirror.known)
-    means = None if at is None else codebook.block_means(theta, center, mirror.shape, sensed)
-    if at is None or means is None:  # the window crosses the map's border
+    every = codebook.block_means(theta, center, mirror.shape, sensed)  # None just when at is
+    if at is None or every is None:  # the window crosses the map's border
         blocks = codebook.sent_blocks(theta, center, mirror.shape, mirror.known)
-        return blocks, quantize(np.clip(_means(blocks, sensed), 0.0, 1.0), mirror.n_m)
-    blocks = codebook.blocks_of(theta, center, mirror.shape, at)
-    return blocks, quantize(np.clip(means[at], 0.0, 1.0), mirror.n_m)
+        means = _means(blocks, sensed)
+    else:
+        blocks, means = codebook.blocks_of(theta, center, mirror.shape, at), every[at]
+    return blocks, quantize(np.clip(means, 0.0, 1.0), mirror.n_m)
 
 
 def _means(blocks: list[IndexArray], sensed: FloatArray) -> FloatArray:
