@@ -36,6 +36,13 @@ def test_the_suite_has_every_scenario_the_issue_lists() -> None:
             assert scen.map.seed != 52 or scen.name == "realistic"
 
 
+def test_every_shipped_map_names_its_origin_and_licence() -> None:
+    maps = REPO / "benchmarks" / "suite" / "maps"
+    sources = (maps / "SOURCES.md").read_text()
+    shipped = [f.name for f in maps.iterdir() if f.name != "SOURCES.md"]
+    assert shipped and all(f"`{name}`" in sources for name in shipped)
+
+
 def test_suite_quick_runs_every_variant_on_the_same_simulations(capsys) -> None:
     maze = str(REPO / "benchmarks" / "suite" / "maze-tree.toml")
     rows = run_suite([maze], 1, max_steps=30, route_len=8)
