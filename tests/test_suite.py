@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -16,9 +17,11 @@ from tools.suite import (
     suite_scenarios,
 )
 from world.episode import run_config
+from world.mapsource import build_map
 from world.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / "benchmarks"
 
 
 def test_the_suite_has_every_scenario_the_issue_lists() -> None:
@@ -154,3 +157,21 @@ def test_seed_table_columns_stay_apart_with_long_variant_names(monkeypatch, caps
     assert header.split() == fws.split(",")  # every name its own column
     row = next(ln for ln in out if ln.split()[:1] == ["40"])
     assert row.split() == ["40"] + ["12.345"] * 4
+
+
+def test_supporter_view_tells_a_full_view_from_a_blind_one() -> None:
+    spec = importlib.util.spec_from_file_location("supporter_view", BENCH / "supporter_view.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    maze = load_scenario("maze")
+    size = 2 * max(build_map(maze.map).shape) + 1
+    centre = (0, 0)
+    # a window over the whole map: the optimistic way is the true best way, open
+    everything = maze.replace(supporter_route=(centre,), supporter_window=size)
+    blocked, way, best = bench.view(everything)
+    assert not blocked and way == best
+    # a window of one cell: the Seeker's straight way through the maze's walls looks open
+    blind = maze.replace(supporter_route=(centre,), supporter_window=1)
+    blocked, way, best = bench.view(blind)
+    assert blocked and way < best
