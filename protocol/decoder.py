@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from . import grouping
+from . import grouping, qp
 from .errors import SolverError
 from .knowledge import FloatArray, IndexArray, Knowledge, Rows
 from .qp import StateArray, WarmStarts, solve_box_qp, solve_component
@@ -100,6 +100,7 @@ class Decoder:
         self._cache_size = cache_size
         self._warm = WarmStarts()  # the QPs' last working sets: speed only, never the result
         grouping.load()  # the compiled bookkeeping, loaded now rather than inside a tick
+        qp.load()  # and the dual solver's kernels
 
     def decode(self, k: Knowledge, extra: Rows | None = None) -> Estimate:
         """The estimate of eq. ``decod_paper`` for ``k`` plus the rows ``extra``."""

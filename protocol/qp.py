@@ -1,8 +1,9 @@
 """The decoder's component QPs: class merging, the exact solver, and Clarabel (the reference).
 
-:func:`solve_component` merges a component's cells into classes and calls :func:`solve`: DAQP,
-warm-started, canonically polished, with :func:`solve_box_qp` (Clarabel) as the fallback;
-``protocol.decoder.decode_reference`` also uses Clarabel for its whole-problem QP.
+:func:`solve_component` merges a component's cells into classes and calls :func:`solve`: an
+exact dual active-set method, warm-started, canonically polished, with DAQP and then
+:func:`solve_box_qp` (Clarabel) as the fallbacks; ``protocol.decoder.decode_reference`` also
+uses Clarabel for its whole-problem QP.
 
 The problem (one multi-row component after class merging, :func:`protocol.decoder.solve_component`)::
 
@@ -13,22 +14,27 @@ only where row ``i`` is at ``hi``, ``λ_i ≥ 0`` only where it is at ``lo``, ``
 So an *active set* (each row at ``lo`` / free / at ``hi``, each variable at 0 / free / at 1)
 determines the optimum by one linear solve, :func:`polish`.
 
-**How the optimum is found.** DAQP (Arnström, Bemporad and Axehill's dual active-set solver for
-small dense QPs) on the least-distance form ``u = √w (x − ½)``, started from a *warm start*: the
-working set that the same rows and cells had in the last solve that contained them
-(:class:`WarmStarts`; the encoder's candidates all extend one growing component, so most of
-that set still holds). If it fails, DAQP from a cold start; if that fails too, the caller's
-fallback (Clarabel, the reference).
+**How the optimum is found.** On the least-distance form ``u = √w (x − ½)``, started from a
+*warm start*: the working set that the same rows and cells had in the last solve that
+contained them (:class:`WarmStarts`; the encoder's candidates all extend one growing
+component, so most of that set still holds). First the project's own dual active-set method
+(:mod:`protocol._dual`: the warm set factorized in one block, the rows' sparsity followed,
+a dropped constraint a rank-one update of the factor); if it gives up or its answer does not
+certify, DAQP (Arnström, Bemporad and Axehill's dual active-set solver for small dense QPs),
+warm, then cold; if that fails too, the caller's fallback (Clarabel, the reference). Every
+exact answer goes through the same polish, so which solver found the set never changes the
+bytes (``tests/test_qp.py`` compares the two solvers' bytes on random problems).
 
-**Why both robots get identical bytes.** DAQP's answer is exact on its working set, but its
+**Why both robots get identical bytes.** A solver's answer is exact on its working set, but its
 rounding depends on the order the set was built in, i.e. on the warm start, i.e. on the
 solver's history (the Supporter's decoder has tried ten candidates, the Seeker's one; in-process
-they share a cache). So the returned ``x`` is never DAQP's iterate: it is :func:`polish` of the
-*canonical* active set read off it (every constraint within :data:`ACTIVE_TOL`), a fixed
-sequence of numpy/LAPACK operations on (problem, set) only. Two exact answers differ by rounding
-(~1e-14), and a constraint's slack at the optimum is either ~0 or far above 1e-9, so both read
-off the same set and compute the same bytes. The result is then *certified*: DAQP's multipliers
-must satisfy the KKT conditions at its point (to :data:`KKT_TOL`), the polished point must be
+they share a cache), and on the solver (the dual method's kernels may reassociate sums). So
+the returned ``x`` is never a solver's iterate: it is :func:`polish` of the *canonical* active
+set read off it (every constraint within :data:`ACTIVE_TOL`), a fixed sequence of numpy/LAPACK
+operations on (problem, set) only. Two exact answers differ by rounding (~1e-14), and a
+constraint's slack at the optimum is either ~0 or far above 1e-9, so both read off the same set
+and compute the same bytes. The result is then *certified*: the solver's multipliers must
+satisfy the KKT conditions at its point (to :data:`KKT_TOL`), the polished point must be
 feasible, within :data:`ACTIVE_TOL` of it, and read off the same set again. Anything else falls
 back to the next solver, and Clarabel's answer (accurate to ~1e-5 only) is returned as it is.
 As everywhere in the decoder, identical bytes assume the same numpy/LAPACK build on both sides,
@@ -48,6 +54,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from . import _dual as _dual_kernels
 from .errors import SolverError
 from .grouping import cell_classes
 
@@ -59,18 +66,22 @@ IndexArray = IntArray
 PRIOR = 0.5
 ACTIVE_TOL = 1e-9  # slack below which a constraint counts as active (the canonical set)
 KKT_TOL = 1e-9  # primal feasibility, stationarity and multiplier signs, scaled by the data
-PRIMAL_TOL = 1e-11  # DAQP's primal feasibility tolerance (its default, 1e-6, is not exact)
+PRIMAL_TOL = 1e-11  # the solvers' primal feasibility tolerance (DAQP's default, 1e-6, is not exact)
+DUAL_TOL = 1e-12  # a multiplier of the wrong sign beyond this leaves the working set (DAQP's)
+SING_TOL = 1e-10  # a constraint whose normal keeps less of its squared norm is dependent
 RANK_TOL = 1e-10  # relative pivot below which an active row is dependent on the others
 ITER_LIMIT = 5000
 _trtrs = lapack.get_lapack_funcs("trtrs", dtype=np.float64)  # the routine solve_triangular calls
+_potrf = lapack.get_lapack_funcs("potrf", dtype=np.float64)
 # DAQP's constraint flags: active at the upper bound / at the lower bound
 _ACTIVE, _LOWER = 1, 2
 
 
 @dataclass(frozen=True, slots=True)
 class QPResult:
-    """A solve: ``x``; ``method`` is "warm", "cold" (DAQP, polished) or "clarabel";
-    ``iterations`` DAQP's; ``rows``/``cols`` DAQP's final working set (the next warm start)."""
+    """A solve: ``x``; ``method`` is "dual" (the own dual active-set method), "warm", "cold"
+    (DAQP), all polished, or "clarabel"; ``iterations`` the exact solvers'; ``rows``/``cols``
+    the final working set (the next warm start)."""
 
     x: FloatArray
     method: str
@@ -93,12 +104,18 @@ def solve(
     s = np.sqrt(w)
     u_rows = a / s
     mid = PRIOR * a.sum(axis=1)
+    upper, lower = _ldp_bounds(s, mid, lo, hi)
     iterations = 0
-    tries: list[tuple[str, StateArray | None, StateArray | None]] = [("cold", None, None)]
-    if rows0 is not None and cols0 is not None and (rows0.any() or cols0.any()):
-        tries.insert(0, ("warm", rows0, cols0))
+    warm = rows0 is not None and cols0 is not None and bool(rows0.any() or cols0.any())
+    tries: list[tuple[str, StateArray | None, StateArray | None]] = [("dual", rows0, cols0)]
+    if warm:
+        tries.append(("warm", rows0, cols0))
+    tries.append(("cold", None, None))
     for method, r0, c0 in tries:
-        got = _daqp(u_rows, s, mid, lo, hi, r0, c0)
+        if method == "dual":
+            got = _dual(u_rows, s, upper, lower, r0 if warm else None, c0 if warm else None)
+        else:
+            got = _daqp(u_rows, s, upper, lower, r0, c0)
         if got is None:
             continue
         x1, lam, it = got
@@ -112,22 +129,63 @@ def solve(
     return QPResult(x, "clarabel", iterations, np.zeros(m, np.int8), np.zeros(n, np.int8))
 
 
+def _ldp_bounds(
+    s: FloatArray, mid: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The bounds of ``min ½|u|²``, ``u = √w (x − ½)``: the n variables' first, then the rows'
+    (``s = √w``, ``mid = ½·A·1``)."""
+    return np.concatenate((PRIOR * s, hi - mid)), np.concatenate((-PRIOR * s, lo - mid))
+
+
+def _dual(
+    u_rows: FloatArray,
+    s: FloatArray,
+    upper: FloatArray,
+    lower: FloatArray,
+    rows0: StateArray | None,
+    cols0: StateArray | None,
+) -> tuple[FloatArray, FloatArray, int] | None:
+    """The own dual active-set method (:mod:`protocol._dual`) on the least-distance form:
+    ``(x, λ, iterations)`` or ``None``. The warm start (``rows0``/``cols0``) is factorized in
+    one block when its normals are independent, else taken one constraint at a time."""
+    m, n = u_rows.shape
+    u = np.ascontiguousarray(u_rows)
+    state = np.zeros(n + m, dtype=np.int64)
+    if rows0 is not None and cols0 is not None:
+        state[:n], state[n:] = cols0, rows0
+    ptr, idx, val = _dual_kernels.csr_rows(u)
+    ws = np.flatnonzero(state)
+    factor = np.zeros((0, 0))
+    if 0 < ws.size <= n:
+        g = _dual_kernels.gram(u, ptr, idx, val, ws)
+        low, info = _potrf(g, lower=1, clean=1)
+        if info == 0 and low.diagonal().min() > np.sqrt(SING_TOL * g.diagonal().min()):
+            factor = np.ascontiguousarray(low)
+    if not factor.size:
+        ws = ws[:0]
+    limit = min(ITER_LIMIT, 4 * (n + m) + 100)
+    got = _dual_kernels.least_distance(
+        u, ptr, idx, val, upper, lower, state, ws, factor, PRIMAL_TOL, DUAL_TOL, SING_TOL, limit
+    )
+    x, lam, it, flag = got
+    if flag != _dual_kernels.OPTIMAL:
+        return None
+    return PRIOR + x / s, lam, int(it)
+
+
 def _daqp(
     u_rows: FloatArray,
     s: FloatArray,
-    mid: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
+    upper: FloatArray,
+    lower: FloatArray,
     rows0: StateArray | None,
     cols0: StateArray | None,
 ) -> tuple[FloatArray, FloatArray, int] | None:
     """DAQP on ``min ½|u|²``, ``u = √w (x − ½)``: ``(x, λ, iterations)`` or ``None``.
 
-    ``u_rows = A / √w``, ``s = √w``, ``mid = ½·A·1``. λ is DAQP's (bounds first, then rows;
-    positive at an upper bound)."""
+    ``u_rows = A / √w``, ``s = √w``, bounds from :func:`_ldp_bounds`. λ is DAQP's (bounds
+    first, then rows; positive at an upper bound)."""
     m, n = u_rows.shape
-    upper = np.concatenate((PRIOR * s, hi - mid))
-    lower = np.concatenate((-PRIOR * s, lo - mid))
     sense = np.zeros(n + m, dtype=np.intc)
     if rows0 is not None and cols0 is not None:
         state = np.concatenate((cols0, rows0))
@@ -316,6 +374,16 @@ def _store(memory: StateArray, ids: IntArray, states: StateArray) -> StateArray:
         memory = grown
     memory[ids] = states
     return memory
+
+
+def load() -> None:
+    """The dual solver's kernels loaded now (compiled once per machine, then from numba's
+    cache), as ``grouping.load`` does for the bookkeeping: :class:`protocol.decoder.Decoder`
+    calls both when it is made, so no robot compiles inside a tick."""
+    a = np.array([[1.0, 1.0], [1.0, 0.0]])
+    lo, hi = np.array([0.9, 0.2]), np.array([1.0, 0.3])
+    rows0, cols0 = np.array([-1, 0], dtype=np.int8), np.zeros(2, dtype=np.int8)
+    solve(a, lo, hi, np.ones(2), lambda: np.full(2, PRIOR), rows0, cols0)
 
 
 def solve_component(

@@ -19,10 +19,11 @@ def pytest_configure(config: pytest.Config) -> None:
     processes read the cache."""
     if hasattr(config, "workerinput"):
         return  # an xdist worker: the controller has compiled them already
-    from protocol import grouping
+    from protocol import grouping, qp
     from seeker import incremental
 
     grouping.load()
+    qp.load()
     incremental.load()
 
 

@@ -42,6 +42,12 @@ def small_scenario(tmp: Path) -> Scenario:
     return load_scenario(p)
 
 
+# the world's recorder cuts a chunk every FLUSH_PERIOD_S of wall time; an in-process episode can
+# end within one period (a fast machine, a fast decoder), so the helper also cuts one every
+# FLUSH_TICKS ticks: recordings with several chunks whatever the machine's speed
+FLUSH_TICKS = 20
+
+
 class _Recording:
     """Records what the world would: the Supporter's next Sense right after its abstraction."""
 
@@ -68,6 +74,8 @@ class _Recording:
                 r.record(keys.sense(RUN, "supporter"), sim.encode(early))
                 self.sensed_ahead = tick + 1
         r.record(keys.move(RUN), sim.encode(sim.Move(tick, ex.move)))
+        if tick and tick % FLUSH_TICKS == 0:
+            r.flush()
         return ex
 
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import qp
+from protocol import _dual, qp
 from protocol.decoder import solve_box_qp
 
 
@@ -59,7 +60,7 @@ def test_a_known_optimum() -> None:
     # x1 + x2 in [1.5, 1.6] with weights 1 and 3: the lighter variable moves more
     a = np.array([[1.0, 1.0]])
     res = qp.solve(a, np.array([1.5]), np.array([1.6]), np.array([1.0, 3.0]), _no_fallback)
-    assert res.method == "cold"
+    assert res.method == "dual"
     np.testing.assert_allclose(res.x, [0.5 + 0.5 * 0.75, 0.5 + 0.5 * 0.25], atol=1e-14)
 
 
@@ -99,3 +100,62 @@ def test_falls_back_when_infeasible() -> None:
     res = qp.solve(a, np.array([3.0]), np.array([3.5]), np.ones(2), lambda: np.array([1.0, 1.0]))
     assert res.method == "clarabel"
     assert res.x.tolist() == [1.0, 1.0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1))
+def test_the_dual_method_gives_daqps_bytes(seed: int, warm_seed: int) -> None:
+    # the own dual active-set method is tried first; DAQP, as before it, must give the same
+    # bytes (both answers are polished on the active set read off them)
+    a, lo, hi, w = _problem(seed, max_rows=20, max_vars=24)
+    rng = np.random.default_rng(warm_seed)
+    rows0 = rng.integers(-1, 2, a.shape[0]).astype(np.int8)
+    cols0 = rng.integers(-1, 2, a.shape[1]).astype(np.int8)
+    ours = qp.solve(a, lo, hi, w, _no_fallback, rows0, cols0)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(qp, "_dual", lambda *args: None)
+        daqp_only = qp.solve(a, lo, hi, w, _no_fallback, rows0, cols0)
+    assert daqp_only.method in ("warm", "cold")
+    assert ours.x.tobytes() == daqp_only.x.tobytes()
+
+
+def test_the_dual_method_starts_from_a_dependent_warm_set() -> None:
+    # the nested rows all remembered at lo: their normals are dependent, so the block
+    # factorization of the warm set fails and the method takes it one constraint at a time
+    a = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]])
+    lo, hi = np.array([1.6, 1.6, 3.2]), np.array([1.7, 1.7, 3.3])
+    w = np.array([1.0, 2.0, 1.0, 3.0])
+    rows0, cols0 = np.full(3, -1, dtype=np.int8), np.zeros(4, dtype=np.int8)
+    res = qp.solve(a, lo, hi, w, _no_fallback, rows0, cols0)
+    assert res.method == "dual"
+    assert res.x.tobytes() == qp.solve(a, lo, hi, w, _no_fallback).x.tobytes()
+
+
+def test_falls_back_to_daqp_when_the_dual_method_gives_up(monkeypatch) -> None:
+    a, lo, hi, w = _problem(3)
+    expected = qp.solve(a, lo, hi, w, _no_fallback)
+    real = _dual.least_distance
+
+    def no_iterations(*args):  # the same call with an iteration limit of 0
+        return real(*args[:-1], 0)
+
+    monkeypatch.setattr(_dual, "least_distance", no_iterations)
+    res = qp.solve(a, lo, hi, w, _no_fallback)
+    assert res.method == "cold" and res.x.tobytes() == expected.x.tobytes()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 12))
+def test_deleting_a_constraint_from_the_factor(seed: int, k: int) -> None:
+    rng = np.random.default_rng(seed)
+    g = rng.standard_normal((k, k + 2))
+    m = g @ g.T
+    q = int(rng.integers(0, k))
+    factor = np.zeros((k + 1, k + 1))
+    factor[:k, :k] = np.linalg.cholesky(m)
+    _dual.delete(factor, k, q)
+    keep = np.delete(np.arange(k), q)
+    np.testing.assert_allclose(
+        factor[: k - 1, : k - 1], np.linalg.cholesky(m[np.ix_(keep, keep)]), atol=1e-9
+    )
+    assert not factor[k - 1].any() and not np.triu(factor[: k - 1, : k - 1], 1).any()
