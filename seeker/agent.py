@@ -13,7 +13,7 @@ from protocol.messages import Path, encode_path
 
 from . import incremental
 from .incremental import IncrementalPlanner
-from .planner import Plan, move_of, planning_cost
+from .planner import Plan, move_of, moves_of, planning_cost
 
 Cell = tuple[int, int]
 
@@ -71,7 +71,7 @@ class SeekerAgent:
         self.tick, self.position = tick, position
         self.model.seeker_at(position, values)
         p = self._replan()
-        moves = tuple(move_of(a, b) for a, b in zip(p.path, p.path[1:], strict=False))
+        moves = moves_of(p.path)
         return encode_path(Path(position, moves), self.cfg.shape)[0]
 
     def on_abstraction(self, payload: bytes) -> None:

@@ -28,6 +28,7 @@ __all__ = [
     "cell_cost",
     "cost_to_go",
     "move_of",
+    "moves_of",
     "path_cost",
     "plan",
     "planning_cost",
@@ -171,3 +172,24 @@ def path_cost(cost: FloatArray, path: tuple[Cell, ...] | list[Cell]) -> float:
 def move_of(a: Cell, b: Cell) -> int:
     """Index in ``MOVES`` of the step from ``a`` to the neighbouring cell ``b``."""
     return MOVES.index((b[0] - a[0], b[1] - a[1]))
+
+
+# the index in MOVES of each step (dr, dc), at (dr + 1) * 3 + (dc + 1); −1: not a move
+_MOVE_CODE = np.full(9, -1, dtype=np.int64)
+for _i, (_dr, _dc) in enumerate(MOVES):
+    _MOVE_CODE[(_dr + 1) * 3 + (_dc + 1)] = _i
+
+
+def moves_of(path: tuple[Cell, ...]) -> tuple[int, ...]:
+    """:func:`move_of` of every step of ``path``, in one pass (a path on a large map is
+    hundreds of cells long and is encoded every tick)."""
+    if len(path) < 2:
+        return ()
+    cells = np.asarray(path, dtype=np.int64)
+    step = np.diff(cells, axis=0)
+    ok = (np.abs(step) <= 1).all(axis=1)
+    code = np.where(ok, _MOVE_CODE[(step[:, 0] + 1) * 3 + (step[:, 1] + 1) * ok], -1)
+    if (code < 0).any():
+        at = int(np.flatnonzero(code < 0)[0])
+        raise ValueError(f"path step {at} from {path[at]} to {path[at + 1]} is not a move")
+    return tuple(code.tolist())

@@ -92,3 +92,20 @@ def test_a_nan_cost_is_refused() -> None:
     cost[1, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         plan(cost, (0, 0), (2, 2))
+
+
+def test_moves_of_a_path_are_its_steps_one_by_one() -> None:
+    from seeker.planner import move_of, moves_of
+
+    rng = np.random.default_rng(7)
+    steps = ((-1, 0), (1, 0), (0, -1), (0, 1))
+    for length in (0, 1, 2, 17, 300):
+        path = [(50, 50)]
+        for k in rng.integers(0, 4, length):
+            path.append((path[-1][0] + steps[k][0], path[-1][1] + steps[k][1]))
+        cells = tuple(path)
+        assert moves_of(cells) == tuple(
+            move_of(a, b) for a, b in zip(cells, cells[1:], strict=False)
+        )
+    with pytest.raises(ValueError, match="step 1 .* not a move"):
+        moves_of(((0, 0), (0, 1), (1, 2)))
