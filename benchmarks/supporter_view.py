@@ -30,6 +30,7 @@ from protocol.grid import cell_cost
 from protocol.window import window_cells
 from seeker.planner import plan
 from tools.experiment import variant
+from world.errors import ScenarioError
 from world.mapsource import build_map
 from world.scenario import Scenario, load_scenario
 
@@ -59,9 +60,12 @@ def main(argv: list[str] | None = None) -> None:
         args.scenarios, args.sims = "realistic,maze", 3
     if args.sims < 1:
         raise SystemExit("supporter_view: --sims must be at least 1")
+    try:
+        scenarios = [load_scenario(source) for source in args.scenarios.split(",")]
+    except ScenarioError as exc:
+        raise SystemExit(f"supporter_view: {exc}") from None
     print(f"{'scenario':<40} {'sims':>5} {'blocked':>8}   true best / optimistic way (cells)")
-    for source in args.scenarios.split(","):
-        scen = load_scenario(source)
+    for scen in scenarios:
         rows = [view(variant(scen, 0, s)[0]) for s in range(args.sims)]
         ratios = [best / max(way, 1) for _, way, best in rows]
         blocked = sum(b for b, _, _ in rows)

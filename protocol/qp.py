@@ -44,6 +44,7 @@ matrix product rounds as its threads split it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -107,15 +108,14 @@ def solve(
     upper, lower = _ldp_bounds(s, mid, lo, hi)
     iterations = 0
     warm = rows0 is not None and cols0 is not None and bool(rows0.any() or cols0.any())
-    tries: list[tuple[str, StateArray | None, StateArray | None]] = [("dual", rows0, cols0)]
+    if not warm:
+        rows0 = cols0 = None
+    tries = [("dual", _dual, rows0, cols0)]
     if warm:
-        tries.append(("warm", rows0, cols0))
-    tries.append(("cold", None, None))
-    for method, r0, c0 in tries:
-        if method == "dual":
-            got = _dual(u_rows, s, upper, lower, r0 if warm else None, c0 if warm else None)
-        else:
-            got = _daqp(u_rows, s, upper, lower, r0, c0)
+        tries.append(("warm", _daqp, rows0, cols0))
+    tries.append(("cold", _daqp, None, None))
+    for method, solver, r0, c0 in tries:
+        got = solver(u_rows, s, upper, lower, r0, c0)
         if got is None:
             continue
         x1, lam, it = got
@@ -376,6 +376,7 @@ def _store(memory: StateArray, ids: IntArray, states: StateArray) -> StateArray:
     return memory
 
 
+@functools.cache
 def load() -> None:
     """The dual solver's kernels loaded now (compiled once per machine, then from numba's
     cache), as ``grouping.load`` does for the bookkeeping: :class:`protocol.decoder.Decoder`
