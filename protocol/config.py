@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .codebook import Codebook, full_resolution
+from .scout import MAX_SPEED, ROUTES
 
 MODES = ("as", "fi", "u")
 # how the Seeker prices a cell it has measured infeasible (seeker.planner.planning_cost)
@@ -38,6 +39,10 @@ class RunConfig:
     codebook: Codebook
     walls: str = "measured"
     method: str = "paper"
+    # "fixed": the Supporter flies ``supporter_route``; "scout": only its first cell (the start)
+    # and its length (T_B,max) hold, the rest is chosen online (protocol.scout)
+    route: str = "fixed"
+    speed: int = 1  # the Supporter's motion model: at most this many 4-neighbour steps a tick
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -46,6 +51,10 @@ class RunConfig:
             raise ValueError(f"walls {self.walls!r} is not one of {', '.join(WALLS)}")
         if self.method not in METHODS:
             raise ValueError(f"method {self.method!r} is not one of {', '.join(METHODS)}")
+        if self.route not in ROUTES:
+            raise ValueError(f"route {self.route!r} is not one of {', '.join(ROUTES)}")
+        if not 1 <= self.speed <= MAX_SPEED:
+            raise ValueError(f"speed {self.speed} is not in [1, {MAX_SPEED}] cells per tick")
 
     @property
     def t_max(self) -> int:

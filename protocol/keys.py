@@ -10,6 +10,7 @@ commap/<run>/sense/<role>              world → robot   msgpack              Se
 commap/<run>/path                      seeker → sup.   x-commap-bits/1      Path (tick tag)
 commap/<run>/abstraction               sup. → seeker   x-commap-bits/1      Abstraction (tick tag)
 commap/<run>/move                      seeker → world  msgpack              Move
+commap/<run>/fly                       sup. → world    msgpack              Fly (scout route only)
 commap/<run>/end                       world → robots  msgpack              End
 commap/<run>/abort                     any → all       msgpack              Abort
 commap/<run>/report/<role>             robot → world   msgpack              Report
@@ -65,6 +66,10 @@ def abstraction(run: str) -> str:
 
 def move(run: str) -> str:
     return f"{ROOT}/{run}/move"
+
+
+def fly(run: str) -> str:
+    return f"{ROOT}/{run}/fly"
 
 
 def end(run: str) -> str:

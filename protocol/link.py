@@ -14,6 +14,7 @@ import numpy.typing as npt
 
 from .codebook import IndexArray
 from .config import RunConfig
+from .errors import DecodeError
 from .knowledge import Knowledge
 from .messages import decode_abstraction
 from .window import window_cells
@@ -38,6 +39,13 @@ class SeekerModel:
         self.cfg = cfg
         self.codebook = cfg.active_codebook
         self.knowledge = Knowledge(cfg.shape, cfg.n_m)
+        # where the Supporter is at each tick: the whole fixed route, or the scout's cells so far
+        fixed = cfg.route == "fixed"
+        self.supporter: list[Cell] = list(cfg.supporter_route if fixed else cfg.supporter_route[:1])
+
+    def supporter_moved(self, cell: Cell) -> None:
+        """The scout route's cell of the next tick (``protocol.scout``): its window's centre."""
+        self.supporter.append(cell)
 
     def seeker_at(self, pos: Cell, values: npt.ArrayLike | None = None) -> npt.NDArray[np.int64]:
         """The Seeker measured its window at ``pos`` (values may be unknown to the caller)."""
@@ -47,7 +55,12 @@ class SeekerModel:
 
     def abstraction(self, tick: int, payload: bytes) -> Received:
         """Decode the abstraction of ``tick`` (raises ``DecodeError``) and add its rows."""
-        center = self.cfg.supporter_route[tick]
+        if not 0 <= tick < len(self.supporter):
+            raise DecodeError(
+                f"an abstraction of tick {tick}, but the Supporter's cell is known for ticks "
+                f"0..{len(self.supporter) - 1} only"
+            )
+        center = self.supporter[tick]
         cb, shape, known = self.codebook, self.cfg.shape, self.knowledge.known
 
         def k_of(theta: int) -> int:

@@ -12,6 +12,7 @@ type       direction              fields
 hello      world → robot          v (protocol version), run (run id), role, config (RunConfig)
 sense      world → robot          tick, pos [r, c], values (float64 list, the window row-major)
 move       seeker → world         tick, move (0 UP, 1 DOWN, 2 LEFT, 3 RIGHT)
+fly        supporter → world      tick, pos [r, c] (the scout route's cell at tick; docs/protocol.md)
 end        world → robots         tick, reached (bool), steps, cost
 abort      any → all              reason (text)
 report     robot → world          role, tcp (map of OS byte counters, ints)
@@ -45,6 +46,7 @@ from .errors import CodebookError, DecodeError, EncodeError
 from .keys import check_run_id
 from .messages import MAX_MAP_SIDE
 from .quantize import MAX_VALUE_BITS, MIN_VALUE_BITS
+from .scout import MAX_SPEED, ROUTES
 from .window import window_cells
 
 PROTOCOL_VERSION = 1
@@ -132,6 +134,9 @@ def check_config(c: RunConfig) -> None:
         raise EncodeError(f"config.walls = {c.walls!r:.40} is not one of {', '.join(WALLS)}")
     if c.method not in METHODS:
         raise EncodeError(f"config.method = {c.method!r:.40} is not one of {', '.join(METHODS)}")
+    if c.route not in ROUTES:
+        raise EncodeError(f"config.route = {c.route!r:.40} is not one of {', '.join(ROUTES)}")
+    _index(c.speed, "config.speed", 1, MAX_SPEED)
 
 
 # ---- the messages --------------------------------------------------------------------------
@@ -191,6 +196,19 @@ class Move:
 
 
 @dataclass(frozen=True, slots=True)
+class Fly:
+    """The Supporter's cell at ``tick`` under the scout route, sent after its abstraction of
+    ``tick - 1``: the world checks it against the motion model and senses there."""
+
+    tick: int
+    pos: Cell
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tick", _index(self.tick, "fly.tick", 1, MAX_TICK))
+        object.__setattr__(self, "pos", _cell(self.pos, "fly.pos"))
+
+
+@dataclass(frozen=True, slots=True)
 class End:
     tick: int
     reached: bool
@@ -238,7 +256,7 @@ class Report:
         object.__setattr__(self, "tcp", tcp)
 
 
-SimMessage = Hello | Sense | Move | End | Abort | Report
+SimMessage = Hello | Sense | Move | Fly | End | Abort | Report
 
 
 def _config_dict(c: RunConfig) -> dict[str, Any]:
@@ -262,6 +280,10 @@ def _config_dict(c: RunConfig) -> dict[str, Any]:
         doc["walls"] = c.walls
     if c.method != "paper":
         doc["method"] = c.method
+    if c.route != "fixed":
+        doc["route"] = c.route
+    if c.speed != 1:
+        doc["speed"] = int(c.speed)
     return doc
 
 
@@ -279,6 +301,8 @@ def encode(m: SimMessage) -> bytes:
         doc = {"t": "sense", "tick": m.tick, "pos": list(m.pos), "values": list(m.values)}
     elif isinstance(m, Move):
         doc = {"t": "move", "tick": m.tick, "move": m.move}
+    elif isinstance(m, Fly):
+        doc = {"t": "fly", "tick": m.tick, "pos": list(m.pos)}
     elif isinstance(m, End):
         doc = {"t": "end", "tick": m.tick, "reached": m.reached, "steps": m.steps, "cost": m.cost}
     elif isinstance(m, Abort):
@@ -389,7 +413,13 @@ _CONFIG_FIELDS = (
 
 
 def _config(v: Any) -> RunConfig:
-    d = _fields(v, "hello.config", _CONFIG_FIELDS, ("walls", "method"))
+    d = _fields(v, "hello.config", _CONFIG_FIELDS, ("walls", "method", "route", "speed"))
+    route_kind = _text(d.get("route", "fixed"), "config.route")
+    if route_kind not in ROUTES:
+        raise DecodeError(f"config.route = {route_kind!r:.40} is not one of {', '.join(ROUTES)}")
+    speed = _int(d.get("speed", 1), "config.speed")
+    if not 1 <= speed <= MAX_SPEED:
+        raise DecodeError(f"config.speed = {speed} is outside [1, {MAX_SPEED}]")
     walls = _text(d.get("walls", "measured"), "config.walls")
     method = _text(d.get("method", "paper"), "config.method")
     if walls not in WALLS:
@@ -418,6 +448,8 @@ def _config(v: Any) -> RunConfig:
         codebook=_codebook(d["codebook"]),
         walls=walls,
         method=method,
+        route=route_kind,
+        speed=speed,
     )
 
 
@@ -445,6 +477,9 @@ def _message(d: dict[str, Any]) -> SimMessage:
     if kind == "move":
         d = _fields(d, "move", ("t", "tick", "move"))
         return Move(_int(d["tick"], "move.tick"), _int(d["move"], "move.move"))
+    if kind == "fly":
+        d = _fields(d, "fly", ("t", "tick", "pos"))
+        return Fly(_int(d["tick"], "fly.tick"), _pair(d["pos"], "fly.pos"))
     if kind == "end":
         d = _fields(d, "end", ("t", "tick", "reached", "steps", "cost"))
         if not isinstance(d["reached"], bool):
@@ -468,7 +503,7 @@ def _message(d: dict[str, Any]) -> SimMessage:
         }
         return Report(_text(d["role"], "report.role"), counters)
     raise DecodeError(
-        f"unknown message type {kind!r:.40}; expected hello, sense, move, end, abort or report"
+        f"unknown message type {kind!r:.40}; expected hello, sense, move, fly, end, abort or report"
     )
 
 

@@ -10,6 +10,7 @@ from protocol.decoder import Decoder
 from protocol.knowledge import Knowledge
 from protocol.link import SeekerModel
 from protocol.messages import Path, encode_path
+from protocol.scout import Scout
 
 from . import incremental
 from .incremental import IncrementalPlanner
@@ -30,6 +31,12 @@ class SeekerAgent:
         self.plan: Plan | None = None
         self._planner: IncrementalPlanner | None = None
         self._fixed = np.zeros(self.estimate.size, dtype=bool)  # what the planner's costs saw
+        # the scout route: the Seeker computes the Supporter's cells itself (nothing is sent)
+        self.scout: Scout | None = None
+        if cfg.route == "scout" and cfg.mode != "u":
+            start = [cfg.supporter_route[0]]
+            self.scout = Scout(cfg.shape, cfg.supporter_window, cfg.speed, start)
+        self._sent: list[Cell] = []  # the cells of the path sent this tick
 
     @property
     def knowledge(self) -> Knowledge:
@@ -71,12 +78,18 @@ class SeekerAgent:
         self.tick, self.position = tick, position
         self.model.seeker_at(position, values)
         p = self._replan()
+        self._sent = list(p.path)
         moves = moves_of(p.path)
         return encode_path(Path(position, moves), self.cfg.shape)[0]
 
     def on_abstraction(self, payload: bytes) -> None:
-        """The Supporter's (θ, o) for this tick: add its rows, decode, replan."""
+        """The Supporter's (θ, o) for this tick: add its rows, decode, replan.
+
+        Under the scout route the Supporter's cell of the next tick follows from the path sent
+        this tick and the knowledge now (``protocol.scout``), as the Supporter computes it."""
         self.model.abstraction(self.tick, payload)
+        if self.scout is not None and self.tick + 1 < self.cfg.t_max:
+            self.model.supporter_moved(self.scout.advance(self._sent, self.model.knowledge.known))
         self._replan()
 
     def next_move(self) -> int:

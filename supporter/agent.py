@@ -15,9 +15,10 @@ import numpy.typing as npt
 
 from protocol.config import RunConfig
 from protocol.decoder import Decoder
-from protocol.errors import SolverError
+from protocol.errors import DecodeError, SolverError
 from protocol.knowledge import Knowledge
 from protocol.messages import Abstraction, decode_path, encode_abstraction
+from protocol.scout import Scout
 from protocol.window import window_cells
 
 from .encoder import Candidates, Choice, candidates, choose_from, choose_steps, decode_all
@@ -31,11 +32,13 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, slots=True)
 class Sent:
-    """One abstraction sent: payload bytes, θ and ``n_θ`` (bits before padding)."""
+    """One abstraction sent: payload bytes, θ and ``n_θ`` (bits before padding); under the scout
+    route also the cell the Supporter flies to for the next tick (None on its route's last)."""
 
     payload: bytes
     theta: int
     bits: int
+    fly: Cell | None = None
 
 
 @dataclass(slots=True)
@@ -57,14 +60,24 @@ class SupporterAgent:
         self.mirror = Knowledge(cfg.shape, cfg.n_m)
         self.decoder = Decoder()
         self.position: Cell | None = None
+        self.tick = -1
+        # the scout route (protocol.scout): the same cells the Seeker computes for it
+        self.scout: Scout | None = None
+        if cfg.route == "scout":
+            self.scout = Scout(cfg.shape, cfg.supporter_window, cfg.speed, [cfg.supporter_route[0]])
         # the path the Seeker will likely send next: the rest of its last one
         self.guess: list[Cell] = [cfg.seeker_start]
         self._ready: _Speculation | None = None
 
     def on_sense(self, tick: int, position: Cell, values: npt.ArrayLike) -> None:
         """Its own window at ``tick`` (true values, row-major over the in-map cells)."""
+        if self.scout is not None and self.scout.positions[tick : tick + 1] != [position]:
+            raise DecodeError(
+                f"tick {tick}: the world senses the Supporter at {list(position)}, but the scout "
+                f"route put it at {self.scout.positions[tick : tick + 1]}"
+            )
         cells = window_cells(position, self.cfg.supporter_window, self.cfg.shape)
-        self.position = position
+        self.position, self.tick = position, tick
         self._ready = None  # speculation is over the previous window
         self.sensed[cells] = values
         new = np.setdiff1d(cells, self.sensed_cells)
@@ -148,4 +161,7 @@ class SupporterAgent:
             self.codebook.index_bits,
             self.cfg.n_m,
         )
-        return Sent(payload_out, choice.theta, bits)
+        nxt = None
+        if self.scout is not None and self.tick + 1 < self.cfg.t_max:
+            nxt = self.scout.advance(cells, self.mirror.known)  # the mirror is the Seeker's mask
+        return Sent(payload_out, choice.theta, bits, nxt)

@@ -11,10 +11,15 @@ the Supporter's Sense as early as it can) is applied at once, and the agent's sp
 one bounded unit at a time, whenever its inbox is empty. Speculating only fills caches, so the
 bytes sent are the same however much of it is done (in-process runs do none).
 
+Under the scout route (``protocol.scout``) each abstraction but the route's last is followed by a
+``fly`` to the world: the Supporter's cell of the next tick, which the world checks and senses
+at. It goes right after the abstraction, so the world's sense-ahead still overlaps the
+Supporter's speculation with the Seeker's work; what that costs per tick is one scout step.
+
 Outages (docs/protocol.md, "Outages"): the runtime passes the tick the Seeker tagged its Path
 with, and tags each abstraction with :attr:`SupporterNode.out_tick`. A Sense or a Path that came
-before is never applied twice: one of the tick last answered gets that abstraction again (the very
-bytes), one already waiting in the queue is dropped.
+before is never applied twice: one of the tick last answered gets that abstraction (and its fly)
+again (the very bytes), one already waiting in the queue is dropped.
 """
 
 from __future__ import annotations
@@ -44,15 +49,15 @@ class SupporterNode:
         self.applied = False  # the first queued Sense is already in the agent
         self.work: Iterator[None] | None = None  # speculation while its Path is on its way
         self.out_tick = -1  # the tick of the abstraction the last call returned
-        self.last: bytes | None = None  # the abstraction of tick self.tick - 1
+        self.last: Output = []  # what tick self.tick - 1 sent: its abstraction (and fly)
         self.repeats = 0
 
     def _again(self, tick: int) -> Output:
         """A message of tick ``tick`` that came before: the abstraction again if it answered it."""
         self.repeats += 1
-        if tick == self.tick - 1 and self.last is not None:
+        if tick == self.tick - 1 and self.last:
             self.out_tick = tick
-            return [("abstraction", self.last)]
+            return list(self.last)
         return []
 
     def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
@@ -87,8 +92,11 @@ class SupporterNode:
             if not self.applied:
                 self.agent.on_sense(s.tick, s.pos, s.values)
             self.applied, self.work = False, None
-            self.last = self.agent.on_path(p).payload
-            out.append(("abstraction", self.last))
+            sent = self.agent.on_path(p)
+            self.last = [("abstraction", sent.payload)]
+            if sent.fly is not None:
+                self.last.append(("fly", sim.encode(sim.Fly(s.tick + 1, sent.fly))))
+            out += self.last
             self.tick, self.out_tick = s.tick + 1, s.tick
         if self.senses and not self.paths and not self.applied:
             s = self.senses[0]

@@ -78,12 +78,15 @@ def test_the_cases_cover_the_protocol() -> None:
     assert payload(CASES["cells_all_known"]) == b""
     assert {"path_empty", "path_typical", "path_max"} <= names
     sim_types = {CASES[n]["expected"]["t"] for n in _of("sim")}
-    assert sim_types == {"hello", "sense", "move", "end", "abort", "report"}
+    assert sim_types == {"hello", "sense", "move", "fly", "end", "abort", "report"}
     nothing = CASES["abstraction_10_nothing_interior"]  # the route-aware encoder's "send nothing"
     assert nothing["bits"] == 4 and nothing["expected"]["k"] == 0 and len(payload(nothing)) == 1
     route = sim.decode(payload(CASES["sim_hello_route"]))
     assert isinstance(route, sim.Hello) and route.config.method == "route"
     assert route.config.walls == "paper" and route.config.codebook.templates[-1].blocks == ()
+    scout = sim.decode(payload(CASES["sim_hello_scout"]))
+    assert isinstance(scout, sim.Hello) and (scout.config.route, scout.config.speed) == ("scout", 2)
+    assert "route" not in CASES["sim_hello"]["expected"]["config"]  # a fixed Hello keeps its bytes
 
 
 @pytest.mark.parametrize("name", _of("abstraction") + _of("cells"))
@@ -154,12 +157,15 @@ def _message(doc: dict[str, Any]) -> sim.SimMessage:
             sigma=c["sigma"], n_m=c["n_m"], lambda0=c["lambda0"],
             codebook=codebook_from_dict(c["codebook"]),
             walls=c.get("walls", "measured"), method=c.get("method", "paper"),
+            route=c.get("route", "fixed"), speed=c.get("speed", 1),
         )  # fmt: skip
         return sim.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":
         return sim.Sense(doc["tick"], tuple(doc["pos"]), tuple(doc["values"]))
     if kind == "move":
         return sim.Move(doc["tick"], doc["move"])
+    if kind == "fly":
+        return sim.Fly(doc["tick"], tuple(doc["pos"]))
     if kind == "end":
         return sim.End(doc["tick"], doc["reached"], doc["steps"], doc["cost"])
     if kind == "abort":

@@ -17,7 +17,12 @@ Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
 - ``r_bits`` (AS): mean over simulations of ``Σ n_θ(AS) / Σ n_θ(FI)`` (not a ratio of sums).
 
 Several AS variants can run on the very same simulations (``frameworks``: ``AS`` is the
-scenario's encoder method, ``AS:<method>`` another one, e.g. ``AS:paper``). The paper's table is
+scenario's encoder method, ``AS:<method>`` another one, e.g. ``AS:paper``). A suffix
+``@<route>`` picks the Supporter's route: ``@scout`` the online route (``protocol.scout``) from
+the drawn start, for the same T_B,max, ``@fixed`` the scenario's own (what no suffix means), so
+``FI,AS,AS@scout,FI@scout,U`` runs fixed and scout routes on the same simulations. An AS
+variant's r_bits is against the FI of its own route (``FI@scout`` for ``AS@scout``) when that
+ran, else against ``FI``. The paper's table is
 FI, AS (or the first AS variant) and U; every variant is also counted in its own triple
 (FI, variant, U), so its failures and r_time do not depend on which other variants ran.
 """
@@ -34,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from protocol.config import METHODS
+from protocol.scout import ROUTES
 from seeker.planner import cell_cost, plan
 from tools.inprocess import run_episode
 from world.episode import Episode
@@ -105,6 +111,7 @@ def _summary(ep: Episode) -> dict[str, Any]:
         "payload_bytes": ep.payload_bytes,
         "path_bits": ep.path_bits,
         "messages": ep.messages,
+        "fly_bytes": ep.fly_bytes,
     }
 
 
@@ -112,17 +119,22 @@ _uninformed: dict[str, Episode] = {}  # per process: U does not depend on the Su
 
 
 def parse_frameworks(spec: str) -> tuple[str, ...]:
-    """``"FI,AS,AS:paper,U"`` as a checked tuple: FI and U are required (the paper's table and
-    r_bits need them), each AS variant names a method of ``protocol.config.METHODS``."""
+    """``"FI,AS,AS:paper,AS@scout,U"`` as a checked tuple: FI and U are required (the paper's
+    table and r_bits need them), each AS variant names a method of ``protocol.config.METHODS``,
+    FI and AS variants may end in ``@<route>`` (``protocol.scout.ROUTES``; module docstring)."""
     names = tuple(x.strip() for x in spec.split(",") if x.strip())
     for n in names:
         if n in _MODE:
             continue
-        kind, _, method = n.partition(":")
-        if kind != "AS" or method not in METHODS:
+        base, at, route = n.partition("@")
+        kind, _, method = base.partition(":")
+        if (at and route not in ROUTES) or (at and kind == "U") or (
+            base != "FI" and (kind != "AS" or (method not in METHODS and base != "AS"))
+        ):
             raise ScenarioError(
-                f"--frameworks: {n!r} is not FI, U, AS or AS:<method> with method one of "
-                f"{', '.join(METHODS)}"
+                f"--frameworks: {n!r} is not FI, U, AS or AS:<method> (method one of "
+                f"{', '.join(METHODS)}), FI and AS optionally followed by @<route> "
+                f"({', '.join(ROUTES)})"
             )
     if "FI" not in names or "U" not in names or not any(n.startswith("AS") for n in names):
         raise ScenarioError(f"--frameworks {spec!r} must list FI, U and at least one AS variant")
@@ -141,9 +153,19 @@ def paper_triple(frameworks: tuple[str, ...]) -> tuple[str, str, str]:
 
 
 def _resolve(v: Scenario, fw: str) -> tuple[Scenario, str]:
-    if fw.startswith("AS:"):
-        return v.replace(method=fw[3:]), "as"
-    return v, _MODE[fw]
+    base, _, route = fw.partition("@")
+    if route == "scout" and v.route == "fixed":
+        v = v.scouting()
+    if base.startswith("AS:"):
+        return v.replace(method=base[3:]), "as"
+    return v, _MODE[base]
+
+
+def fi_of(fw: str, frameworks: tuple[str, ...]) -> str:
+    """The FI an AS variant's r_bits is counted against: the FI of its own route if it ran."""
+    _, at, route = fw.partition("@")
+    own = f"FI@{route}" if at else "FI"
+    return own if own in frameworks else "FI"
 
 
 def _run(v: Scenario, fw: str) -> Episode:
@@ -264,10 +286,11 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
             "payload_bytes": int(sum(r.runs[f]["payload_bytes"] for r in results)),
         }
         if f.startswith("AS"):
+            fi = fi_of(f, frameworks)
             ratios = [
-                r.runs[f]["paper_bits"] / r.runs["FI"]["paper_bits"]
+                r.runs[f]["paper_bits"] / r.runs[fi]["paper_bits"]
                 for r in results
-                if r.runs["FI"]["paper_bits"]
+                if r.runs[fi]["paper_bits"]
             ]
             out["frameworks"][f]["r_bits"] = float(np.mean(ratios)) if ratios else float("nan")
     out["oracle"] = {"mean_cost": float(oracle.mean())}

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from protocol import sim
 from protocol.config import RunConfig
 from protocol.grid import cell_cost
 from seeker.agent import SeekerAgent
 from seeker.planner import plan
 from supporter.agent import SupporterAgent
-from world.episode import Episode, Exchange, Window, lockstep, run_config
+from world.episode import Ahead, Episode, Exchange, Window, lockstep, run_config
 from world.mapsource import build_map
 from world.scenario import Scenario
 
@@ -27,16 +28,20 @@ class InProcessRobots:
             self.supporter.decoder = self.seeker.decoder
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         """One tick, in order (``ahead`` is of no use to one thread)."""
         path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
-        payload = None
+        payload = fly = None
         if supporter is not None and self.supporter is not None:
             self.supporter.on_sense(tick, supporter.pos, supporter.values)
-            payload = self.supporter.on_path(path).payload
+            sent = self.supporter.on_path(path)
+            payload = sent.payload
+            if sent.fly is not None:
+                fly = sim.encode(sim.Fly(tick + 1, sent.fly))
             self.seeker.on_abstraction(payload)
-        return Exchange(path if supporter is not None else None, payload, self.seeker.next_move())
+        move = self.seeker.next_move()
+        return Exchange(path if supporter is not None else None, payload, move, fly)
 
 
 def run_episode(scen: Scenario, mode: str = "as", share_decoder: bool = True) -> Episode:

@@ -12,6 +12,7 @@ the sans-IO agents directly, ``world.node.ZenohRobots`` moves the same bytes ove
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -27,6 +28,7 @@ from protocol.messages import decode_path, path_bits
 from protocol.window import window_cells
 
 from .errors import ScenarioError
+from .flight import Flight, expects_fly
 from .mapsource import build_map, feasible_components
 from .reach import check_reachable
 from .scenario import Scenario, validate
@@ -46,27 +48,33 @@ class Window:
 
 @dataclass(frozen=True, slots=True)
 class Exchange:
-    """The bytes of one tick: the Seeker's path and the Supporter's abstraction (if any), and
-    the Seeker's move."""
+    """The bytes of one tick: the Seeker's path and the Supporter's abstraction (if any), the
+    Seeker's move, and under the scout route the Supporter's ``fly`` to the next tick."""
 
     path: bytes | None
     abstraction: bytes | None
     move: int
+    fly: bytes | None = None
+
+
+# the Supporter's window of the next tick, or under the scout route how to sense it once its
+# ``fly`` has come (the function checks the move, raising DecodeError, and senses there)
+Ahead = Window | Callable[[bytes], Window]
 
 
 class Robots(Protocol):
     """What the loop needs from the two robots, however they are reached."""
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         """Hand both robots their windows (``supporter`` is None once its route has ended or in
         U mode) and return what they exchanged and the Seeker's move.
 
         ``ahead`` is the Supporter's window of tick ``tick + 1`` when that tick surely comes
         (:func:`sense_ahead`): robots that run concurrently may hand it over as soon as the
-        Supporter has answered (the world's Zenoh node does); the next call repeats it as
-        ``supporter``."""
+        Supporter has answered (the world's Zenoh node does; under the scout route, as soon as
+        its ``fly`` has come); the next call repeats it as ``supporter``."""
         ...
 
 
@@ -89,6 +97,9 @@ class Episode:
     payloads: list[bytes] = field(default_factory=list)
     tick_seconds: list[float] = field(default_factory=list)  # wall time of each robots.step
     infeasible: int = 0  # cells entered whose true value is above ε (a wall driven through)
+    supporter_trail: list[Cell] = field(default_factory=list)  # its cell at each tick it sensed
+    fly_bytes: int = 0  # the scout route's fly messages (simulation plane, not map bandwidth)
+    flies: int = 0
 
     @property
     def outcome(self) -> str:
@@ -140,16 +151,32 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
         codebook=codebook,
         walls=scen.walls,
         method=scen.method,
+        route=scen.route,
+        speed=scen.speed,
     )
 
 
-def supporter_window(cfg: RunConfig, truth: FloatArray, tick: int) -> Window | None:
-    """What the Supporter senses at ``tick`` (``truth`` flat): its route alone decides where it
-    is, so this is known before the tick starts. None in U mode and once the route has ended."""
+def supporter_window(
+    cfg: RunConfig, truth: FloatArray, tick: int, flight: Flight | None = None
+) -> Window | None:
+    """What the Supporter senses at ``tick`` (``truth`` flat), at its cell in ``flight`` (by
+    default the fixed route, known before the tick starts). None in U mode and once the route
+    has ended."""
     if cfg.mode == "u" or tick >= cfg.t_max:
         return None
-    pos = cfg.supporter_route[tick]
+    pos = (flight or Flight(cfg)).at(tick)
+    return _window_at(cfg, truth, pos)
+
+
+def _window_at(cfg: RunConfig, truth: FloatArray, pos: Cell) -> Window:
     return Window(pos, truth[window_cells(pos, cfg.supporter_window, cfg.shape)])
+
+
+def _ahead(cfg: RunConfig, truth: FloatArray, tick: int, flight: Flight) -> Ahead:
+    """The next tick's Supporter window, or under the scout route how to sense it from a fly."""
+    if cfg.route == "fixed":
+        return _window_at(cfg, truth, flight.at(tick + 1))
+    return lambda payload: _window_at(cfg, truth, flight.check(tick, payload))
 
 
 def sense_ahead(cfg: RunConfig, tick: int, seeker: Cell, max_steps: int) -> int | None:
@@ -177,12 +204,13 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     true_cost = cell_cost(truth, scen.a, scen.epsilon)
     ep = Episode(mode=cfg.mode, trail=[scen.seeker_start])
     model = SeekerModel(cfg)
+    flight = Flight(cfg)
     pos = scen.seeker_start
     for tick in range(scen.max_steps):
         cells = window_cells(pos, scen.seeker_window, cfg.shape)
-        bwin = supporter_window(cfg, flat, tick)
+        bwin = supporter_window(cfg, flat, tick, flight)
         nxt = sense_ahead(cfg, tick, pos, scen.max_steps)
-        ahead = None if nxt is None else supporter_window(cfg, flat, nxt)
+        ahead = None if nxt is None else _ahead(cfg, flat, tick, flight)
         t0 = time.perf_counter()
         ex = robots.step(tick, Window(pos, flat[cells]), bwin, ahead)
         ep.tick_seconds.append(time.perf_counter() - t0)
@@ -203,6 +231,12 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
             ep.messages += 1
             ep.thetas.append(got.theta)
             ep.payloads.append(ex.abstraction)
+            ep.supporter_trail.append(bwin.pos)
+            if expects_fly(cfg, tick):
+                if ex.fly is None:
+                    raise DecodeError(f"tick {tick}: the Supporter sent no fly to tick {tick + 1}")
+                model.supporter_moved(flight.accept(tick, ex.fly))
+                ep.fly_bytes, ep.flies = flight.fly_bytes, flight.flies
         if not 0 <= ex.move < len(MOVES):
             raise DecodeError(f"tick {tick}: move {ex.move} is not one of 0..3")
         dr, dc = MOVES[ex.move]
@@ -219,14 +253,18 @@ def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
     return ep
 
 
-def fi_equivalent_bits(cfg: RunConfig, trail: list[Cell], ticks: int) -> int:
+def fi_equivalent_bits(
+    cfg: RunConfig, trail: list[Cell], ticks: int, supporter: list[Cell] | None = None
+) -> int:
     """Bits FI would have sent along this trail: ``n_m`` per cell of the Supporter's windows
-    that the Seeker had neither measured nor been sent, over the first ``ticks`` ticks."""
+    that the Seeker had neither measured nor been sent, over the first ``ticks`` ticks.
+    ``supporter``: its cells tick by tick (by default the fixed route)."""
+    route = list(cfg.supporter_route) if supporter is None else supporter
     known = np.zeros(cfg.shape[0] * cfg.shape[1], dtype=bool)
     total = 0
-    for tick in range(min(ticks, cfg.t_max, len(trail))):
+    for tick in range(min(ticks, cfg.t_max, len(trail), len(route))):
         known[window_cells(trail[tick], cfg.seeker_window, cfg.shape)] = True
-        window = window_cells(cfg.supporter_route[tick], cfg.supporter_window, cfg.shape)
+        window = window_cells(route[tick], cfg.supporter_window, cfg.shape)
         new = window[~known[window]]
         total += new.size
         known[new] = True

@@ -38,8 +38,9 @@ from protocol import keys, sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
-from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from .episode import Ahead, Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
 from .errors import JoinTimeout, PeerLost, RecordingFailed
+from .flight import expects_fly
 from .mapsource import build_map
 from .recorder import Recorder
 from .scenario import Scenario
@@ -115,6 +116,7 @@ class ZenohRobots:
             keys.move(run_id),
             keys.abort(run_id),
         ]
+        listen += [keys.fly(run_id)] if cfg.route == "scout" else []
         listen += [keys.report(run_id, r) for r in self.roles]
         self._subs = [session.declare_subscriber(k, _on_sample(self.inbox)) for k in listen]
         self._live = session.liveliness().declare_subscriber(
@@ -234,8 +236,8 @@ class ZenohRobots:
 
     # ---- the lockstep exchange -----------------------------------------------------------
 
-    _NEEDS = {"path": "seeker", "abstraction": "supporter", "move": "seeker"}
-    _ORDER = ("path", "abstraction", "move")
+    _NEEDS = {"path": "seeker", "abstraction": "supporter", "fly": "supporter", "move": "seeker"}
+    _ORDER = ("path", "abstraction", "fly", "move")
 
     def _repeat(self, key: str, payload: bytes, tag: int | None, got: dict[str, bytes]) -> bool:
         """True for a message that came again after an outage: one of an earlier tick (a Move
@@ -243,12 +245,14 @@ class ZenohRobots:
         suffix = key.rsplit("/", 1)[-1]
         if suffix not in self._NEEDS:
             return False
-        if suffix == "move":
+        if suffix in ("move", "fly"):
             try:
                 mv = sim.decode(payload)
             except DecodeError:
                 return False  # step() names the bad bytes
             if isinstance(mv, sim.Move) and mv.tick < self.tick:
+                return True
+            if isinstance(mv, sim.Fly) and mv.tick <= self.tick:  # a fly names the next tick
                 return True
         elif tag is not None and tag < self.tick:
             return True
@@ -261,7 +265,7 @@ class ZenohRobots:
             return True
         return False
 
-    def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
+    def _wait(self, want: set[str], ahead: Ahead | None) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
         heard = time.monotonic()  # the last wanted message (or the tick's start)
         resent = heard
@@ -290,17 +294,20 @@ class ZenohRobots:
                 )
             got[key] = payload
             heard = time.monotonic()
-            if key == keys.abstraction(self.run) and ahead is not None:
+            if key == keys.abstraction(self.run) and isinstance(ahead, Window):
                 self._sense_ahead(ahead)
+            elif key == keys.fly(self.run) and ahead is not None and not isinstance(ahead, Window):
+                self._sense_ahead(ahead(payload))  # the move checked, then sensed there
         return got
 
     def _sense_ahead(self, ahead: Window) -> None:
         """Send the Supporter its Sense of the next tick now that it has answered this one.
 
-        Its window depends on its route alone, so sending it now instead of after the Seeker's
-        move changes no result, and gives the Supporter the Seeker's decode, move and planning
-        time to speculate on the next tick (``SupporterAgent.speculate``). The loop offers it
-        only for a tick that surely comes (:func:`world.episode.sense_ahead`).
+        Its window depends on its route alone (a fixed route, or the scout's cell its ``fly`` just
+        named), so sending it now instead of after the Seeker's move changes no result, and gives
+        the Supporter the Seeker's decode, move and planning time to speculate on the next tick
+        (``SupporterAgent.speculate``). The loop offers it only for a tick that surely comes
+        (:func:`world.episode.sense_ahead`).
         """
         nxt = self.tick + 1
         sense = sim.encode(sim.Sense(nxt, ahead.pos, tuple(ahead.values)))
@@ -308,7 +315,7 @@ class ZenohRobots:
         self.sensed_ahead, self.ahead = nxt, sense
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
@@ -328,6 +335,8 @@ class ZenohRobots:
                 sense = self.ahead
             self.senses[theirs] = sense
             want |= {keys.path(self.run), keys.abstraction(self.run)}
+            if expects_fly(self.cfg, tick):
+                want.add(keys.fly(self.run))
         got = self._wait(want, ahead)
         try:
             mv = sim.decode(got[keys.move(self.run)])
@@ -339,7 +348,12 @@ class ZenohRobots:
             )
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange(got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move)
+        return Exchange(
+            got.get(keys.path(self.run)),
+            got.get(keys.abstraction(self.run)),
+            mv.move,
+            got.get(keys.fly(self.run)),
+        )
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
         """Tell the robots the episode ended and collect their TCP reports (bounded).
@@ -400,6 +414,8 @@ def summary_metadata(ep: Episode, reports: dict[str, dict[str, int]]) -> dict[st
         "path_bytes": ep.path_bytes,
         "messages": ep.messages,
     }
+    if ep.flies:  # the scout route's fly messages, apart from the map bandwidth
+        out.update(flies=ep.flies, fly_bytes=ep.fly_bytes)
     for role, tcp in reports.items():
         for k, v in tcp.items():
             out[f"tcp.{role}.{k}"] = v
@@ -458,7 +474,7 @@ def serve_world(
                 raise
             finally:
                 token.undeclare()
-            fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+            fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages, ep.supporter_trail)
             if rec:
                 rec.add_metadata(
                     "summary",

@@ -19,6 +19,7 @@ from typing import Any
 
 from protocol.codebook import DEFAULT_CODEBOOK
 from protocol.config import DEFAULT_METHOD, METHODS, WALLS
+from protocol.scout import MAX_SPEED
 
 from .errors import ScenarioError
 from .routes import family_route, route_from_moves
@@ -50,7 +51,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "": ("name", "seed", "max_steps", "vary"),
     "map": (*MAP_KEYS, *MAP_GENERATOR_OPTIONS),
     "seeker": ("start", "goal", "window"),
-    "supporter": ("start", "window", "t_max", "route"),
+    "supporter": ("start", "window", "t_max", "route", "speed"),
     "planner": ("a", "epsilon", "walls"),
     "encoder": ("sigma", "n_m", "codebook", "lambda0", "method"),
 }
@@ -84,6 +85,10 @@ class Scenario:
     seeker_window: int  # L_A
     supporter_route: tuple[Cell, ...]  # p_B,0 .. p_B,T_B,max-1
     supporter_window: int  # L_B
+    # "fixed" flies supporter_route; "scout" chooses it online (protocol.scout): then the route
+    # is its start held for T_B,max ticks (only the first cell and the length mean anything)
+    route: str = "fixed"
+    speed: int = 1  # the scout's motion model: at most this many 4-neighbour steps a tick
     a: float = 0.025
     epsilon: float = 0.501
     sigma: float = 10.0
@@ -104,6 +109,11 @@ class Scenario:
 
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
+
+    def scouting(self) -> Scenario:
+        """This scenario with the scout route: the same start, T_B,max and speed (the
+        experiments' ``@scout``, on the same simulations as the fixed route)."""
+        return self.replace(route="scout", supporter_route=(self.supporter_route[0],) * self.t_max)
 
 
 def _cell(doc: dict[str, Any], key: str, where: str) -> Cell:
@@ -178,6 +188,7 @@ def scenario_from_dict(
             seeker_window=_get(sk, "window", int, "seeker"),
             supporter_route=tuple((start_b,)),  # completed below once the map shape is known
             supporter_window=_get(sp, "window", int, "supporter"),
+            speed=_get(sp, "speed", int, "supporter", 1),
             a=float(_get(pl, "a", (int, float), "planner", 0.025)),
             epsilon=float(_get(pl, "epsilon", (int, float), "planner", 0.501)),
             sigma=float(_get(en, "sigma", (int, float), "encoder", 10.0)),
@@ -261,7 +272,13 @@ def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
     """Expand ``supporter.route`` ("family" or a move string) into cells."""
     start = scen.supporter_route[0]
     if not isinstance(route_spec, str):
-        raise ScenarioError(f'{scen.source}: supporter.route must be "family" or a U/D/L/R string')
+        raise ScenarioError(
+            f'{scen.source}: supporter.route must be "family", "scout" or a U/D/L/R string'
+        )
+    if route_spec == "scout":
+        if t_max is None:
+            raise ScenarioError(f'{scen.source}: supporter.t_max is required with route = "scout"')
+        return scen.replace(route="scout", supporter_route=(start,) * max(t_max, 0))
     if route_spec == "family":
         if t_max is None:
             raise ScenarioError(f'{scen.source}: supporter.t_max is required with route = "family"')
@@ -293,10 +310,25 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
 
     inside(scen.seeker_start, "seeker.start")
     inside(scen.goal, "seeker.goal")
+    if scen.route not in ("fixed", "scout"):
+        raise ScenarioError(f'{src}: supporter.route = {scen.route!r}; "scout" or a fixed route')
+    if not 1 <= scen.speed <= MAX_SPEED:
+        raise ScenarioError(
+            f"{src}: supporter.speed = {scen.speed} must be in [1, {MAX_SPEED}] cells per tick"
+        )
+    if scen.route == "fixed" and scen.speed != 1:
+        raise ScenarioError(
+            f'{src}: supporter.speed = {scen.speed} applies to route = "scout"; a fixed route '
+            "moves one cell per tick: drop speed or set route = \"scout\""
+        )
+    fixed = scen.route == "fixed"
+    if not fixed and len(set(scen.supporter_route)) > 1:
+        raise ScenarioError(f"{src}: a scout route is its start held T_B,max times (Scenario.scouting)")
     for i, c in enumerate(scen.supporter_route):
         inside(c, f"supporter route cell {i}")
         if (
-            i
+            fixed
+            and i
             and abs(c[0] - scen.supporter_route[i - 1][0])
             + abs(c[1] - scen.supporter_route[i - 1][1])
             != 1

@@ -349,7 +349,24 @@ def cases() -> list[dict[str, Any]]:
                 ),
             ),
         ),
+        sim_case(
+            "sim_hello_scout",
+            "hello of a run with the scout route at 2 cells per tick (the optional route and "
+            "speed fields; the route is its start held for T_B,max = 5 ticks)",
+            sim.Hello(
+                "run-0",
+                "seeker",
+                dataclasses.replace(
+                    hello_config(), supporter_route=((5, 9),) * 5, route="scout", speed=2
+                ),
+            ),
+        ),
         sim_case("sim_move", "move RIGHT at tick 7", sim.Move(7, 3)),
+        sim_case(
+            "sim_fly",
+            "the scout Supporter's cell (5, 8) for tick 8, sent after its abstraction of tick 7",
+            sim.Fly(8, (5, 8)),
+        ),
         sim_case("sim_end", "the goal reached after 42 steps", sim.End(42, True, 42, 12.375)),
         sim_case("sim_abort", "an abort with its reason", sim.Abort("supporter liveliness lost")),
         sim_case("sim_report", "a robot's OS byte counters", sim.Report("seeker", counters)),
@@ -383,6 +400,14 @@ def cases() -> list[dict[str, Any]]:
             "path",
             {"shape": [20, 37]},
             "path move 1 (UP)",
+        ),
+        reject_case(
+            "reject_sim_fly_tick0",
+            "a fly to tick 0: tick 0's cell is the scenario's start, never flown to",
+            msgpack.packb({"t": "fly", "tick": 0, "pos": [5, 9]}),
+            "sim",
+            {},
+            "fly.tick = 0",
         ),
         reject_case(
             "reject_sim_version",

@@ -175,7 +175,7 @@ def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dic
 # not behind a face, the rules govern what the robots' faces may send in and get out)
 PUBLISHES = {
     "seeker": ["path", "move", "abort", "report/seeker"],
-    "supporter": ["abstraction", "abort", "report/supporter"],
+    "supporter": ["abstraction", "fly", "abort", "report/supporter"],
 }
 RECEIVES = {
     "seeker": ["sense/seeker", "abstraction", "end", "abort"],

@@ -167,7 +167,7 @@ def run_robot(
             else:
                 pubs[key].put(payload, attachment=keys.tick_tag(tick))
 
-        for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
+        for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move", "fly")):
             key = f"{keys.ROOT}/{run}/{suffix}"
             pubs[key] = session.declare_publisher(
                 key, congestion_control=zenoh.CongestionControl.BLOCK
