@@ -51,6 +51,15 @@ def episode_dict(ep: Episode) -> dict[str, Any]:
         "messages": ep.messages,
         "thetas": ep.thetas,
         "trail": [list(c) for c in ep.trail],
+        **(
+            {
+                "supporter_trail": [list(c) for c in ep.supporter_trail],
+                "flies": ep.flies,
+                "fly_bytes": ep.fly_bytes,
+            }
+            if ep.flies
+            else {}
+        ),
     }
 
 

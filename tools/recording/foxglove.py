@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 from mcap.records import Message
 
-from .grouping import ticks
+from .grouping import supporter_cells, ticks
 from .info import decode_run
 from .mcapio import RecordWriter
 from .model import Recording
@@ -136,8 +136,9 @@ def views(
     t0 = rec.messages[0].log_time if rec.messages else 0
     out = [("/viz/true_map", t0, grid(rec.truth, t0))]
     if cfg.mode != "u":
-        out.append(("/viz/supporter_route", t0, poses(list(cfg.supporter_route), rows, t0)))
+        out.append(("/viz/supporter_route", t0, poses(supporter_cells(rec, run), rows, t0)))
     trail = decode_run(rec, run).trail
+    cells = supporter_cells(rec, run)
     wrap = progress or (lambda it, n: it)
     for t, step in wrap(replay_steps(rec, run), len(run.ticks)):
         at = (t.move_msg or t.seeker_msg).log_time
@@ -145,7 +146,7 @@ def views(
         out.append(("/viz/trail", at, poses(trail[: t.tick + 2], rows, at)))
         out.append(("/viz/plan", at, poses(step.plan, rows, at)))
         if run.helped(cfg, t.tick):
-            flown = list(cfg.supporter_route[: t.tick + 1])
+            flown = cells[: t.tick + 1]
             out.append(("/viz/supporter", at, poses(flown, rows, at)))
     return out
 

@@ -23,11 +23,12 @@ from protocol import sim
 from protocol.errors import ProtocolError
 from protocol.link import SeekerModel
 from protocol.messages import decode_path
+from world.flight import expects_fly
 
 from .model import Fault, Msg, Recording, Run, Tick
 
 ROLES = ("seeker", "supporter")
-RUN_KEYS = ("path", "abstraction", "move", "end", "abort")
+RUN_KEYS = ("path", "abstraction", "move", "fly", "end", "abort")
 ROLE_KEYS = ("hello", "sense", "report")
 
 
@@ -189,6 +190,21 @@ class _Grouper:
             t.move = msg
         self.take(t, "move_msg", m, "Move")
 
+    def _fly(self, m: Msg) -> None:
+        """The scout route's next cell, sent after the tick's Abstraction: the Seeker's model
+        decodes the next tick's Abstraction around it (as the Seeker computed it itself)."""
+        msg = _decode(m)
+        _expect(msg, sim.Fly, "a Fly")
+        t = self.current("a Fly", helped=True)
+        if msg.tick != t.tick + 1 or not expects_fly(self.cfg, t.tick):
+            raise _Skip(f"a Fly to tick {msg.tick} during tick {t.tick}")
+        if t.abstraction is None:
+            raise _Skip(f"a Fly in tick {t.tick} before its Abstraction")
+        if t.fly_msg is None:
+            t.fly = msg
+        self.take(t, "fly_msg", m, "Fly")
+        self.model.supporter_moved(msg.pos)
+
     def _end(self, m: Msg) -> None:
         msg = _decode(m)
         _expect(msg, sim.End, "an End")
@@ -246,6 +262,8 @@ class _Grouper:
                 ):
                     if getattr(t, slot) is None:
                         self.gap(t, key, f"a Move but no {name} recorded")
+                if expects_fly(cfg, t.tick) and t.fly_msg is None and (not last or run.end):
+                    self.gap(t, "fly", "a Move but no Fly recorded (the scout's next cell)")
 
     def gap(self, t: Tick, suffix: str, what: str) -> None:
         f = self.rec.gap(t.tick, f"commap/{self.rec.run_id}/{suffix}", what)
@@ -265,6 +283,15 @@ def ticks(rec: Recording) -> Run:
             g.fault(m, skip.what)
     g.finish()
     return g.run
+
+
+def supporter_cells(rec: Recording, run: Run) -> list[tuple[int, int]]:
+    """The Supporter's cell at each tick of its route: the fixed route, or under the scout route
+    its start and then every recorded Fly (the path it chose, as the world accepted it)."""
+    cfg = rec.config
+    if cfg.route == "fixed":
+        return list(cfg.supporter_route)
+    return [cfg.supporter_route[0], *(t.fly.pos for t in run.ticks if t.fly is not None)]
 
 
 def describe(f: Fault) -> dict[str, Any]:

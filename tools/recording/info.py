@@ -23,14 +23,14 @@ from protocol.messages import Path, path_bits
 from world.episode import fi_equivalent_bits
 
 from ..summary import ZENOH_FRAMING_BYTES, framing_messages
-from .grouping import describe, ticks
+from .grouping import describe, supporter_cells, ticks
 from .model import RE_RECORD, Recording, RecordingError, Run, Tick
 
 Cell = tuple[int, int]
 SENDS = {  # which topics each process publishes
     "world": ("hello/", "sense/", "end"),
     "seeker": ("path", "move", "report/seeker"),
-    "supporter": ("abstraction", "report/supporter"),
+    "supporter": ("abstraction", "fly", "report/supporter"),
 }
 
 
@@ -148,6 +148,9 @@ class Info:
     warnings: list[str] = field(default_factory=list)  # what `commap doctor` would report
     # the messages left out and the messages ticks lack (grouping.describe): key, tick, what
     problems: list[dict[str, Any]] = field(default_factory=list)
+    # the scout route's fly messages (Supporter → world; simulation plane, not map bandwidth)
+    flies: int = 0
+    fly_bytes: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -166,9 +169,10 @@ def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
     return "stopped at the step cap"
 
 
-def _fi_per_tick(rec: Recording, dec: Decoded, n: int) -> list[int]:
+def _fi_per_tick(rec: Recording, run: Run, dec: Decoded, n: int) -> list[int]:
     """FI's bits tick by tick: differences of the cumulative :func:`fi_equivalent_bits`."""
-    cum = [fi_equivalent_bits(rec.config, dec.trail, t) for t in range(n + 1)]
+    cells = supporter_cells(rec, run)
+    cum = [fi_equivalent_bits(rec.config, dec.trail, t, cells) for t in range(n + 1)]
     return [b - a for a, b in zip(cum, cum[1:], strict=False)]
 
 
@@ -196,6 +200,8 @@ def _agrees(rec: Recording, info: Info) -> bool | None:
         "messages": str(info.abstractions),
         "fi_equivalent_bits": str(info.fi_bits),
     }
+    if info.flies:
+        ours.update(flies=str(info.flies), fly_bytes=str(info.fly_bytes))
     same = all(s.get(k) == v for k, v in ours.items())
     return same and abs(float(s.get("cost", "nan")) - info.cost) <= 1e-9 * max(1.0, info.cost)
 
@@ -214,7 +220,8 @@ def info(rec: Recording) -> Info:
     by_theta = Counter(lt.received.theta for lt in link if lt.received)
     names = [t.name for t in rec.config.active_codebook.templates]
     flown = n_msgs if rec.config.mode != "u" else min(dec.steps, rec.config.t_max)
-    fi = _fi_per_tick(rec, dec, flown)
+    fi = _fi_per_tick(rec, run, dec, flown)
+    flies = [t.fly_msg for t in run.ticks if t.fly_msg is not None]
     paper_bits = sum(lt.received.bits for lt in link if lt.received)
     payload_bytes = sum(len(t.abstraction.data) for t in run.ticks if t.abstraction is not None)
     path_msgs = [t.path for t in run.ticks if t.path is not None]
@@ -255,6 +262,8 @@ def info(rec: Recording) -> Info:
         tcp={role: dict(r.tcp) for role, r in sorted(run.reports.items())},
         robots=_robots(rec),
         per_tick=per_tick,
+        flies=len(flies),
+        fly_bytes=sum(len(m.data) for m in flies),
     )
     out.summary_agrees = _agrees(rec, out)
     _file_facts(rec, run, out)

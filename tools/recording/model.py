@@ -113,10 +113,13 @@ class Tick:
     move_msg: Msg | None = None
     path_value: PathMsg | None = None  # the Path decoded
     received: Received | None = None  # the Abstraction decoded with the Seeker's knowledge
+    fly: sim.Fly | None = None  # the scout route: the Supporter's cell of the next tick
+    fly_msg: Msg | None = None
 
     @property
     def msgs(self) -> list[Msg]:
         found = [self.seeker_msg, self.supporter_msg, self.path, self.abstraction, self.move_msg]
+        found.append(self.fly_msg)
         return [m for m in found if m is not None]
 
 

@@ -28,7 +28,7 @@ from PIL import Image
 
 from protocol.config import RunConfig
 
-from .grouping import ticks
+from .grouping import supporter_cells, ticks
 from .info import decode_run
 from .model import Recording, RecordingError
 from .replay import Step, replay_steps
@@ -90,8 +90,9 @@ class _Frame:
     """One figure, laid out and drawn once; each frame redraws only what changes (blitting:
     otherwise rendering the text of the static axes, legend and colour bar dominates)."""
 
-    def __init__(self, rec: Recording, dpi: int) -> None:
+    def __init__(self, rec: Recording, dpi: int, cells: list[Cell]) -> None:
         cfg = self.cfg = rec.config
+        self.cells = cells  # the Supporter's cell at each tick (the path it flew or chose)
         self.fig = Figure(figsize=(13, 7), dpi=dpi, layout=ConstrainedLayoutEngine(h_pad=0.1))
         self.canvas = FigureCanvasAgg(self.fig)
         ax_true, ax = self.ax_true, self.ax = self.fig.subplots(1, 2)
@@ -100,7 +101,7 @@ class _Frame:
         self.est = ax.imshow(np.full(cfg.shape, 0.5), **style)
         _grid_axes(ax_true, cfg)
         marks = _grid_axes(ax, cfg)
-        route = list(cfg.supporter_route) if cfg.mode != "u" else []
+        route = list(cells) if cfg.mode != "u" else []
         ax_true.plot(*_xy(route), color=ROUTE, lw=2, alpha=0.85)
         ax_true.plot(*_xy(route[:1]), marker="o", ms=8, color=ROUTE, mec="white", ls="")
         ax_true.set_title("true map" + (", with the Supporter's whole route" if route else ""))
@@ -142,12 +143,12 @@ class _Frame:
         pos, h = trail[-1], cfg.seeker_window // 2
         self.swin.set_xy((pos[1] - h - 0.5, pos[0] - h - 0.5))
         flying = cfg.mode != "u" and step.tick < cfg.t_max
-        flown = list(cfg.supporter_route[: step.tick + 1]) if cfg.mode != "u" else []
+        flown = list(self.cells[: step.tick + 1]) if cfg.mode != "u" else []
         self.route.set_data(*_xy(flown))
         self.supporter.set_data(*_xy(flown[-1:] if flying else []))
         self.bwin.set_visible(flying)
         if flying:
-            b, h = cfg.supporter_route[step.tick], cfg.supporter_window // 2
+            b, h = self.cells[step.tick], cfg.supporter_window // 2
             self.bwin.set_xy((b[1] - h - 0.5, b[0] - h - 0.5))
         self.ax.set_title(caption)
         self.canvas.restore_region(self.background)
@@ -192,7 +193,7 @@ def render(
             "--force to replace them"
         )
     out_dir.mkdir(parents=True, exist_ok=True)
-    frame, res = _Frame(rec, dpi), Rendered(ticks=n)
+    frame, res = _Frame(rec, dpi, supporter_cells(rec, run)), Rendered(ticks=n)
     dec = decode_run(rec, run)
     names = [t.name for t in rec.config.active_codebook.templates]
     frames: list[Image.Image] = []

@@ -7,6 +7,7 @@ from the recorded Hello's config, and checks, in the order the run produced them
 - ``path``: the Path the Seeker plans from its recorded window equals the recorded bytes;
 - ``abstraction``: the Supporter's choice from its recorded window and the recorded Path equals
   the recorded bytes;
+- ``fly`` (the scout route): the Supporter's next cell, as a Fly, equals the recorded bytes;
 - ``move``: the Seeker's Move after the recorded Abstraction equals the recorded bytes;
 - ``estimate``: the Seeker's estimate equals, exactly, an independent decoding (a second
   :class:`~protocol.decoder.Decoder`) of the knowledge rebuilt from the recorded bytes alone;
@@ -35,6 +36,7 @@ from protocol.grid import MOVE_NAMES
 from protocol.link import SeekerModel
 from seeker.agent import SeekerAgent
 from supporter.agent import SupporterAgent
+from world.flight import expects_fly
 
 from .grouping import ticks
 from .model import Msg, Recording, RecordingError, Run, Tick
@@ -58,7 +60,7 @@ class Divergence:
             f" (message #{self.msg.index} on {self.msg.topic}, record at byte {self.msg.offset})"
             if self.msg is not None
             else " (no such message recorded)"
-            if self.topic in ("path", "abstraction", "move")
+            if self.topic in ("path", "abstraction", "fly", "move")
             else ""
         )
         return f"tick {self.tick}, {self.topic}{which}: expected {self.expected}, got {self.got}"
@@ -86,6 +88,7 @@ class Step:
     abstraction: bytes | None
     move: bytes | None
     estimate: FloatArray  # the Seeker's estimate after the tick (what it moved on)
+    fly: bytes | None = None  # the scout route: the Fly to the next tick
     plan: list[tuple[int, int]]  # the Seeker's plan after the tick, from its position
 
 
@@ -121,10 +124,13 @@ class Replayer:
         The recorded Path and Abstraction are what is passed on, as in the run.
         """
         path = self.seeker.on_sense(t.tick, t.seeker.pos, t.seeker.values)
-        made = None
+        made = fly = None
         if helped and self.supporter is not None and t.supporter and t.path and t.abstraction:
             self.supporter.on_sense(t.tick, t.supporter.pos, t.supporter.values)
-            made = self.supporter.on_path(t.path.data).payload
+            sent = self.supporter.on_path(t.path.data)
+            made = sent.payload
+            if sent.fly is not None:
+                fly = sim.encode(sim.Fly(t.tick + 1, sent.fly))
             # a verifier stops at the first difference, and a recorded abstraction unlike the
             # one made may not even decode: it is passed on only when it is the same bytes
             if made == t.abstraction.data or not self.check:
@@ -134,13 +140,16 @@ class Replayer:
         except RuntimeError:  # at the goal: the Seeker has no move
             move = None
         plan = list(self.seeker.plan.path) if self.seeker.plan is not None else []
-        return Step(t.tick, path if helped else None, made, move, self.seeker.estimate, plan)
+        estimate = self.seeker.estimate
+        return Step(t.tick, path if helped else None, made, move, estimate, plan, fly)
 
     def reference(self, t: Tick, helped: bool) -> FloatArray:
         """An independent decoding of the knowledge the recorded bytes give the Seeker."""
         self.model.seeker_at(t.seeker.pos, t.seeker.values)
         if helped and t.abstraction is not None:
             self.model.abstraction(t.tick, t.abstraction.data)
+        if t.fly is not None:
+            self.model.supporter_moved(t.fly.pos)
         return self.decoder.decode(self.model.knowledge).x
 
     def mirror(self) -> FloatArray | None:
@@ -177,6 +186,8 @@ def _check_tick(rp: Replayer, t: Tick, helped: bool, cols: int) -> tuple[int, Di
     pairs: list[tuple[str, Msg | None, bytes | None]] = []
     if helped:
         pairs += [("path", t.path, s.path), ("abstraction", t.abstraction, s.abstraction)]
+        if expects_fly(rp.cfg, t.tick):
+            pairs.append(("fly", t.fly_msg, s.fly))
     pairs.append(("move", t.move_msg, s.move))
     for topic, rec, got in pairs:
         if rec is None and cut:

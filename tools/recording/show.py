@@ -50,7 +50,7 @@ def _robot_rows(i: Info) -> list[str]:
     sends = {
         "world": "hello, sense, end",
         "seeker": "path, move, report",
-        "supporter": "abstraction, report",
+        "supporter": "abstraction, fly, report" if i.flies else "abstraction, report",
     }
     link = {
         "seeker": f"{i.path_bits} (paths)",
@@ -120,4 +120,9 @@ def format_info(i: Info) -> list[str]:
         f"Path messages: {i.paths}, {i.path_bits} bits, {i.path_bytes} B "
         f"({8 * i.path_bytes - i.path_bits} padding bits)",
     ]
+    if i.flies:
+        out.append(
+            f"Fly messages (the scout route, Supporter → world; not map bandwidth, the Seeker "
+            f"computes the cells itself): {i.flies}, {i.fly_bytes} B"
+        )
     return out
