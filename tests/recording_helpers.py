@@ -20,7 +20,15 @@ from mcap.writer import CompressionType, Writer
 
 from protocol import keys, sim
 from tools.inprocess import InProcessRobots
-from world.episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from world.episode import (
+    Ahead,
+    Episode,
+    Exchange,
+    Window,
+    fi_equivalent_bits,
+    lockstep,
+    run_config,
+)
 from world.mapsource import build_map
 from world.node import summary_metadata
 from world.recorder import Recorder
@@ -56,7 +64,7 @@ class _Recording:
         self.sensed_ahead = -1
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         r = self.rec
         r.record(
@@ -69,7 +77,11 @@ class _Recording:
         if ex.path is not None and ex.abstraction is not None:
             r.record(keys.path(RUN), ex.path)
             r.record(keys.abstraction(RUN), ex.abstraction)
-            if ahead is not None:
+            if ex.fly is not None:  # the scout route: its next cell, then the Sense there
+                r.record(keys.fly(RUN), ex.fly)
+                if ahead is not None and not isinstance(ahead, Window):
+                    ahead = ahead(ex.fly)
+            if isinstance(ahead, Window):
                 early = sim.Sense(tick + 1, ahead.pos, tuple(ahead.values))
                 r.record(keys.sense(RUN, "supporter"), sim.encode(early))
                 self.sensed_ahead = tick + 1
@@ -98,7 +110,7 @@ def make_recording(path: Path, scen: Scenario, mode: str = "as") -> tuple[Episod
     reports = {r: REPORTS[r] for r in roles}
     for role in roles:
         rec.record(keys.report(RUN, role), sim.encode(sim.Report(role, reports[role])))
-    fi = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+    fi = fi_equivalent_bits(cfg, ep.trail, ep.messages, ep.supporter_trail)
     rec.add_metadata("summary", {**summary_metadata(ep, reports), "fi_equivalent_bits": fi})
     rec.finish()
     return ep, fi

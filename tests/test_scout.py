@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,13 +15,19 @@ from protocol.window import window_cells
 from supporter.node import SupporterNode
 from tools.experiment import parse_frameworks, simulate
 from tools.inprocess import InProcessRobots, run_episode
+from tools.recording.grouping import supporter_cells, ticks
+from tools.recording.info import info
+from tools.recording.model import open_recording
+from tools.recording.replay import verify
+from tools.runtime.net import free_port
 from world.episode import lockstep, run_config
 from world.errors import ScenarioError
 from world.flight import Flight
 from world.mapsource import build_map
 from world.scenario import load_scenario, scenario_from_dict
 
-from .procs import SMALL_SCENARIO
+from .procs import SMALL_SCENARIO, Procs
+from .recording_helpers import REPORTS, RUN, make_recording, rewrite
 
 SHAPE = (10, 10)
 
@@ -192,3 +199,75 @@ def test_fixed_and_scout_on_the_same_simulation() -> None:
     assert r.runs["AS"] == r.runs["AS@fixed"]  # @fixed is the scenario's own route
     assert r.runs["AS"]["fly_bytes"] == 0 and r.runs["AS@scout"]["fly_bytes"] > 0
     assert r.runs["AS@scout"]["paper_bits"] != r.runs["AS"]["paper_bits"]
+
+
+@pytest.mark.parametrize("mode", ["as", "fi"])
+def test_a_scout_recording_verifies_and_accounts_its_flies(tmp_path: Path, mode: str) -> None:
+    scen = load_scenario(_small(tmp_path, route="scout", t_max=20, speed=2))
+    ep, fi = make_recording(tmp_path / "r.mcap", scen, mode)
+    rec = open_recording(tmp_path / "r.mcap")
+    v = verify(rec)
+    assert v.ok, v.divergence
+    assert v.messages == ep.steps + 2 * ep.messages + ep.flies  # every fly reproduced too
+    i = info(rec)
+    assert (i.flies, i.fly_bytes) == (ep.flies, ep.fly_bytes) and i.flies > 0
+    assert i.paper_bits == ep.paper_bits and i.fi_bits == fi and i.summary_agrees is True
+    assert i.robots["supporter"]["bytes"] == ep.payload_bytes + ep.fly_bytes + len(
+        sim.encode(sim.Report("supporter", REPORTS["supporter"]))
+    )
+    assert not i.problems
+    run = ticks(rec)
+    assert supporter_cells(rec, run)[: len(ep.supporter_trail)] == ep.supporter_trail
+
+
+def test_verify_names_a_changed_fly(tmp_path: Path) -> None:
+    scen = load_scenario(_small(tmp_path, route="scout", t_max=20))
+    make_recording(tmp_path / "r.mcap", scen)
+    bad = tmp_path / "bad.mcap"
+    seen = {"n": 0}
+
+    def edit(i: int, topic: str, data: bytes) -> bytes:
+        if topic != f"commap/{RUN}/fly":
+            return data
+        seen["n"] += 1
+        if seen["n"] != 3:
+            return data
+        m = sim.decode(data)
+        assert isinstance(m, sim.Fly)
+        return sim.encode(sim.Fly(m.tick, (m.pos[0], m.pos[1] + 1)))
+
+    rewrite(tmp_path / "r.mcap", bad, edit)
+    v = verify(open_recording(bad))
+    assert not v.ok and v.divergence is not None
+    assert (v.divergence.tick, v.divergence.topic) == (2, "fly")
+
+
+@pytest.mark.integration
+def test_distributed_scout_equals_in_process(procs: Procs, tmp_path: Path) -> None:
+    """Three processes over Zenoh: the same bytes as in-process, the flies recorded, the
+    Supporter's Senses still sent ahead (after its fly), and the recording verifies."""
+    scen_path = _small(tmp_path, route="scout", t_max=24, speed=2)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    procs.start("seeker", "seeker", "--connect", endpoint)
+    procs.start("supporter", "supporter", "--connect", endpoint)
+    procs.start(
+        "world", "world", "--scenario", str(scen_path), "--listen", endpoint, "--run-id", "t1",
+        "--record", str(tmp_path / "run.mcap"), "--summary", str(tmp_path / "summary.json"),
+    )  # fmt: skip
+    for name in ("world", "seeker", "supporter"):
+        code, out = procs.wait(name)
+        assert code == 0, f"{name}: {out}"
+    got = json.loads((tmp_path / "summary.json").read_text())
+    ref = run_episode(load_scenario(scen_path), "as")
+    assert got["payloads"] == [p.hex() for p in ref.payloads]
+    assert [tuple(c) for c in got["trail"]] == ref.trail and got["cost"] == ref.cost
+    assert [tuple(c) for c in got["supporter_trail"]] == ref.supporter_trail
+    assert (got["flies"], got["fly_bytes"]) == (ref.flies, ref.fly_bytes)
+    rec = open_recording(tmp_path / "run.mcap")
+    kinds = [m.suffix for m in rec.messages]
+    assert kinds.count("fly") == ref.flies
+    ahead = [i for i, k in enumerate(kinds) if k == "sense/supporter" and kinds[i - 1] == "fly"]
+    assert ahead, "no Supporter Sense went out ahead of its tick"
+    v = verify(rec)
+    assert v.ok, v.divergence
+    assert info(rec).flies == ref.flies

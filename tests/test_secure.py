@@ -1,7 +1,7 @@
 """The secure mode: credentials, strangers refused, each role held to its own keys.
 
 A rogue client holding the Seeker's credentials tries every key it must not use while a secure
-run goes on (publishing an abstraction, an end, a Sense, a hello; impersonating the Supporter's
+run goes on (publishing an abstraction, a fly, an end, a Sense, a hello; impersonating the Supporter's
 hello queryable and liveliness token; reading the Supporter's true-map window): the run still
 completes with the bytes of an in-process run, and the rogue reads nothing it may not.
 """
@@ -56,7 +56,12 @@ def test_rules_give_each_role_its_own_keys() -> None:
     }
     assert puts == {
         "seeker": ["commap/*/path", "commap/*/move", "commap/*/abort", "commap/*/report/seeker"],
-        "supporter": ["commap/*/abstraction", "commap/*/abort", "commap/*/report/supporter"],
+        "supporter": [
+            "commap/*/abstraction",
+            "commap/*/fly",
+            "commap/*/abort",
+            "commap/*/report/supporter",
+        ],
     }
     assert {s["id"]: s["cert_common_names"] for s in acl["subjects"]} == {
         "seeker": ["commap-seeker"],
@@ -76,8 +81,9 @@ def _client(endpoint: str, role: str, creds: Path | None) -> zenoh.Config:
 
 
 def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path: Path) -> None:
-    scenario = tmp_path / "small.toml"
-    scenario.write_text(SMALL_SCENARIO)
+    scenario = tmp_path / "small.toml"  # the scout route: the world takes the Supporter's flies
+    scout = 'route = "scout"\nt_max = 16\n'
+    scenario.write_text(SMALL_SCENARIO.replace('route = "DDDDDDDDRRRRRRRR"\n', scout))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     secure = ("--credentials", str(creds))
     procs.start(
@@ -125,6 +131,7 @@ def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path:
         stop = time.monotonic() + 6
         while time.monotonic() < stop and procs.procs["world"].poll() is None:
             s.put("commap/s1/abstraction", b"\x00\x01")
+            s.put("commap/s1/fly", sim.encode(sim.Fly(1, (0, 0))))  # only the Supporter flies
             s.put("commap/s1/end", end)
             s.put("commap/s1/sense/seeker", b"\xc1")
             s.put("commap/s1/sense/supporter", b"\xc1")

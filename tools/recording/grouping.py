@@ -191,15 +191,16 @@ class _Grouper:
         self.take(t, "move_msg", m, "Move")
 
     def _fly(self, m: Msg) -> None:
-        """The scout route's next cell, sent after the tick's Abstraction: the Seeker's model
-        decodes the next tick's Abstraction around it (as the Seeker computed it itself)."""
+        """The scout route's next cell: the Seeker's model decodes the next tick's Abstraction
+        around it (as the Seeker computed it itself). The Supporter sends it after the tick's
+        Abstraction, but on another key, so the world may receive (and record) it first:
+        either order decodes the same, since the tick's Abstraction is centred on this tick's
+        cell, which the previous tick's Fly gave."""
         msg = _decode(m)
         _expect(msg, sim.Fly, "a Fly")
         t = self.current("a Fly", helped=True)
         if msg.tick != t.tick + 1 or not expects_fly(self.cfg, t.tick):
             raise _Skip(f"a Fly to tick {msg.tick} during tick {t.tick}")
-        if t.abstraction is None:
-            raise _Skip(f"a Fly in tick {t.tick} before its Abstraction")
         if t.fly_msg is None:
             t.fly = msg
         self.take(t, "fly_msg", m, "Fly")

@@ -88,8 +88,8 @@ class Step:
     abstraction: bytes | None
     move: bytes | None
     estimate: FloatArray  # the Seeker's estimate after the tick (what it moved on)
-    fly: bytes | None = None  # the scout route: the Fly to the next tick
     plan: list[tuple[int, int]]  # the Seeker's plan after the tick, from its position
+    fly: bytes | None = None  # the scout route: the Fly to the next tick
 
 
 def _show(data: bytes | None, decoded: object = None) -> str:
