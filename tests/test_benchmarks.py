@@ -26,6 +26,7 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
         r"(?s)realistic: .*speed-up: [0-9.]+x.*maze: .*speed-up: [0-9.]+x",
     ),
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
+    ("scout_step.py", (), r"fixed route [0-9.]+ ms, scout route [0-9.]+ ms per step: [0-9.]+x"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
     ("supporter_view.py", (), r"(?s)realistic\s+3\s+[0-3]\s+[0-9.]+ \(lowest.*maze\s+3\s+[0-3]\s+"),
 ]

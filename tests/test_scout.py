@@ -24,7 +24,7 @@ from world.episode import lockstep, run_config
 from world.errors import ScenarioError
 from world.flight import Flight
 from world.mapsource import build_map
-from world.scenario import load_scenario, scenario_from_dict
+from world.scenario import load_scenario
 
 from .procs import SMALL_SCENARIO, Procs
 from .recording_helpers import REPORTS, RUN, make_recording, rewrite
@@ -113,7 +113,9 @@ def _agents_agree(scen_path: Path, mode: str) -> None:
     assert ep.flies == min(ep.messages, cfg.t_max - 1) and ep.fly_bytes > 0
     moved = sum(a != b for a, b in zip(chosen, chosen[1:], strict=False))
     assert moved > 0  # it does fly, not hover
-    assert all(reachable(a, b, cfg.speed, cfg.shape) for a, b in zip(chosen, chosen[1:]))
+    assert all(
+        reachable(a, b, cfg.speed, cfg.shape) for a, b in zip(chosen, chosen[1:], strict=False)
+    )
 
 
 @pytest.mark.parametrize("mode", ["as", "fi"])
@@ -185,7 +187,13 @@ def test_the_supporter_node_sends_its_fly_after_the_abstraction(tmp_path: Path) 
 
 
 def test_frameworks_syntax() -> None:
-    assert parse_frameworks("FI,AS,AS@scout,FI@scout,U") == ("FI", "AS", "AS@scout", "FI@scout", "U")
+    assert parse_frameworks("FI,AS,AS@scout,FI@scout,U") == (
+        "FI",
+        "AS",
+        "AS@scout",
+        "FI@scout",
+        "U",
+    )
     assert "AS:guarded@scout" in parse_frameworks("FI,AS:guarded@scout,U")
     for bad in ("FI,U@scout,AS,U", "FI,AS@nowhere,U", "FI,AS:nope@scout,U", "FI,XS@scout,U"):
         with pytest.raises(ScenarioError, match="--frameworks"):

@@ -128,8 +128,10 @@ def parse_frameworks(spec: str) -> tuple[str, ...]:
             continue
         base, at, route = n.partition("@")
         kind, _, method = base.partition(":")
-        if (at and route not in ROUTES) or (at and kind == "U") or (
-            base != "FI" and (kind != "AS" or (method not in METHODS and base != "AS"))
+        if (
+            (at and route not in ROUTES)
+            or (at and kind == "U")
+            or (base != "FI" and (kind != "AS" or (method not in METHODS and base != "AS")))
         ):
             raise ScenarioError(
                 f"--frameworks: {n!r} is not FI, U, AS or AS:<method> (method one of "

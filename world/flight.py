@@ -41,7 +41,9 @@ class Flight:
         cell of ``tick``; else ``DecodeError`` naming the move and the limit."""
         m = sim.decode(payload)
         if not isinstance(m, sim.Fly) or m.tick != tick + 1:
-            raise DecodeError(f"tick {tick}: expected the Supporter's fly to tick {tick + 1}, got {m}")
+            raise DecodeError(
+                f"tick {tick}: expected the Supporter's fly to tick {tick + 1}, got {m}"
+            )
         prev = self.cells[tick]
         if not reachable(prev, m.pos, self.cfg.speed, self.cfg.shape):
             raise DecodeError(

@@ -319,11 +319,13 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
     if scen.route == "fixed" and scen.speed != 1:
         raise ScenarioError(
             f'{src}: supporter.speed = {scen.speed} applies to route = "scout"; a fixed route '
-            "moves one cell per tick: drop speed or set route = \"scout\""
+            'moves one cell per tick: drop speed or set route = "scout"'
         )
     fixed = scen.route == "fixed"
     if not fixed and len(set(scen.supporter_route)) > 1:
-        raise ScenarioError(f"{src}: a scout route is its start held T_B,max times (Scenario.scouting)")
+        raise ScenarioError(
+            f"{src}: a scout route is its start held T_B,max times (Scenario.scouting)"
+        )
     for i, c in enumerate(scen.supporter_route):
         inside(c, f"supporter route cell {i}")
         if (
