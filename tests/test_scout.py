@@ -195,7 +195,8 @@ def test_frameworks_syntax() -> None:
         "U",
     )
     assert "AS:guarded@scout" in parse_frameworks("FI,AS:guarded@scout,U")
-    for bad in ("FI,U@scout,AS,U", "FI,AS@nowhere,U", "FI,AS:nope@scout,U", "FI,XS@scout,U"):
+    assert parse_frameworks("FI,FI@scout,U") == ("FI", "FI@scout", "U")  # no AS: FI@scout's triple
+    for bad in ("FI,U@scout,AS,U", "FI,AS@nowhere,U", "FI,AS:nope@scout,U", "FI,XS@scout,U", "FI,U"):
         with pytest.raises(ScenarioError, match="--frameworks"):
             parse_frameworks(bad)
 

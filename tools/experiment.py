@@ -138,8 +138,10 @@ def parse_frameworks(spec: str) -> tuple[str, ...]:
                 f"{', '.join(METHODS)}), FI and AS optionally followed by @<route> "
                 f"({', '.join(ROUTES)})"
             )
-    if "FI" not in names or "U" not in names or not any(n.startswith("AS") for n in names):
-        raise ScenarioError(f"--frameworks {spec!r} must list FI, U and at least one AS variant")
+    if "FI" not in names or "U" not in names or len(names) < 3:
+        raise ScenarioError(
+            f"--frameworks {spec!r} must list FI, U and at least one AS variant or FI@<route>"
+        )
     if len(set(names)) != len(names):
         raise ScenarioError(f"--frameworks {spec!r} lists a framework twice")
     return names
@@ -150,8 +152,10 @@ def as_variants(frameworks: tuple[str, ...]) -> list[str]:
 
 
 def paper_triple(frameworks: tuple[str, ...]) -> tuple[str, str, str]:
-    """The three columns of the paper's table: FI, AS (or the first AS variant), U."""
-    return ("FI", "AS" if "AS" in frameworks else as_variants(frameworks)[0], "U")
+    """The three columns of the paper's table: FI, AS (or the first AS variant, or with none the
+    first other framework, e.g. ``FI@scout``), U."""
+    others = as_variants(frameworks) or [f for f in frameworks if f not in ("FI", "U")]
+    return ("FI", "AS" if "AS" in frameworks else others[0], "U")
 
 
 def _resolve(v: Scenario, fw: str) -> tuple[Scenario, str]:
