@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable
 
 from tools.demo import run_demo
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from tools.runtime.latency import LatencyError, cpu_latency
 from world.scenario import load_scenario
 

@@ -30,8 +30,8 @@ import supporter.agent as agent_mod
 from protocol.decoder import Estimate, Partial, WarmState, decode_reference
 from protocol.knowledge import Knowledge, Rows
 from supporter.encoder import Candidates, Choice, candidates, choose_from
-from tools.experiment import run_experiment
-from tools.inprocess import run_episode
+from tools.experiments.experiment import run_experiment
+from tools.experiments.inprocess import run_episode
 from world.scenario import load_scenario
 
 

@@ -41,7 +41,7 @@ from pathlib import Path
 import zenoh
 
 from tools.demo import run_demo
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from tools.runtime.credentials import create
 from tools.runtime.net import connect_client, free_port, zenoh_config
 from world.scenario import load_scenario

@@ -15,7 +15,7 @@ import statistics
 import time
 from typing import Any
 
-from tools.inprocess import InProcessRobots
+from tools.experiments.inprocess import InProcessRobots
 from world.episode import lockstep, run_config
 from world.scenario import load_scenario
 

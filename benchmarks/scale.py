@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from tools.inprocess import InProcessRobots
+from tools.experiments.inprocess import InProcessRobots
 from world.episode import Episode, Window, lockstep, run_config
 from world.mapsource import build_map
 from world.scenario import MapSpec, Scenario, load_scenario

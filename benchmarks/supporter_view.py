@@ -29,7 +29,7 @@ import numpy as np
 from protocol.grid import cell_cost
 from protocol.window import window_cells
 from seeker.planner import plan
-from tools.experiment import variant
+from tools.experiments.experiment import variant
 from world.errors import ScenarioError
 from world.mapsource import build_map
 from world.scenario import Scenario, load_scenario

@@ -15,7 +15,7 @@ nothing; one of an earlier tick is dropped.
 
 from __future__ import annotations
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
@@ -41,7 +41,7 @@ class SeekerNode:
         return self.cfg.mode != "u" and tick < self.cfg.t_max
 
     def _move(self) -> Output:
-        self.sent["move"] = sim.encode(sim.Move(self.tick, self.agent.next_move()))
+        self.sent["move"] = control.encode(control.Move(self.tick, self.agent.next_move()))
         return [("move", self.sent["move"])]
 
     def idle(self) -> bool:
@@ -51,10 +51,10 @@ class SeekerNode:
     def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
         self.out_tick = self.tick
         if topic == "sense/seeker":
-            m = sim.decode(payload)
-            if isinstance(m, sim.Sense) and m.tick <= self.tick:
+            m = control.decode(payload)
+            if isinstance(m, control.Sense) and m.tick <= self.tick:
                 return self._repeat(m.tick)
-            if not isinstance(m, sim.Sense) or m.tick != self.tick + 1:
+            if not isinstance(m, control.Sense) or m.tick != self.tick + 1:
                 raise DecodeError(f"expected the Sense of tick {self.tick + 1} on {topic}, got {m}")
             self.tick = self.out_tick = m.tick
             self.sent, self.abstraction = {}, None

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
@@ -38,7 +38,7 @@ class SupporterNode:
     def __init__(self, cfg: RunConfig, speculate: bool = True) -> None:
         self.cfg, self.speculate = cfg, speculate
         self.agent = SupporterAgent(cfg)
-        self.senses: list[sim.Sense] = []
+        self.senses: list[control.Sense] = []
         self.paths: list[bytes] = []
         self.tick = 0
         self.applied = False  # the first queued Sense is already in the agent
@@ -57,12 +57,12 @@ class SupporterNode:
 
     def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
         if topic == "sense/supporter":
-            m = sim.decode(payload)
-            if isinstance(m, sim.Sense) and m.tick < self.tick:
+            m = control.decode(payload)
+            if isinstance(m, control.Sense) and m.tick < self.tick:
                 return self._again(m.tick)
-            if isinstance(m, sim.Sense) and m.tick < self.tick + len(self.senses):
+            if isinstance(m, control.Sense) and m.tick < self.tick + len(self.senses):
                 return self._again(m.tick)  # already waiting for its Path
-            if not isinstance(m, sim.Sense) or m.tick != self.tick + len(self.senses):
+            if not isinstance(m, control.Sense) or m.tick != self.tick + len(self.senses):
                 raise DecodeError(
                     f"expected the Sense of tick {self.tick + len(self.senses)} on {topic}, got {m}"
                 )

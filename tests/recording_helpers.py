@@ -18,8 +18,8 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from protocol import keys, sim
-from tools.inprocess import InProcessRobots
+from protocol import control, keys
+from tools.experiments.inprocess import InProcessRobots
 from world.episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
 from world.mapsource import build_map
 from world.node import summary_metadata
@@ -60,20 +60,21 @@ class _Recording:
     ) -> Exchange:
         r = self.rec
         r.record(
-            keys.sense(RUN, "seeker"), sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
+            keys.sense(RUN, "seeker"),
+            control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values))),
         )
         if supporter is not None and self.sensed_ahead != tick:
-            sense = sim.Sense(tick, supporter.pos, tuple(supporter.values))
-            r.record(keys.sense(RUN, "supporter"), sim.encode(sense))
+            sense = control.Sense(tick, supporter.pos, tuple(supporter.values))
+            r.record(keys.sense(RUN, "supporter"), control.encode(sense))
         ex = self.robots.step(tick, seeker, supporter)
         if ex.path is not None and ex.abstraction is not None:
             r.record(keys.path(RUN), ex.path)
             r.record(keys.abstraction(RUN), ex.abstraction)
             if ahead is not None:
-                early = sim.Sense(tick + 1, ahead.pos, tuple(ahead.values))
-                r.record(keys.sense(RUN, "supporter"), sim.encode(early))
+                early = control.Sense(tick + 1, ahead.pos, tuple(ahead.values))
+                r.record(keys.sense(RUN, "supporter"), control.encode(early))
                 self.sensed_ahead = tick + 1
-        r.record(keys.move(RUN), sim.encode(sim.Move(tick, ex.move)))
+        r.record(keys.move(RUN), control.encode(control.Move(tick, ex.move)))
         if tick and tick % FLUSH_TICKS == 0:
             r.flush()
         return ex
@@ -85,19 +86,21 @@ def make_recording(path: Path, scen: Scenario, mode: str = "as") -> tuple[Episod
     meta = {
         "run_id": RUN,
         "mode": mode,
-        "protocol_version": str(sim.PROTOCOL_VERSION),
+        "protocol_version": str(control.PROTOCOL_VERSION),
         "scenario": json.dumps(dataclasses.asdict(scen)),
         "commap": "test",
     }
     rec = Recorder(path, meta, np.asarray(build_map(scen.map)))
     roles = ("seeker",) if mode == "u" else ("supporter", "seeker")
     for role in roles:
-        rec.record(keys.hello(RUN, role), sim.encode(sim.Hello(RUN, role, cfg)))
+        rec.record(keys.hello(RUN, role), control.encode(control.Hello(RUN, role, cfg)))
     ep = lockstep(scen, cfg, _Recording(InProcessRobots(cfg), rec))
-    rec.record(keys.end(RUN), sim.encode(sim.End(ep.steps - 1, ep.reached, ep.steps, ep.cost)))
+    rec.record(
+        keys.end(RUN), control.encode(control.End(ep.steps - 1, ep.reached, ep.steps, ep.cost))
+    )
     reports = {r: REPORTS[r] for r in roles}
     for role in roles:
-        rec.record(keys.report(RUN, role), sim.encode(sim.Report(role, reports[role])))
+        rec.record(keys.report(RUN, role), control.encode(control.Report(role, reports[role])))
     fi = fi_equivalent_bits(cfg, ep.trail, ep.messages)
     rec.add_metadata("summary", {**summary_metadata(ep, reports), "fi_equivalent_bits": fi})
     rec.finish()

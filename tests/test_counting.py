@@ -13,7 +13,7 @@ from protocol.window import window_cells
 from seeker.planner import planning_cost
 from supporter.encoder import choose
 from supporter.weights import path_weights
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from world.episode import Exchange, Window, fi_equivalent_bits, lockstep, run_config
 from world.scenario import load_scenario, scenario_from_dict
 
@@ -113,17 +113,17 @@ def test_walls_paper_prices_measured_walls_like_estimated_ones() -> None:
 def test_walls_and_method_travel_in_the_hello_only_when_not_the_default() -> None:
     import msgpack
 
-    from protocol import sim
+    from protocol import control
     from world.errors import ScenarioError
 
     maze = load_scenario("maze")
     plain = run_config(maze, "as")
-    doc = msgpack.unpackb(sim.encode(sim.Hello("r1", "seeker", plain)))
+    doc = msgpack.unpackb(control.encode(control.Hello("r1", "seeker", plain)))
     assert "walls" not in doc["config"] and "method" not in doc["config"]
     cfg = run_config(maze.replace(walls="paper", method="route"), "as")
     assert cfg.codebook.templates[-1].blocks == () and len(cfg.codebook) == len(plain.codebook) + 1
-    back = sim.decode(sim.encode(sim.Hello("r1", "seeker", cfg)))
-    assert isinstance(back, sim.Hello) and back.config == cfg
+    back = control.decode(control.encode(control.Hello("r1", "seeker", cfg)))
+    assert isinstance(back, control.Hello) and back.config == cfg
     with pytest.raises(ScenarioError, match="planner.walls"):
         run_config(maze.replace(walls="sometimes"), "as")
     with pytest.raises(ScenarioError, match="encoder.method"):

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from tools.recording.grouping import ticks
 from tools.recording.model import open_recording
 from tools.runtime.net import free_port

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from protocol.window import window_cells
-from tools.inprocess import InProcessRobots, run_episode
+from tools.experiments.inprocess import InProcessRobots, run_episode
 from world.episode import lockstep, run_config, sense_ahead
 from world.scenario import load_scenario
 

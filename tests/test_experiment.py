@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import tools.experiment as experiment
-from tools.experiment import SimResult, run_experiment, tables, variant
-from tools.inprocess import run_episode
+import tools.experiments.experiment as experiment
+from tools.experiments.experiment import SimResult, run_experiment, tables, variant
+from tools.experiments.inprocess import run_episode
 from world.scenario import load_scenario
 
 
@@ -70,7 +70,7 @@ def test_variants_are_counted_in_their_own_triple() -> None:
 
 
 def test_frameworks_are_parsed_and_checked() -> None:
-    from tools.experiment import parse_frameworks
+    from tools.experiments.experiment import parse_frameworks
     from world.errors import ScenarioError
 
     assert parse_frameworks("FI, AS,AS:paper ,U") == ("FI", "AS", "AS:paper", "U")
@@ -140,8 +140,8 @@ def test_experiment_is_deterministic_and_independent_of_jobs() -> None:
 
 @pytest.mark.slow
 def test_sweep_trades_bits_for_time_and_plots(tmp_path) -> None:
-    from tools.plots import plot_experiment, plot_sweep
-    from tools.sweep import run_sweep
+    from tools.experiments.plots import plot_experiment, plot_sweep
+    from tools.experiments.sweep import run_sweep
 
     maze = load_scenario("maze").replace(max_steps=80)
     maze = maze.replace(supporter_route=maze.supporter_route[:12])

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol import sim
+from protocol import control
 from protocol.codebook import Codebook, full_resolution
 from protocol.errors import DecodeError
 from protocol.messages import (
@@ -191,11 +191,14 @@ def test_path_mutations(valid: Any, data: st.DataObject) -> None:
 def check_sim(data: bytes, context: dict[str, Any] | None = None) -> None:
     try:
         with bounded(data):
-            m = sim.decode(data, **(context or {}))
+            m = control.decode(data, **(context or {}))
     except DecodeError:
         return
-    assert isinstance(m, sim.Hello | sim.Sense | sim.Move | sim.End | sim.Abort | sim.Report)
-    assert sim.decode(sim.encode(m)) == m
+    assert isinstance(
+        m,
+        control.Hello | control.Sense | control.Move | control.End | control.Abort | control.Report,
+    )
+    assert control.decode(control.encode(m)) == m
 
 
 SENSE_CONTEXT = {"shape": (12, 12), "window": 3}
@@ -259,8 +262,8 @@ def test_sim_structured_documents(data: bytes, with_context: bool) -> None:
 
 @fuzz("sim_mutations")
 @given(sim_messages, st.data())
-def test_sim_mutations(m: sim.SimMessage, data: st.DataObject) -> None:
-    check_sim(data.draw(mutated(sim.encode(m))))
+def test_sim_mutations(m: control.SimMessage, data: st.DataObject) -> None:
+    check_sim(data.draw(mutated(control.encode(m))))
 
 
 @pytest.mark.parametrize(
@@ -275,4 +278,4 @@ def test_sim_mutations(m: sim.SimMessage, data: st.DataObject) -> None:
 def test_claimed_sizes_allocate_nothing(data: bytes) -> None:
     check_sim(data)
     with pytest.raises(DecodeError):
-        sim.decode(data)
+        control.decode(data)

@@ -18,7 +18,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from protocol import sim
+from protocol import control
 from protocol.codebook import (
     Codebook,
     codebook_from_dict,
@@ -81,8 +81,8 @@ def test_the_cases_cover_the_protocol() -> None:
     assert sim_types == {"hello", "sense", "move", "end", "abort", "report"}
     nothing = CASES["abstraction_10_nothing_interior"]  # the route-aware encoder's "send nothing"
     assert nothing["bits"] == 4 and nothing["expected"]["k"] == 0 and len(payload(nothing)) == 1
-    route = sim.decode(payload(CASES["sim_hello_route"]))
-    assert isinstance(route, sim.Hello) and route.config.method == "route"
+    route = control.decode(payload(CASES["sim_hello_route"]))
+    assert isinstance(route, control.Hello) and route.config.method == "route"
     assert route.config.walls == "paper" and route.config.codebook.templates[-1].blocks == ()
 
 
@@ -141,7 +141,7 @@ def test_the_longest_path_is_golden() -> None:
     assert len(_moves(CASES["path_max"]["expected"])) == MAX_PATH_MOVES
 
 
-def _message(doc: dict[str, Any]) -> sim.SimMessage:
+def _message(doc: dict[str, Any]) -> control.SimMessage:
     """The message a golden document describes, built field by field (independently of decode)."""
     kind = doc["t"]
     if kind == "hello":
@@ -155,17 +155,17 @@ def _message(doc: dict[str, Any]) -> sim.SimMessage:
             codebook=codebook_from_dict(c["codebook"]),
             walls=c.get("walls", "measured"), method=c.get("method", "paper"),
         )  # fmt: skip
-        return sim.Hello(doc["run"], doc["role"], cfg, doc["v"])
+        return control.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":
-        return sim.Sense(doc["tick"], tuple(doc["pos"]), tuple(doc["values"]))
+        return control.Sense(doc["tick"], tuple(doc["pos"]), tuple(doc["values"]))
     if kind == "move":
-        return sim.Move(doc["tick"], doc["move"])
+        return control.Move(doc["tick"], doc["move"])
     if kind == "end":
-        return sim.End(doc["tick"], doc["reached"], doc["steps"], doc["cost"])
+        return control.End(doc["tick"], doc["reached"], doc["steps"], doc["cost"])
     if kind == "abort":
-        return sim.Abort(doc["reason"])
+        return control.Abort(doc["reason"])
     assert kind == "report"
-    return sim.Report(doc["role"], doc["tcp"])
+    return control.Report(doc["role"], doc["tcp"])
 
 
 @pytest.mark.parametrize("name", _of("sim"))
@@ -175,13 +175,13 @@ def test_sim_vector(name: str) -> None:
     assert msgpack.unpackb(data, raw=False) == case["expected"]
     expected = _message(case["expected"])
     window = {"shape": tuple(ctx["shape"]), "window": ctx["window"]} if "window" in ctx else {}
-    assert sim.decode(data, **window) == expected
-    assert sim.encode(expected) == data
+    assert control.decode(data, **window) == expected
+    assert control.encode(expected) == data
 
 
 def test_golden_hello_carries_the_default_codebook() -> None:
-    m = sim.decode(payload(CASES["sim_hello"]))
-    assert isinstance(m, sim.Hello) and m.config.codebook == load_codebook("default")
+    m = control.decode(payload(CASES["sim_hello"]))
+    assert isinstance(m, control.Hello) and m.config.codebook == load_codebook("default")
 
 
 @pytest.mark.parametrize("name", _of("reject"))
@@ -196,7 +196,7 @@ def test_reject_vector(name: str) -> None:
         elif ctx["decoder"] == "path":
             decode_path(data, tuple(ctx["shape"]))
         else:
-            sim.decode(data)
+            control.decode(data)
 
 
 # "Golden vector `name.json` (text without a code fence):" then a ```text block whose "hex" line

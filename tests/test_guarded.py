@@ -174,8 +174,8 @@ def test_a_candidate_that_does_not_shorten_the_way_is_not_sent() -> None:
 def test_a_guarded_episode_is_deterministic_and_its_hello_round_trips() -> None:
     """Same bytes with a shared or a separate decoder (the mirror predicts the Seeker exactly),
     and the method travels in the hello with the empty template appended."""
-    from protocol import sim
-    from tools.inprocess import InProcessRobots
+    from protocol import control
+    from tools.experiments.inprocess import InProcessRobots
     from world.episode import lockstep, run_config
     from world.scenario import load_scenario
 
@@ -183,8 +183,8 @@ def test_a_guarded_episode_is_deterministic_and_its_hello_round_trips() -> None:
     maze = maze.replace(supporter_route=maze.supporter_route[:20])
     cfg = run_config(maze, "as")
     assert cfg.codebook.templates[-1].blocks == () and cfg.method == "guarded"
-    back = sim.decode(sim.encode(sim.Hello("r1", "seeker", cfg)))
-    assert isinstance(back, sim.Hello) and back.config == cfg
+    back = control.decode(control.encode(control.Hello("r1", "seeker", cfg)))
+    assert isinstance(back, control.Hello) and back.config == cfg
     a = lockstep(maze, cfg, InProcessRobots(cfg, share_decoder=True))
     b = lockstep(maze, cfg, InProcessRobots(cfg, share_decoder=False))
     assert a.payloads == b.payloads and a.trail == b.trail and len(a.payloads) == 20

@@ -6,7 +6,7 @@ import queue
 import time
 from dataclasses import dataclass, field
 
-from protocol import sim
+from protocol import control
 from tools.runtime.robot import EXIT_ERROR, EXIT_OK, Inbox, _serve
 
 
@@ -34,10 +34,10 @@ class Channel:
 
 
 def inbox_with(**channels: Channel) -> tuple[Inbox, queue.Queue[tuple[str, object]]]:
-    control: queue.Queue[tuple[str, object]] = queue.Queue()
-    inbox = Inbox(control)
+    events: queue.Queue[tuple[str, object]] = queue.Queue()
+    inbox = Inbox(events)
     inbox.channels = list(channels.items())  # type: ignore[arg-type]
-    return inbox, control
+    return inbox, events
 
 
 def no_idle() -> bool:
@@ -46,8 +46,8 @@ def no_idle() -> bool:
 
 def test_control_first_then_channels_in_order() -> None:
     a, b = Channel([b"a1", b"a2"]), Channel([b"b1"])
-    inbox, control = inbox_with(a=a, b=b)
-    control.put(("abort", b"x"))
+    inbox, events = inbox_with(a=a, b=b)
+    events.put(("abort", b"x"))
     got = [inbox.next(no_idle, 1.0) for _ in range(4)]
     assert got == [
         ("abort", b"x", None),
@@ -108,14 +108,14 @@ def test_failing_idle_work_aborts_the_run() -> None:
     code = _serve("supporter", FailingNode(), inbox, lambda k, p, t: sent.append((k, p)))
     assert code == EXIT_ERROR
     ((key, payload),) = sent
-    abort = sim.decode(payload)
-    assert key == "abort" and isinstance(abort, sim.Abort)
+    abort = control.decode(payload)
+    assert key == "abort" and isinstance(abort, control.Abort)
     assert "idle work" in abort.reason and "a bug in speculation" in abort.reason
 
 
 def test_end_reports_and_exits_0() -> None:
-    inbox, control = inbox_with(path=Channel())
-    control.put(("end", b""))
+    inbox, events = inbox_with(path=Channel())
+    events.put(("end", b""))
     sent: list[tuple[str, bytes]] = []
     assert _serve("supporter", QuietNode(), inbox, lambda k, p, t: sent.append((k, p))) == EXIT_OK
     assert [k for k, _ in sent] == ["report/supporter"]

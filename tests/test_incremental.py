@@ -189,7 +189,7 @@ def test_indexed_heap_pops_the_least_key_then_cell(ops: list) -> None:
 
 def test_every_replan_of_an_episode_matches_full_dijkstra(monkeypatch: pytest.MonkeyPatch) -> None:
     """A whole AS episode (maze): at every replan the incremental plan is the reference's."""
-    from tools.experiment import simulate
+    from tools.experiments.experiment import simulate
     from world.scenario import load_scenario
 
     calls = []

@@ -20,7 +20,7 @@ from protocol.messages import decode_abstraction
 from protocol.quantize import quantize
 from seeker.agent import SeekerAgent
 from supporter.agent import Sent, SupporterAgent
-from tools.inprocess import InProcessRobots
+from tools.experiments.inprocess import InProcessRobots
 from world.episode import Episode, lockstep, run_config
 from world.mapsource import build_map
 from world.scenario import load_scenario

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from tests.shared_data import FIXTURES, SHARED_MAPS, needs_shared
-from tools.experiment import variant
+from tools.experiments.experiment import variant
 from world.episode import Episode, run_config
 from world.errors import MapError, ScenarioError
 from world.maps import load_movingai, resample
-from world.mapsource import build_map, load, scen_pairs
-from world.movingai_scen import read_scen
+from world.mapsource import build_map, load
+from world.movingai_scen import read_scen, scen_pairs
 from world.reach import components
 from world.scenario import load_scenario
 
@@ -204,7 +204,7 @@ def test_bad_scen(tmp_path: Path, text: str, needle: str) -> None:
 
 
 def test_scen_experiment_runs_the_files_pairs(tmp_path: Path) -> None:
-    from tools.experiment import run_experiment
+    from tools.experiments.experiment import run_experiment
 
     scen = FIXTURES / "walls.map.scen"
     path = scenario(

@@ -111,7 +111,7 @@ def test_run_through_walls_exits_4(
     def fake(scen: object, mode: str) -> Episode:
         return Episode(mode=mode, reached=True, steps=5, cost=3.0, oracle_cost=1.0, infeasible=2)
 
-    monkeypatch.setattr("tools.inprocess.run_episode", fake)
+    monkeypatch.setattr("tools.experiments.inprocess.run_episode", fake)
     assert cli.main(["run", "--scenario", "maze"]) == 4
     assert "reached the goal only by crossing 2 infeasible cells" in capsys.readouterr().out
 

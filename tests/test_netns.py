@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from world.scenario import load_scenario
 
 from .procs import SMALL_SCENARIO as SCENARIO

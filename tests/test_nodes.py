@@ -11,14 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import SolverError
 from protocol.knowledge import Knowledge
 from seeker.node import SeekerNode
 from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from world.episode import Exchange, Window, lockstep, run_config
 from world.scenario import Scenario, load_scenario
 
@@ -54,11 +54,11 @@ class NodeRobots:
     def step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
-        sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
+        sense = control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
             (out,) = self.seeker.on_message("sense/seeker", sense)
-            return Exchange(None, None, sim.decode(out[1]).move)
-        theirs = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
+            return Exchange(None, None, control.decode(out[1]).move)
+        theirs = control.encode(control.Sense(tick, supporter.pos, tuple(supporter.values)))
         if self.sense_first and self.sensed_ahead != tick:
             assert self.supporter.on_message("sense/supporter", theirs) == []
         if self.sense_first:
@@ -77,12 +77,12 @@ class NodeRobots:
         assert self.twin.on_path(path).payload == abstraction
         assert_same_knowledge(self.supporter.agent.mirror, self.twin.mirror)
         if self.send_ahead and ahead is not None:
-            early = sim.encode(sim.Sense(tick + 1, ahead.pos, tuple(ahead.values)))
+            early = control.encode(control.Sense(tick + 1, ahead.pos, tuple(ahead.values)))
             assert self.supporter.on_message("sense/supporter", early) == []
             self.sensed_ahead = tick + 1
             self._idle()  # the Supporter speculates while the Seeker decodes and moves
         ((topic, move),) = self.seeker.on_message("abstraction", abstraction)
-        return Exchange(path, abstraction, sim.decode(move).move)
+        return Exchange(path, abstraction, control.decode(move).move)
 
 
 def assert_same_knowledge(a: Knowledge, b: Knowledge) -> None:

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 from mcap.records import Channel, Message
 
-from protocol import sim
+from protocol import control
 from tools.recording.info import info
 from tools.recording.mcapio import RecordWriter, scan
 from tools.recording.model import open_recording
@@ -83,7 +83,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         (3, "abstraction"): [("abstraction", b"\xff" * 40)],  # garbage, before the real one
         (5, "path"): [("path", paths[5][:-1])],  # the tick's own Path, cut short
         (6, "move"): [("bogus", b"a stranger's key")],  # a key of no protocol message
-        (7, "move"): [("move", sim.encode(sim.Move(999, 0)))],  # a tick that never began
+        (7, "move"): [("move", control.encode(control.Move(999, 0)))],  # a tick that never began
         (8, "+move"): [("move", moves[8])],  # the same Move again
     }
     bad = tmp / "bad.mcap"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from protocol import sim
+from protocol import control
 from tools.commands.network import format_summary
 from tools.recording.cat import lines
 from tools.recording.grouping import ticks
@@ -217,9 +217,9 @@ def test_version_check_reads_the_hello_too(
     def v9(i: int, topic: str, data: bytes) -> bytes:
         if "/hello/" not in topic:
             return data
-        h = sim.decode(data)
-        assert isinstance(h, sim.Hello)
-        return sim.encode(sim.Hello(h.run_id, h.role, h.config, version=9))
+        h = control.decode(data)
+        assert isinstance(h, control.Hello)
+        return control.encode(control.Hello(h.run_id, h.role, h.config, version=9))
 
     rewrite(path, out, v9)
     with pytest.raises(RecordingError, match="protocol version 9"):

@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 from protocol.window import window_cells
 from seeker.node import SeekerNode
 from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from world.episode import Exchange, Window, lockstep, run_config
 from world.mapsource import build_map
 from world.scenario import Scenario, load_scenario
@@ -34,12 +34,12 @@ class RepeatingRobots:
     def step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
-        sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
+        sense = control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
             (out,) = self.seeker.on_message("sense/seeker", sense)
             assert self.seeker.on_message("sense/seeker", sense) == [out]  # the same Move again
-            return Exchange(None, None, sim.decode(out[1]).move)
-        theirs = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
+            return Exchange(None, None, control.decode(out[1]).move)
+        theirs = control.encode(control.Sense(tick, supporter.pos, tuple(supporter.values)))
         assert self.supporter.on_message("sense/supporter", theirs) == []
         assert self.supporter.on_message("sense/supporter", theirs) == []  # waiting: dropped
         ((_, path),) = self.seeker.on_message("sense/seeker", sense)
@@ -65,7 +65,7 @@ class RepeatingRobots:
             assert self.seeker.on_message("abstraction", self.last, tick - 1) == []
             assert self.supporter.on_message("path", self.last_path, tick - 1) == []
         self.last, self.last_path = abstraction, path
-        return Exchange(path, abstraction, sim.decode(move).move)
+        return Exchange(path, abstraction, control.decode(move).move)
 
 
 @pytest.fixture(scope="module")
@@ -90,11 +90,11 @@ def test_a_different_second_abstraction_is_refused(small: Scenario) -> None:
     flat = np.asarray(build_map(small.map)).ravel()
     own = flat[window_cells(cfg.seeker_start, cfg.seeker_window, cfg.shape)]
     ((_, path),) = seeker.on_message(
-        "sense/seeker", sim.encode(sim.Sense(0, cfg.seeker_start, tuple(own)))
+        "sense/seeker", control.encode(control.Sense(0, cfg.seeker_start, tuple(own)))
     )
     pos = cfg.supporter_route[0]
     theirs = flat[window_cells(pos, cfg.supporter_window, cfg.shape)]
-    supporter.on_message("sense/supporter", sim.encode(sim.Sense(0, pos, tuple(theirs))))
+    supporter.on_message("sense/supporter", control.encode(control.Sense(0, pos, tuple(theirs))))
     ((_, abstraction),) = supporter.on_message("path", path, 0)
     seeker.on_message("abstraction", abstraction, 0)
     with pytest.raises(DecodeError, match="a second, different abstraction"):

@@ -15,7 +15,7 @@ def _modules_after(statement: str) -> set[str]:
 def test_protocol_imports_no_network_or_recording() -> None:
     mods = _modules_after(
         "import protocol, protocol.codebook, protocol.decoder, protocol.knowledge, protocol.messages, "
-        "protocol.quantize, protocol.config, protocol.window, protocol.sim, protocol.bits, protocol.keys, "
+        "protocol.quantize, protocol.config, protocol.window, protocol.control, protocol.bits, protocol.keys, "
         "protocol.link, protocol.grid"
     )
     assert "zenoh" not in mods

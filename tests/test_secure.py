@@ -16,8 +16,8 @@ from types import SimpleNamespace
 import pytest
 import zenoh
 
-from protocol import sim
-from tools.inprocess import run_episode
+from protocol import control
+from tools.experiments.inprocess import run_episode
 from tools.runtime.credentials import access_control, create
 from tools.runtime.net import NetError, connect_client, free_port, zenoh_config
 from world.scenario import load_scenario
@@ -121,7 +121,7 @@ def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path:
         queryable = s.declare_queryable(
             "commap/s1/hello/supporter", lambda q: q.reply(str(q.key_expr), b"ok")
         )
-        end = sim.encode(sim.End(0, True, 1, 0.0))
+        end = control.encode(control.End(0, True, 1, 0.0))
         stop = time.monotonic() + 6
         while time.monotonic() < stop and procs.procs["world"].poll() is None:
             s.put("commap/s1/abstraction", b"\x00\x01")

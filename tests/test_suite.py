@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from protocol.config import CANDIDATE_METHOD, DEFAULT_METHOD
-from tools.suite import (
+from tools.experiments.suite import (
     FRAMEWORKS,
     criteria,
     format_suite,
@@ -101,7 +101,7 @@ def test_seed_scan_finds_the_built_in_map_worst_for_u() -> None:
     """Seed 52 is the built-in map: U's ratio there is the README's r_oracle of U (6.141)."""
     import numpy as np
 
-    from tools.seeds import on_seed, scan
+    from tools.experiments.seeds import on_seed, scan
     from world.mapsource import build_map
 
     rows = scan([52, 50])
@@ -116,7 +116,7 @@ def test_seed_scan_finds_the_built_in_map_worst_for_u() -> None:
 def test_seed_table_prints_mean_and_spread_per_framework(monkeypatch, capsys) -> None:
     """The ten-seed table's summary is the mean and standard deviation over seeds of each seed's
     figures (the experiment itself is replaced by fixed figures: the arithmetic is checked)."""
-    import tools.seeds as seeds
+    import tools.experiments.seeds as seeds
     from tools.cli import main
 
     figures = {40: (1.2, 2.0, 0.3), 41: (1.4, 3.0, 0.5)}  # r_time, r_oracle, r_bits of AS
@@ -137,7 +137,7 @@ def test_seed_table_prints_mean_and_spread_per_framework(monkeypatch, capsys) ->
 
 
 def test_seed_table_columns_stay_apart_with_long_variant_names(monkeypatch, capsys) -> None:
-    import tools.seeds as seeds
+    import tools.experiments.seeds as seeds
     from tools.cli import main
 
     def fake_tables(results, frameworks):

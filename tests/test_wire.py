@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import sim
+from protocol import control
 from protocol.bits import MAX_FIELD_BITS, BitReader, BitWriter
 from protocol.config import RunConfig
 from protocol.errors import DecodeError, EncodeError
@@ -299,8 +299,8 @@ def test_path_decode_errors(data: bytes, shape: Any, needle: str) -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(hellos)
-def test_hello_round_trip(m: sim.Hello) -> None:
-    assert sim.decode(sim.encode(m)) == m
+def test_hello_round_trip(m: control.Hello) -> None:
+    assert control.decode(control.encode(m)) == m
 
 
 @pytest.mark.parametrize(
@@ -310,9 +310,11 @@ def test_hello_round_trip(m: sim.Hello) -> None:
 )
 @settings(deadline=None)
 @given(data=st.data())
-def test_sim_round_trip(strategy: st.SearchStrategy[sim.SimMessage], data: st.DataObject) -> None:
+def test_sim_round_trip(
+    strategy: st.SearchStrategy[control.SimMessage], data: st.DataObject
+) -> None:
     m = data.draw(strategy)
-    assert sim.decode(sim.encode(m)) == m
+    assert control.decode(control.encode(m)) == m
 
 
 def _config(**changes: Any) -> RunConfig:
@@ -327,38 +329,38 @@ def _config(**changes: Any) -> RunConfig:
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: sim.Hello("a/b", "seeker", _config()),
-        lambda: sim.Hello("", "seeker", _config()),
-        lambda: sim.Hello("run\n", "seeker", _config()),
-        lambda: sim.Hello("x" * 65, "seeker", _config()),
-        lambda: sim.Hello("r", "world", _config()),
-        lambda: sim.Hello("r", "seeker", _config(), version=-1),
-        lambda: sim.Hello("r", "seeker", _config(supporter_window=5)),
-        lambda: sim.Hello("r", "seeker", _config(seeker_window=4)),
-        lambda: sim.Hello("r", "seeker", _config(goal=(12, 0))),
-        lambda: sim.Hello("r", "seeker", _config(supporter_route=((0, 0), (0, -1)))),
-        lambda: sim.Hello("r", "seeker", _config(shape=(0, 12))),
-        lambda: sim.Hello("r", "seeker", _config(sigma=0.0)),
-        lambda: sim.Hello("r", "seeker", _config(epsilon=1.5)),
-        lambda: sim.Hello("r", "seeker", _config(a=float("nan"))),
-        lambda: sim.Hello("r", "seeker", _config(n_m=33)),
-        lambda: sim.Sense(0, (0, 0), (1.5,)),
-        lambda: sim.Sense(0, (0, 0), (float("nan"),)),
-        lambda: sim.Sense(0, (0, 0), ("0.5",)),  # type: ignore[arg-type]
-        lambda: sim.Sense(0, (0, 0), (0.5,) * (sim.MAX_WINDOW_VALUES + 1)),
-        lambda: sim.Sense(-1, (0, 0), ()),
-        lambda: sim.Sense(0, (0, 1 << 15), ()),
-        lambda: sim.Move(0, 4),
-        lambda: sim.Move(sim.MAX_TICK + 1, 0),
-        lambda: sim.End(0, 1, 0, 0.0),  # type: ignore[arg-type]
-        lambda: sim.End(0, True, 0, -1.0),
-        lambda: sim.End(0, True, 0, float("inf")),
-        lambda: sim.Abort(5),  # type: ignore[arg-type]
-        lambda: sim.Report("world", {}),
-        lambda: sim.Report("seeker", {"x": -1}),
-        lambda: sim.Report("seeker", {"x" * 65: 1}),
-        lambda: sim.Report("seeker", {f"c{i}": i for i in range(sim.MAX_COUNTERS + 1)}),
-        lambda: sim.encode("hello"),  # type: ignore[arg-type]
+        lambda: control.Hello("a/b", "seeker", _config()),
+        lambda: control.Hello("", "seeker", _config()),
+        lambda: control.Hello("run\n", "seeker", _config()),
+        lambda: control.Hello("x" * 65, "seeker", _config()),
+        lambda: control.Hello("r", "world", _config()),
+        lambda: control.Hello("r", "seeker", _config(), version=-1),
+        lambda: control.Hello("r", "seeker", _config(supporter_window=5)),
+        lambda: control.Hello("r", "seeker", _config(seeker_window=4)),
+        lambda: control.Hello("r", "seeker", _config(goal=(12, 0))),
+        lambda: control.Hello("r", "seeker", _config(supporter_route=((0, 0), (0, -1)))),
+        lambda: control.Hello("r", "seeker", _config(shape=(0, 12))),
+        lambda: control.Hello("r", "seeker", _config(sigma=0.0)),
+        lambda: control.Hello("r", "seeker", _config(epsilon=1.5)),
+        lambda: control.Hello("r", "seeker", _config(a=float("nan"))),
+        lambda: control.Hello("r", "seeker", _config(n_m=33)),
+        lambda: control.Sense(0, (0, 0), (1.5,)),
+        lambda: control.Sense(0, (0, 0), (float("nan"),)),
+        lambda: control.Sense(0, (0, 0), ("0.5",)),  # type: ignore[arg-type]
+        lambda: control.Sense(0, (0, 0), (0.5,) * (control.MAX_WINDOW_VALUES + 1)),
+        lambda: control.Sense(-1, (0, 0), ()),
+        lambda: control.Sense(0, (0, 1 << 15), ()),
+        lambda: control.Move(0, 4),
+        lambda: control.Move(control.MAX_TICK + 1, 0),
+        lambda: control.End(0, 1, 0, 0.0),  # type: ignore[arg-type]
+        lambda: control.End(0, True, 0, -1.0),
+        lambda: control.End(0, True, 0, float("inf")),
+        lambda: control.Abort(5),  # type: ignore[arg-type]
+        lambda: control.Report("world", {}),
+        lambda: control.Report("seeker", {"x": -1}),
+        lambda: control.Report("seeker", {"x" * 65: 1}),
+        lambda: control.Report("seeker", {f"c{i}": i for i in range(control.MAX_COUNTERS + 1)}),
+        lambda: control.encode("hello"),  # type: ignore[arg-type]
     ],
 )
 def test_invalid_sim_messages_raise_encode_error(make: Callable[[], object]) -> None:
@@ -367,8 +369,8 @@ def test_invalid_sim_messages_raise_encode_error(make: Callable[[], object]) -> 
 
 
 def test_abort_reason_is_cut_to_max_text() -> None:
-    m = sim.Abort("x" * (sim.MAX_TEXT + 5))
-    assert m.reason == "x" * sim.MAX_TEXT and sim.decode(sim.encode(m)) == m
+    m = control.Abort("x" * (control.MAX_TEXT + 5))
+    assert m.reason == "x" * control.MAX_TEXT and control.decode(control.encode(m)) == m
 
 
 def _pack(doc: Any) -> bytes:
@@ -384,7 +386,7 @@ def _pack(doc: Any) -> bytes:
         (_pack({"t": "move", "tick": True, "move": 2}), "move.tick must be an integer"),
         (_pack({"t": "move", "tick": 1, "move": 4}), r"move.move = 4 is outside \[0, 3\]"),
         (_pack({"t": "end", "tick": 1, "reached": 1, "steps": 1, "cost": 1.0}), "boolean"),
-        (_pack({"t": "abort", "reason": "x" * (sim.MAX_TEXT + 1)}), "at most 1024"),
+        (_pack({"t": "abort", "reason": "x" * (control.MAX_TEXT + 1)}), "at most 1024"),
         (_pack({"t": "sense", "tick": 0, "pos": [0, 0], "values": [0.5, "a"]}), r"values\[1\]"),
         (_pack({"t": "report", "role": "seeker", "tcp": {"a": -1}}), "report.tcp"),
         (
@@ -395,17 +397,17 @@ def _pack(doc: Any) -> bytes:
         (_pack([1, 2]), "msgpack map"),
         (b"\xc1", "not a msgpack message"),
         (_pack({"t": "move", "tick": 1, "move": 2}) + b"\x00", "not a msgpack message"),
-        (b"\x00" * (sim.MAX_SIM_MESSAGE_BYTES + 1), "MAX_SIM_MESSAGE_BYTES"),
+        (b"\x00" * (control.MAX_SIM_MESSAGE_BYTES + 1), "MAX_SIM_MESSAGE_BYTES"),
         (b"\xdd\xff\xff\xff\xff", "not a msgpack message"),  # an array claiming 2**32 - 1 items
     ],
 )
 def test_sim_decode_errors(data: bytes, needle: str) -> None:
     with pytest.raises(DecodeError, match=needle):
-        sim.decode(data)
+        control.decode(data)
 
 
 def test_hello_config_is_validated_on_decode() -> None:
-    doc = msgpack.unpackb(sim.encode(sim.Hello("r", "seeker", _config())))
+    doc = msgpack.unpackb(control.encode(control.Hello("r", "seeker", _config())))
     for key, value, needle in [
         ("sigma", 0, "config.sigma"),
         ("goal", [12, 0], "config.goal"),
@@ -415,21 +417,23 @@ def test_hello_config_is_validated_on_decode() -> None:
     ]:
         bad = doc | {"config": doc["config"] | {key: value}}
         with pytest.raises(DecodeError, match=needle):
-            sim.decode(_pack(bad))
+            control.decode(_pack(bad))
 
 
 def test_numbers_may_travel_as_integers() -> None:
-    m = sim.decode(_pack({"t": "end", "tick": 3, "reached": False, "steps": 3, "cost": 2}))
-    assert m == sim.End(3, False, 3, 2.0)
+    m = control.decode(_pack({"t": "end", "tick": 3, "reached": False, "steps": 3, "cost": 2}))
+    assert m == control.End(3, False, 3, 2.0)
 
 
 def test_sense_checked_against_the_receivers_window() -> None:
-    payload = sim.encode(sim.Sense(0, (0, 0), (0.5,) * 4))
-    assert isinstance(sim.decode(payload, shape=(10, 10), window=3), sim.Sense)
+    payload = control.encode(control.Sense(0, (0, 0), (0.5,) * 4))
+    assert isinstance(control.decode(payload, shape=(10, 10), window=3), control.Sense)
     with pytest.raises(DecodeError, match="has 9 in-map cells"):
-        sim.decode(sim.encode(sim.Sense(0, (5, 5), (0.5,) * 4)), shape=(10, 10), window=3)
+        control.decode(
+            control.encode(control.Sense(0, (5, 5), (0.5,) * 4)), shape=(10, 10), window=3
+        )
     with pytest.raises(DecodeError, match="outside the 10x10 map"):
-        sim.decode(sim.encode(sim.Sense(0, (10, 0), ())), shape=(10, 10), window=3)
+        control.decode(control.encode(control.Sense(0, (10, 0), ())), shape=(10, 10), window=3)
 
 
 def test_write_array_names_a_huge_unsigned_value_as_given() -> None:

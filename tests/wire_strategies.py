@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from protocol import sim
+from protocol import control
 from protocol.codebook import Codebook, Template, load_codebook
 from protocol.config import MODES, RunConfig
 from protocol.messages import MAX_BLOCKS, MAX_INDEX_BITS, MAX_MAP_SIDE, MOVES, Abstraction, Path
@@ -13,7 +13,7 @@ from protocol.quantize import MAX_VALUE_BITS
 
 DEFAULT = load_codebook("default")
 RUN_ID = st.from_regex(r"[A-Za-z0-9_.\-]{1,64}", fullmatch=True)
-TEXT = st.text(max_size=sim.MAX_TEXT)  # hypothesis never draws lone surrogates by default
+TEXT = st.text(max_size=control.MAX_TEXT)  # hypothesis never draws lone surrogates by default
 
 
 @st.composite
@@ -97,21 +97,26 @@ def configs(draw: st.DrawFn) -> RunConfig:
     )
 
 
-TICK = st.integers(0, sim.MAX_TICK)
+TICK = st.integers(0, control.MAX_TICK)
 CELL = st.tuples(st.integers(0, MAX_MAP_SIDE - 1), st.integers(0, MAX_MAP_SIDE - 1))
-hellos = st.builds(sim.Hello, RUN_ID, st.sampled_from(sim.ROLES), configs())
+hellos = st.builds(control.Hello, RUN_ID, st.sampled_from(control.ROLES), configs())
 senses = st.builds(
-    sim.Sense, TICK, CELL, st.lists(st.floats(0.0, 1.0), max_size=sim.MAX_WINDOW_VALUES).map(tuple)
+    control.Sense,
+    TICK,
+    CELL,
+    st.lists(st.floats(0.0, 1.0), max_size=control.MAX_WINDOW_VALUES).map(tuple),
 )
-moves = st.builds(sim.Move, TICK, st.integers(0, 3))
+moves = st.builds(control.Move, TICK, st.integers(0, 3))
 ends = st.builds(
-    sim.End, TICK, st.booleans(), TICK, st.floats(0.0, allow_nan=False, allow_infinity=False)
+    control.End, TICK, st.booleans(), TICK, st.floats(0.0, allow_nan=False, allow_infinity=False)
 )
-aborts = st.builds(sim.Abort, TEXT)
-counter_names = st.text(min_size=1, max_size=sim.MAX_COUNTER_NAME)
+aborts = st.builds(control.Abort, TEXT)
+counter_names = st.text(min_size=1, max_size=control.MAX_COUNTER_NAME)
 reports = st.builds(
-    sim.Report,
-    st.sampled_from(sim.ROLES),
-    st.dictionaries(counter_names, st.integers(0, sim.MAX_COUNTER), max_size=sim.MAX_COUNTERS),
+    control.Report,
+    st.sampled_from(control.ROLES),
+    st.dictionaries(
+        counter_names, st.integers(0, control.MAX_COUNTER), max_size=control.MAX_COUNTERS
+    ),
 )
 sim_messages = st.one_of(hellos, senses, moves, ends, aborts, reports)

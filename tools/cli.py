@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     from protocol.keys import RunIdError
     from world.errors import WorldError
 
-    from .cluster import ClusterError
+    from .experiments.cluster import ClusterError
     from .runtime.latency import LatencyError, cpu_latency
     from .runtime.net import BadEndpoint, NetError
 

@@ -5,7 +5,7 @@ the Supporter (while ``t < T_B,max``) updates its mirror, picks θ and sends it;
 replans and moves; the world moves the Seeker, adds the true cost of the entered cell (eq.
 ``acc_cost``) and ends the episode at the goal or at ``max_steps`` (a capped run is reported).
 
-The loop talks to the robots through :class:`Robots`: ``tools.inprocess.InProcessRobots`` calls
+The loop talks to the robots through :class:`Robots`: ``tools.experiments.inprocess.InProcessRobots`` calls
 the sans-IO agents directly, ``world.node.ZenohRobots`` moves the same bytes over Zenoh.
 """
 

@@ -45,13 +45,15 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from world.errors import MapError
+from world.mapfiles import (
+    MAX_MAP_CELLS,
+    check_cells,
+    map_error,
+    read_bytes,
+    require_file,
+)
 
 Grid = npt.NDArray[np.float64]
-
-MAX_MAP_CELLS = 16_000_000
-"""Largest map (rows * cols) any loader or generator will allocate."""
-MAX_FILE_BYTES = 8 * MAX_MAP_CELLS
-"""Largest file read: room for a 16-bit P5 or an ASCII P2 image of MAX_MAP_CELLS pixels."""
 
 _SUFFIXES = (".yaml", ".yml", ".map", ".npy")
 UNKNOWN_POLICIES = ("prior", "free", "occupied")
@@ -60,39 +62,10 @@ PRIOR = 0.5
 RESAMPLE_METHODS = ("mean", "max")
 
 
-def _err(where: object, problem: str, fix: str) -> MapError:
-    """Build a MapError reading ``"<where>: <problem>; <fix>"``."""
-    return MapError(f"{where}: {problem}; {fix}")
-
-
-def require_file(path: Path) -> None:
-    """Raise a MapError naming ``path`` unless it is an existing regular file."""
-    if not path.is_file():
-        raise _err(path, "map file not found", "check the path")
-
-
 def _check_unit(where: object, grid: Grid, fix: str) -> None:
     """Raise unless every value of ``grid`` is finite and in [0, 1]."""
     if not (np.isfinite(grid).all() and grid.min() >= 0.0 and grid.max() <= 1.0):
-        raise _err(where, "map values must be finite and in [0, 1]", fix)
-
-
-def read_bytes(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
-    """Return the bytes of ``path`` after checking it exists and is at most ``limit`` bytes."""
-    require_file(path)
-    size = path.stat().st_size
-    if size > limit:
-        raise _err(path, f"file is {size} bytes, over the limit of {limit}", "use a smaller map")
-    return path.read_bytes()
-
-
-def check_cells(where: str, rows: int, cols: int) -> None:
-    """Raise unless ``rows`` x ``cols`` is a non-empty map of at most MAX_MAP_CELLS cells."""
-    if rows < 1 or cols < 1:
-        raise MapError(f"{where}: map size must be at least 1x1, got {rows}x{cols}; fix the header")
-    if rows * cols > MAX_MAP_CELLS:
-        too_big = f"map of {rows}x{cols} cells exceeds MAX_MAP_CELLS = {MAX_MAP_CELLS}"
-        raise _err(where, too_big, "downsample the map first")
+        raise map_error(where, "map values must be finite and in [0, 1]", fix)
 
 
 def load_movingai(path: str | os.PathLike[str]) -> Grid:
@@ -108,17 +81,17 @@ def load_movingai(path: str | os.PathLike[str]) -> Grid:
         if i >= len(header) or not re.fullmatch(pattern, " ".join(header[i])):
             got = repr(lines[i]) if i < len(lines) else "end of file"
             fix = "a Moving AI map starts with 'type T', 'height H', 'width W', 'map'"
-            raise _err(f"{where}: line {i + 1}", f"expected {pattern!r}, got {got}", fix)
+            raise map_error(f"{where}: line {i + 1}", f"expected {pattern!r}, got {got}", fix)
     rows, cols = int(header[1][1]), int(header[2][1])
     check_cells(where, rows, cols)
     body = lines[4:]
     if len(body) != rows:
         rows_msg = f"header says height {rows} but the map has {len(body)} rows"
-        raise _err(where, rows_msg, "fix the header or the rows")
+        raise map_error(where, rows_msg, "fix the header or the rows")
     for r, line in enumerate(body):
         if len(line) != cols:
             width_msg = f"row has {len(line)} characters, header says width {cols}"
-            raise _err(f"{where}: line {r + 5}", width_msg, "fix the row or the header")
+            raise map_error(f"{where}: line {r + 5}", width_msg, "fix the row or the header")
     table = np.full(256, np.nan)
     table[[ord(c) for c in ".GS"]] = 0.0
     table[[ord(c) for c in "@OTW"]] = 1.0
@@ -127,7 +100,9 @@ def load_movingai(path: str | os.PathLike[str]) -> Grid:
     if np.isnan(grid).any():
         r, c = np.argwhere(np.isnan(grid))[0]
         fix = "use '.', 'G', 'S' (free) or '@', 'O', 'T', 'W' (blocked)"
-        raise _err(f"{where}: line {r + 5}, column {c + 1}", f"unknown terrain {body[r][c]!r}", fix)
+        raise map_error(
+            f"{where}: line {r + 5}, column {c + 1}", f"unknown terrain {body[r][c]!r}", fix
+        )
     return grid
 
 
@@ -152,7 +127,7 @@ def resample(grid: Grid, size: int | tuple[int, int], method: str = "mean") -> G
     overlaps. An int ``size`` sets the longer side (aspect kept, the other side rounded, at
     least 1); a tuple sets ``(rows, cols)``."""
     if method not in RESAMPLE_METHODS:
-        raise _err(
+        raise map_error(
             "resample", f"method {method!r} is unknown", f"use {' or '.join(RESAMPLE_METHODS)}"
         )
     arr = np.asarray(grid, dtype=np.float64)
@@ -171,7 +146,7 @@ def resample(grid: Grid, size: int | tuple[int, int], method: str = "mean") -> G
         raise MapError(f"resample: size must be >= 1, got {size}; pass a positive size")
     if out_r > n_r or out_c > n_c:
         up = f"size {out_r}x{out_c} is larger than the map {n_r}x{n_c} (no up-sampling)"
-        raise _err("resample", up, "pass a smaller size")
+        raise map_error("resample", up, "pass a smaller size")
     if method == "max":
         return _max_pool(_max_pool(arr, out_r).T, out_c).T.copy()
     rows_done = np.asarray(_weights(n_r, out_r) @ arr)
@@ -200,7 +175,7 @@ def maze(seed: int, size: int = 30, loops: float = 0.1) -> Grid:
     if isinstance(size, bool) or not isinstance(size, int | np.integer) or size < 5:
         raise MapError(f"maze: size must be an integer >= 5, got {size!r}; pass a larger size")
     if size * size > MAX_MAP_CELLS:
-        raise _err("maze", f"{size}x{size} exceeds MAX_MAP_CELLS", "pass a smaller size")
+        raise map_error("maze", f"{size}x{size} exceeds MAX_MAP_CELLS", "pass a smaller size")
     if not (math.isfinite(loops) and 0.0 <= loops <= 1.0):
         raise MapError(f"maze: loops must be in [0, 1], got {loops}; pass a fraction")
     rng = np.random.default_rng(seed)
@@ -251,14 +226,14 @@ def read_map(path: str | os.PathLike[str]) -> Grid:
     if suffix == ".map":
         return load_movingai(file)
     if suffix != ".npy":
-        raise _err(file, f"unsupported map suffix {suffix!r}", f"use {', '.join(_SUFFIXES)}")
+        raise map_error(file, f"unsupported map suffix {suffix!r}", f"use {', '.join(_SUFFIXES)}")
     require_file(file)
     try:
         raw = np.load(file, mmap_mode="r", allow_pickle=False)
     except (ValueError, OSError, EOFError) as exn:
         raise MapError(f"{file}: not a readable .npy array ({exn}); save it with np.save") from exn
     if raw.ndim != 2:
-        raise _err(file, f".npy map must be 2-D, got shape {raw.shape}", "save (rows, cols)")
+        raise map_error(file, f".npy map must be 2-D, got shape {raw.shape}", "save (rows, cols)")
     check_cells(str(file), *raw.shape)
     if raw.dtype.kind not in "biuf":
         raise MapError(f"{file}: .npy map must be numeric, got dtype {raw.dtype}; save floats")
@@ -267,7 +242,7 @@ def read_map(path: str | os.PathLike[str]) -> Grid:
     if not (
         np.isfinite(known).all() and (known.size == 0 or (known.min() >= 0 and known.max() <= 1))
     ):
-        raise _err(
+        raise map_error(
             file, "map values must be finite and in [0, 1] (NaN = unknown)", "clip the array"
         )
     return grid
@@ -282,7 +257,7 @@ def apply_unknown(grid: Grid, unknown: str) -> Grid:
     """Replace unknown (NaN) cells: ``prior`` -> :data:`PRIOR`, ``free`` -> 0.0, ``occupied`` -> 1.0."""
     value = {"prior": PRIOR, "free": 0.0, "occupied": 1.0}.get(unknown)
     if value is None:
-        raise _err(
+        raise map_error(
             "map.unknown", f"{unknown!r} is not a policy", f"use {', '.join(UNKNOWN_POLICIES)}"
         )
     return np.where(np.isnan(grid), value, grid)

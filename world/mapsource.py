@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -84,22 +83,6 @@ def feasible_components(spec: object, epsilon: float) -> npt.NDArray[np.int32]:
     if key not in _labels:
         _labels[key] = components(build_map(spec), epsilon)
     return _labels[key]
-
-
-_pairs: dict[tuple[str, float], list[Any]] = {}
-
-
-def scen_pairs(spec: object, epsilon: float) -> list[Any]:
-    """The usable start/goal pairs of ``spec``'s Moving AI ``.scen`` on its resampled grid
-    (:func:`world.movingai_scen.usable_pairs`; cached)."""
-    from .movingai_scen import read_scen, usable_pairs
-
-    key = (repr(spec), epsilon)
-    if key not in _pairs:
-        file = str(getattr(spec, "scen", None))
-        problems = read_scen(file)
-        _pairs[key] = usable_pairs(problems, load(spec), feasible_components(spec, epsilon), file)
-    return _pairs[key]
 
 
 def map_shape(spec: object) -> tuple[int, int]:

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .errors import MapError
-from .mapsource import LoadedMap
+from .mapsource import LoadedMap, feasible_components, load
 
 Cell = tuple[int, int]
 MAX_SCEN_BYTES = 64 << 20
@@ -40,7 +40,7 @@ class Problem:
 
 def read_scen(path: str | os.PathLike[str]) -> list[Problem]:
     """The problems of a Moving AI ``.scen`` file, in file order."""
-    from .maps import read_bytes
+    from .mapfiles import read_bytes
 
     file = Path(path)
     text = read_bytes(file, MAX_SCEN_BYTES).decode("latin-1").replace("\r\n", "\n")
@@ -104,3 +104,17 @@ def usable_pairs(
         if labels[start] and labels[start] == labels[goal]:
             out.append(Pair(start, goal, i))
     return out
+
+
+_pairs: dict[tuple[str, float], list[Pair]] = {}
+
+
+def scen_pairs(spec: object, epsilon: float) -> list[Pair]:
+    """The usable start/goal pairs of ``spec``'s Moving AI ``.scen`` on its resampled grid
+    (:func:`usable_pairs`; cached)."""
+    key = (repr(spec), epsilon)
+    if key not in _pairs:
+        file = str(getattr(spec, "scen", None))
+        problems = read_scen(file)
+        _pairs[key] = usable_pairs(problems, load(spec), feasible_components(spec, epsilon), file)
+    return _pairs[key]

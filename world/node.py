@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from protocol import keys, sim
+from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
@@ -156,7 +156,7 @@ class ZenohRobots:
             for role in self.roles:
                 if role in answered:
                     continue
-                hello = sim.encode(sim.Hello(self.run, role, self.cfg))
+                hello = control.encode(control.Hello(self.run, role, self.cfg))
                 for reply in self.session.get(
                     keys.hello(self.run, role), payload=hello, timeout=0.5
                 ):
@@ -203,8 +203,8 @@ class ZenohRobots:
         if key == keys.abort(self.run):
             self._record(key, payload)
             try:
-                msg = sim.decode(payload)
-                reason = msg.reason if isinstance(msg, sim.Abort) else str(msg)
+                msg = control.decode(payload)
+                reason = msg.reason if isinstance(msg, control.Abort) else str(msg)
             except DecodeError:
                 reason = repr(payload[:80])
             raise PeerLost(f"run {self.run!r} aborted by a robot at tick {self.tick}: {reason}")
@@ -245,10 +245,10 @@ class ZenohRobots:
             return False
         if suffix == "move":
             try:
-                mv = sim.decode(payload)
+                mv = control.decode(payload)
             except DecodeError:
                 return False  # step() names the bad bytes
-            if isinstance(mv, sim.Move) and mv.tick < self.tick:
+            if isinstance(mv, control.Move) and mv.tick < self.tick:
                 return True
         elif tag is not None and tag < self.tick:
             return True
@@ -303,7 +303,7 @@ class ZenohRobots:
         only for a tick that surely comes (:func:`world.episode.sense_ahead`).
         """
         nxt = self.tick + 1
-        sense = sim.encode(sim.Sense(nxt, ahead.pos, tuple(ahead.values)))
+        sense = control.encode(control.Sense(nxt, ahead.pos, tuple(ahead.values)))
         self._publish(keys.sense(self.run, "supporter"), sense)
         self.sensed_ahead, self.ahead = nxt, sense
 
@@ -316,13 +316,13 @@ class ZenohRobots:
             self._status_at = t0 + STATUS_PERIOD_S
             log.info("run %s: tick %d", self.run, tick)
         mine = keys.sense(self.run, "seeker")
-        self.senses = {mine: sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))}
+        self.senses = {mine: control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))}
         self._publish(mine, self.senses[mine])
         want = {keys.move(self.run)}
         if supporter is not None:
             theirs = keys.sense(self.run, "supporter")
             if self.sensed_ahead != tick:
-                sense = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
+                sense = control.encode(control.Sense(tick, supporter.pos, tuple(supporter.values)))
                 self._publish(theirs, sense)
             else:
                 sense = self.ahead
@@ -330,10 +330,10 @@ class ZenohRobots:
             want |= {keys.path(self.run), keys.abstraction(self.run)}
         got = self._wait(want, ahead)
         try:
-            mv = sim.decode(got[keys.move(self.run)])
+            mv = control.decode(got[keys.move(self.run)])
         except DecodeError as exn:
             raise DecodeError(f"tick {tick}: {keys.move(self.run)}: {exn}") from None
-        if not isinstance(mv, sim.Move) or mv.tick != tick:
+        if not isinstance(mv, control.Move) or mv.tick != tick:
             raise DecodeError(
                 f"tick {tick}: expected the Move of tick {tick} on {keys.move(self.run)}, got {mv}"
             )
@@ -349,7 +349,7 @@ class ZenohRobots:
         has not reported is away, the world keeps waiting for it, up to the peer timeout, and
         sends the End again every ``RESEND_S`` and as soon as it is back (the same bytes; a
         robot that has left ignores it)."""
-        end = sim.encode(sim.End(max(ep.steps - 1, 0), ep.reached, ep.steps, ep.cost))
+        end = control.encode(control.End(max(ep.steps - 1, 0), ep.reached, ep.steps, ep.cost))
         self._publish(keys.end(self.run), end)
         t0 = resent = time.monotonic()
         while set(self.roles) - set(self.reports):
@@ -370,17 +370,17 @@ class ZenohRobots:
                 continue  # robots leave after the end, repeats may still come: not a fault
             self._record(key, payload, t)
             try:
-                msg = sim.decode(payload)
+                msg = control.decode(payload)
             except DecodeError as exn:
                 log.warning("%s: %s", key, exn)
                 continue
-            if isinstance(msg, sim.Report):
+            if isinstance(msg, control.Report):
                 self.reports[msg.role] = msg.tcp
         return self.reports
 
     def abort(self, reason: str) -> None:
         """Tell the robots the run is over (recorded if the recording still works)."""
-        payload = sim.encode(sim.Abort(reason))
+        payload = control.encode(control.Abort(reason))
         try:
             self._pub[keys.abort(self.run)].put(payload)
         except Exception:  # the session may already be closing; the abort is best effort
@@ -436,7 +436,7 @@ def serve_world(
     meta = {
         "run_id": run_id,
         "mode": mode,
-        "protocol_version": str(sim.PROTOCOL_VERSION),
+        "protocol_version": str(control.PROTOCOL_VERSION),
         "scenario": json.dumps(dataclasses.asdict(scen)),
         "commap": _version("commap"),
         "eclipse-zenoh": _version("eclipse-zenoh"),

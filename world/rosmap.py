@@ -26,8 +26,8 @@ What map_server does, and so do we (ROS 1 ``map_server/image_loader.cpp`` and RO
   ``v / 100``, anything else is unknown (nav2; ``negate`` is ignored, as in nav2).
 
 Bounds: the YAML is at most :data:`MAX_YAML_BYTES`, the image file at most
-:data:`world.maps.MAX_FILE_BYTES`, and an image whose header announces more than
-:data:`world.maps.MAX_MAP_CELLS` pixels is refused before its pixels are decoded.
+:data:`world.mapfiles.MAX_FILE_BYTES`, and an image whose header announces more than
+:data:`world.mapfiles.MAX_MAP_CELLS` pixels is refused before its pixels are decoded.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def _number(where: str, key: str, value: object) -> float:
 
 def read_yaml(yaml_path: Path) -> dict[str, Any]:
     """The map_server YAML as a dict, validated; ``image`` resolved against the YAML's folder."""
-    from world.maps import read_bytes
+    from world.mapfiles import read_bytes
 
     where = str(yaml_path)
     raw = read_bytes(yaml_path, MAX_YAML_BYTES)
@@ -114,7 +114,7 @@ def read_image(path: Path) -> tuple[Grid, Grid | None, int]:
     [0, 1], shape (rows, cols).
 
     The header is read first: more than MAX_MAP_CELLS pixels is refused before decoding."""
-    from world.maps import MAX_FILE_BYTES, check_cells, require_file
+    from world.mapfiles import MAX_FILE_BYTES, check_cells, require_file
 
     where = str(path)
     require_file(path)

@@ -24,7 +24,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from protocol import sim
+from protocol import control
 from protocol.bits import BitWriter
 from protocol.codebook import Codebook, full_resolution, load_codebook, with_nothing
 from protocol.config import RunConfig
@@ -147,8 +147,8 @@ def path_max_case() -> dict[str, Any]:
     }
 
 
-def sim_case(name: str, description: str, m: sim.SimMessage, **context: Any) -> dict[str, Any]:
-    payload = sim.encode(m)
+def sim_case(name: str, description: str, m: control.SimMessage, **context: Any) -> dict[str, Any]:
+    payload = control.encode(m)
     return {
         "case": name,
         "message": "sim",
@@ -186,7 +186,7 @@ def sense_case(
     cells = window_cells(pos, window, SHAPE)
     values = tuple(float(v) for v in np.asarray(MAP).ravel()[cells])
     return sim_case(
-        name, description, sim.Sense(tick, pos, values), shape=list(SHAPE), window=window
+        name, description, control.Sense(tick, pos, values), shape=list(SHAPE), window=window
     )
 
 
@@ -322,7 +322,7 @@ def cases() -> list[dict[str, Any]]:
         sim_case(
             "sim_hello",
             "hello with the default codebook",
-            sim.Hello("run-0", "supporter", hello_config()),
+            control.Hello("run-0", "supporter", hello_config()),
         ),
         sense_case(
             "sim_sense_interior", "a 3x3 window in the interior: 9 values, row-major", 4, (5, 5), 3
@@ -338,7 +338,7 @@ def cases() -> list[dict[str, Any]]:
             "sim_hello_route",
             "hello of a run with the route-aware encoder (its codebook ends with the nothing "
             "template) and the paper's wall cost: the two optional config fields",
-            sim.Hello(
+            control.Hello(
                 "run-0",
                 "supporter",
                 dataclasses.replace(
@@ -349,10 +349,12 @@ def cases() -> list[dict[str, Any]]:
                 ),
             ),
         ),
-        sim_case("sim_move", "move RIGHT at tick 7", sim.Move(7, 3)),
-        sim_case("sim_end", "the goal reached after 42 steps", sim.End(42, True, 42, 12.375)),
-        sim_case("sim_abort", "an abort with its reason", sim.Abort("supporter liveliness lost")),
-        sim_case("sim_report", "a robot's OS byte counters", sim.Report("seeker", counters)),
+        sim_case("sim_move", "move RIGHT at tick 7", control.Move(7, 3)),
+        sim_case("sim_end", "the goal reached after 42 steps", control.End(42, True, 42, 12.375)),
+        sim_case(
+            "sim_abort", "an abort with its reason", control.Abort("supporter liveliness lost")
+        ),
+        sim_case("sim_report", "a robot's OS byte counters", control.Report("seeker", counters)),
     ]
     ctx = {"n_i": 4, "n_m": 12, "n_templates": 10, "k": 0}
     bad_hello = msgpack.packb({"t": "hello", "v": 2, "run": "r", "role": "seeker", "config": {}})

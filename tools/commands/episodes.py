@@ -28,7 +28,7 @@ from ..cliutil import (
     command,
     progress,
 )
-from ..cluster import add_cluster_arg
+from ..experiments.cluster import add_cluster_arg
 
 if TYPE_CHECKING:
     from world.episode import Episode
@@ -62,7 +62,7 @@ def _write_json(path: str, doc: Any, force: bool) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     check_output(args.json, args.force)
-    from tools.inprocess import run_episode
+    from tools.experiments.inprocess import run_episode
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
@@ -91,7 +91,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def format_table(tb: dict[str, Any]) -> str:
     """The paper's Table I/II layout (FI, AS, U), plus our extra rows; then, when more than one
     AS variant ran, every variant counted in its own triple (FI, variant, U)."""
-    from tools.experiment import FRAMEWORKS
+    from tools.experiments.experiment import FRAMEWORKS
 
     fw = tb["frameworks"]
     cols = tb.get("paper", {}).get("columns", list(FRAMEWORKS))
@@ -145,13 +145,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         check_output(out, args.force)
     if args.plot:
         check_output_dir(args.plot)
-    from tools.experiment import default_jobs, parse_frameworks, run_experiment, tables
+    from tools.experiments.experiment import default_jobs, parse_frameworks, run_experiment, tables
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
     scen = with_encoder(scen, args.encoder)
     frameworks = parse_frameworks(args.frameworks)
-    if args.plot:  # the figure's name (tools.plots) is known once the scenario is
+    if args.plot:  # the figure's name (tools.experiments.plots) is known once the scenario is
         check_output(Path(args.plot) / f"{scen.name}-experiment.png", args.force)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
@@ -187,7 +187,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, tb, args.force)
     if args.plot:
-        from tools.plots import plot_experiment  # matplotlib only when asked for
+        from tools.experiments.plots import plot_experiment  # matplotlib only when asked for
 
         for path in plot_experiment(tb, Path(args.plot), scen.name):
             print(f"figure: {path}")
@@ -220,8 +220,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot:
         check_output_dir(args.plot)
     from protocol.config import METHODS
-    from tools.experiment import default_jobs
-    from tools.sweep import run_sweep
+    from tools.experiments.experiment import default_jobs
+    from tools.experiments.sweep import run_sweep
     from world.scenario import load_scenario
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -262,7 +262,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, sw, args.force)
     if args.plot:
-        from tools.plots import plot_sweep
+        from tools.experiments.plots import plot_sweep
 
         print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
     return EXIT_OK

@@ -1,6 +1,6 @@
 """``commap map`` and ``commap scenario new``: look at a map as a run loads it, make a scenario.
 
-The commands' code lives in ``tools.mapview`` and ``tools.scenario_new`` (numpy, the loaders,
+The commands' code lives in ``tools.maps.mapview`` and ``tools.maps.scenario_new`` (numpy, the loaders,
 matplotlib); this module only registers them, so ``commap --help`` imports none of that.
 """
 
@@ -26,7 +26,7 @@ def register(sub: Any) -> None:
     m.add_argument("--out", metavar="PNG", help="write a PNG picture here")
     m.add_argument("--ascii", action="store_true", help="print the map in the terminal")
     add_force_arg(m)
-    m.set_defaults(func=_lazy("tools.mapview", "cmd_map"))
+    m.set_defaults(func=_lazy("tools.maps.mapview", "cmd_map"))
 
     s = command(sub, "scenario", "make scenarios")
     ssub = s.add_subparsers(
@@ -47,4 +47,4 @@ def register(sub: Any) -> None:
     )
     n.add_argument("--crop", choices=("known",), help="crop to the known cells first")
     add_force_arg(n)
-    n.set_defaults(func=_lazy("tools.scenario_new", "cmd_scenario_new"))
+    n.set_defaults(func=_lazy("tools.maps.scenario_new", "cmd_scenario_new"))

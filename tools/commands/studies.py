@@ -16,8 +16,14 @@ from .episodes import FRAMEWORKS_HELP, _check_counts, _write_json
 def cmd_suite(args: argparse.Namespace) -> int:
     _check_counts(args)
     check_output(args.json, args.force)
-    from tools.experiment import default_jobs, parse_frameworks
-    from tools.suite import FRAMEWORKS, format_suite, markdown_suite, run_suite, suite_scenarios
+    from tools.experiments.experiment import default_jobs, parse_frameworks
+    from tools.experiments.suite import (
+        FRAMEWORKS,
+        format_suite,
+        markdown_suite,
+        run_suite,
+        suite_scenarios,
+    )
 
     frameworks = parse_frameworks(args.frameworks) if args.frameworks else FRAMEWORKS
     sources = args.scenarios or suite_scenarios()
@@ -51,8 +57,8 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     _check_counts(args)
     seeds = _seed_range(args.seeds)
     check_output(args.json, args.force)
-    from tools.experiment import default_jobs, parse_frameworks
-    from tools.seeds import scan, seed_table
+    from tools.experiments.experiment import default_jobs, parse_frameworks
+    from tools.experiments.seeds import scan, seed_table
 
     t0 = time.perf_counter()
     out: Any

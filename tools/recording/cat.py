@@ -19,7 +19,7 @@ from typing import Any
 
 from mcap.records import Metadata
 
-from protocol import sim
+from protocol import control
 from protocol.codebook import codebook_to_dict
 from protocol.errors import DecodeError
 from protocol.grid import MOVE_NAMES
@@ -44,7 +44,7 @@ def _cells(flat: Any, cols: int) -> list[list[int]]:
 
 def _sim_fields(m: Any) -> tuple[str, dict[str, Any]]:
     kind = type(m).__name__.lower()
-    if isinstance(m, sim.Hello):
+    if isinstance(m, control.Hello):
         config = {
             f.name: getattr(m.config, f.name)
             for f in dataclasses.fields(m.config)
@@ -57,7 +57,7 @@ def _sim_fields(m: Any) -> tuple[str, dict[str, Any]]:
         }
         return kind, {"run": m.run_id, "role": m.role, "version": m.version, "config": config}
     doc = {f.name: getattr(m, f.name) for f in dataclasses.fields(m)}
-    if isinstance(m, sim.Move):
+    if isinstance(m, control.Move):
         doc["name"] = MOVE_NAMES[m.move]
     return kind, doc
 
@@ -103,7 +103,7 @@ def lines(
             kind, fields, bits = _link_fields(rec, m, link[tick])
         elif m.suffix:
             try:
-                kind, fields = _sim_fields(sim.decode(m.data))
+                kind, fields = _sim_fields(control.decode(m.data))
             except DecodeError as exn:
                 f = rec.fault(m, tick, f"undecodable bytes: {exn}")
                 kind, fields = "fault", {"error": f.what, "hex": m.data.hex()}

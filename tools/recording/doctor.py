@@ -15,13 +15,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.records import Attachment, AttachmentIndex, Channel, ChunkIndex, Message, Metadata
-from mcap.records import Statistics as McapStatistics
+from mcap.records import Message
 
 from protocol.errors import ProtocolError
 
 from .grouping import ticks
-from .mcapio import McapFileError, Scan, scan
+from .mcapio import McapFileError, scan, summary_problems
 from .model import RecordingError, open_recording
 
 
@@ -36,46 +35,6 @@ class Diagnosis:
     @property
     def ok(self) -> bool:
         return not self.problems
-
-
-def summary_problems(sc: Scan) -> list[str]:
-    """The summary section against the data section (only for a finished file)."""
-    if not sc.complete:
-        return []
-    out: list[str] = []
-    stats = [r for r in sc.summary if isinstance(r, McapStatistics)]
-    msgs = [r.record for r in sc.records if isinstance(r.record, Message)]
-    counts = {
-        "message_count": len(msgs),
-        "channel_count": len({r.id for r in sc.of(Channel)}),
-        "attachment_count": len(sc.of(Attachment)),
-        "metadata_count": len(sc.of(Metadata)),
-        "chunk_count": len(sc.chunks),
-    }
-    if len(stats) != 1:
-        out.append(f"the summary has {len(stats)} Statistics records, not 1")
-    else:
-        st = stats[0]
-        for k, v in counts.items():
-            if getattr(st, k) != v:
-                out.append(f"summary Statistics: {k} is {getattr(st, k)}, the data section has {v}")
-        if msgs and (st.message_start_time, st.message_end_time) != (
-            min(m.log_time for m in msgs),
-            max(m.log_time for m in msgs),
-        ):
-            out.append("summary Statistics: the message time range differs from the messages'")
-    offsets = sorted(r.chunk_start_offset for r in sc.summary if isinstance(r, ChunkIndex))
-    if offsets != [c.offset for c in sc.chunks]:
-        out.append(
-            f"summary chunk indexes point at {len(offsets)} offsets that are not the "
-            f"{len(sc.chunks)} chunks' offsets"
-        )
-    n_att = sum(isinstance(r, AttachmentIndex) for r in sc.summary)
-    if n_att != counts["attachment_count"]:
-        out.append(
-            f"the summary indexes {n_att} attachments, the file has {counts['attachment_count']}"
-        )
-    return out
 
 
 def diagnose(path: str | Path) -> Diagnosis:

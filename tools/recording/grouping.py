@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from protocol import sim
+from protocol import control
 from protocol.errors import ProtocolError
 from protocol.link import SeekerModel
 from protocol.messages import decode_path
@@ -41,7 +41,7 @@ class _Skip(Exception):
 
 def _decode(m: Msg, shape: tuple[int, int] | None = None, window: int | None = None) -> Any:
     try:
-        return sim.decode(m.data, shape=shape, window=window)
+        return control.decode(m.data, shape=shape, window=window)
     except ProtocolError as exn:
         raise _Skip(f"undecodable bytes: {exn}") from None
 
@@ -67,7 +67,7 @@ class _Grouper:
     def __init__(self, rec: Recording) -> None:
         self.rec, self.cfg, self.run = rec, rec.config, Run()
         self.model = SeekerModel(rec.config)
-        self.ahead: dict[int, tuple[sim.Sense, Msg]] = {}  # Supporter Senses sent ahead
+        self.ahead: dict[int, tuple[control.Sense, Msg]] = {}  # Supporter Senses sent ahead
 
     @property
     def at(self) -> int | None:
@@ -113,7 +113,7 @@ class _Grouper:
 
     def _sense_seeker(self, m: Msg) -> None:
         msg = _decode(m, self.cfg.shape, self.cfg.seeker_window)
-        _expect(msg, sim.Sense, "a Sense")
+        _expect(msg, control.Sense, "a Sense")
         n = len(self.run.ticks)
         if msg.tick != n:
             if self.run.ticks and msg.tick == n - 1:
@@ -137,7 +137,7 @@ class _Grouper:
 
     def _sense_supporter(self, m: Msg) -> None:
         msg = _decode(m, self.cfg.shape, self.cfg.supporter_window)
-        _expect(msg, sim.Sense, "a Sense")
+        _expect(msg, control.Sense, "a Sense")
         n = len(self.run.ticks)
         if msg.tick == n:  # sent ahead of its tick (world.node._sense_ahead)
             if msg.tick in self.ahead:
@@ -180,7 +180,7 @@ class _Grouper:
 
     def _move(self, m: Msg) -> None:
         msg = _decode(m)
-        _expect(msg, sim.Move, "a Move")
+        _expect(msg, control.Move, "a Move")
         t = self.current("a Move")
         if msg.tick != t.tick:
             when = "never began" if msg.tick > t.tick else "is over"
@@ -191,12 +191,12 @@ class _Grouper:
 
     def _end(self, m: Msg) -> None:
         msg = _decode(m)
-        _expect(msg, sim.End, "an End")
+        _expect(msg, control.End, "an End")
         self._once("end", m, msg, "End")
 
     def _abort(self, m: Msg) -> None:
         msg = _decode(m)
-        _expect(msg, sim.Abort, "an Abort")
+        _expect(msg, control.Abort, "an Abort")
         self._once("abort", m, msg, "Abort")
 
     def _once(self, slot: str, m: Msg, msg: Any, name: str) -> None:
@@ -219,7 +219,7 @@ class _Grouper:
 
     def _report(self, m: Msg, role: str) -> None:
         msg = _decode(m)
-        _expect(msg, sim.Report, "a Report")
+        _expect(msg, control.Report, "a Report")
         if msg.role != role:
             raise _Skip(f"a Report of the {msg.role} on the {role}'s key")
         self._once(f"report/{role}", m, None, "Report")

@@ -24,6 +24,7 @@ from world.episode import fi_equivalent_bits
 
 from ..summary import ZENOH_FRAMING_BYTES, framing_messages
 from .grouping import describe, ticks
+from .mcapio import summary_problems
 from .model import RE_RECORD, Recording, RecordingError, Run, Tick
 
 Cell = tuple[int, int]
@@ -268,8 +269,6 @@ def _iso(ns: int) -> str:
 
 def _file_facts(rec: Recording, run: Run, out: Info) -> None:
     """Dates, rates, attachments, metadata, chunks; the warnings `commap doctor` would give."""
-    from .doctor import summary_problems
-
     sc = rec.scan
     times = [m.log_time for m in rec.messages]
     if times:

@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from mcap.records import Attachment, Channel, Message, Metadata
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 from protocol.link import Received
@@ -103,13 +103,13 @@ class Tick:
     """The lockstep messages of one tick (None where the recording has none)."""
 
     tick: int
-    seeker: sim.Sense
+    seeker: control.Sense
     seeker_msg: Msg
-    supporter: sim.Sense | None = None
+    supporter: control.Sense | None = None
     supporter_msg: Msg | None = None
     path: Msg | None = None
     abstraction: Msg | None = None
-    move: sim.Move | None = None
+    move: control.Move | None = None
     move_msg: Msg | None = None
     path_value: PathMsg | None = None  # the Path decoded
     received: Received | None = None  # the Abstraction decoded with the Seeker's knowledge
@@ -132,10 +132,10 @@ def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | No
 
 def _check_version(meta: dict[str, str], path: Path) -> None:
     got = meta.get("protocol_version", "?")
-    if got != str(sim.PROTOCOL_VERSION):
+    if got != str(control.PROTOCOL_VERSION):
         raise RecordingError(
             f"{path}: metadata 'commap' says protocol version {got}, this commap speaks "
-            f"{sim.PROTOCOL_VERSION}; read it with the commap that wrote it "
+            f"{control.PROTOCOL_VERSION}; read it with the commap that wrote it "
             f"(version {meta.get('commap', '?')}: pip install commap=={meta.get('commap', '?')})"
         )
 
@@ -188,11 +188,11 @@ def _config(msgs: list[Msg], path: Path, where: Any) -> tuple[RunConfig, dict[in
     for m in msgs:
         if m.suffix.startswith("hello/"):
             try:
-                hello = sim.decode(m.data)
+                hello = control.decode(m.data)
             except DecodeError as exn:
                 bad[m.index] = (m, f"the Hello does not decode: {exn}")
                 continue
-            if not isinstance(hello, sim.Hello):
+            if not isinstance(hello, control.Hello):
                 bad[m.index] = (m, f"expected a Hello, got {hello}")
                 continue
             configs.append(hello.config)
@@ -259,9 +259,9 @@ class Run:
     """The messages grouped: ticks in order, and the run-level ones (End, Abort, Reports)."""
 
     ticks: list[Tick] = field(default_factory=list)
-    end: sim.End | None = None
-    abort: sim.Abort | None = None
-    reports: dict[str, sim.Report] = field(default_factory=dict)
+    end: control.End | None = None
+    abort: control.Abort | None = None
+    reports: dict[str, control.Report] = field(default_factory=dict)
     tick_of: dict[int, int] = field(default_factory=dict)  # message index -> tick
     faults: list[Fault] = field(default_factory=list)  # messages left out, ticks lacking one
     once: dict[str, Msg] = field(default_factory=dict)  # the End, Abort, Reports taken

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.decoder import Decoder
 from protocol.errors import ProtocolError
@@ -98,10 +98,10 @@ def _show(data: bytes | None, decoded: object = None) -> str:
 
 def _move_text(data: bytes | None) -> str:
     try:
-        m = sim.decode(data or b"")
+        m = control.decode(data or b"")
     except ProtocolError:
         return _show(data)
-    return _show(data, f"{MOVE_NAMES[m.move]}" if isinstance(m, sim.Move) else m)
+    return _show(data, f"{MOVE_NAMES[m.move]}" if isinstance(m, control.Move) else m)
 
 
 class Replayer:
@@ -130,7 +130,7 @@ class Replayer:
             if made == t.abstraction.data or not self.check:
                 self.seeker.on_abstraction(t.abstraction.data)
         try:
-            move: bytes | None = sim.encode(sim.Move(t.tick, self.seeker.next_move()))
+            move: bytes | None = control.encode(control.Move(t.tick, self.seeker.next_move()))
         except RuntimeError:  # at the goal: the Seeker has no move
             move = None
         plan = list(self.seeker.plan.path) if self.seeker.plan is not None else []

@@ -21,7 +21,7 @@ from typing import Any
 
 import zenoh
 
-from .net import NetError
+from .errors import NetError
 
 ROLES = ("world", "seeker", "supporter")
 VALID_DAYS = 825  # the longest validity common TLS clients accept for a leaf certificate

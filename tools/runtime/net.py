@@ -21,6 +21,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from .errors import BadEndpoint, NetError
+
 if TYPE_CHECKING:  # zenoh is imported when a config is built, not by `commap --help`
     import zenoh
 
@@ -37,14 +39,6 @@ PROTOCOLS = ("tcp", "tls", "udp", "quic")
 MAX_PORT = 65535
 _ENDPOINT = re.compile(r"^([a-z]+)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})$")
 _ZENOH_WHERE = re.compile(r"\s+at /\S+:\d+\.?")  # Zenoh appends the Rust source location
-
-
-class NetError(Exception):
-    """A network setting or start-up failure; the message names the value and the fix."""
-
-
-class BadEndpoint(NetError):
-    """A malformed ``--listen`` / ``--connect`` value: a usage error (exit 64), not a failure."""
 
 
 def check_endpoint(endpoint: str, flag: str) -> str:

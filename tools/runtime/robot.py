@@ -32,7 +32,7 @@ from typing import Protocol
 
 import zenoh
 
-from protocol import keys, sim
+from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError, ProtocolError
 
@@ -69,8 +69,8 @@ class Inbox:
     """A robot's messages: the node's inputs in Zenoh FIFO channels, the rest (end, abort, the
     world's liveliness) put in a queue by callbacks. Both are polled (module docstring)."""
 
-    def __init__(self, control: queue.Queue[tuple[str, object]]) -> None:
-        self.control = control
+    def __init__(self, events: queue.Queue[tuple[str, object]]) -> None:
+        self.events = events
         self.channels: list[tuple[str, zenoh.Subscriber]] = []
 
     def next(self, idle: Callable[[], bool], timeout_s: float) -> Message | None:
@@ -79,7 +79,7 @@ class Inbox:
         spin_until, give_up = now + SPIN_S, now + timeout_s
         while True:
             try:
-                kind, obj = self.control.get_nowait()
+                kind, obj = self.events.get_nowait()
                 return kind, obj, None
             except queue.Empty:
                 pass
@@ -114,14 +114,14 @@ def run_robot(
     peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
 ) -> int:
     """Serve one run as ``role``; returns the process exit code (raises NetError at start-up)."""
-    control: queue.Queue[tuple[str, object]] = queue.Queue()
-    inbox = Inbox(control)
+    events: queue.Queue[tuple[str, object]] = queue.Queue()
+    inbox = Inbox(events)
     taken = threading.Event()  # a world's hello was accepted: any other world is refused
 
     def on_hello(query: zenoh.Query) -> None:
         try:
-            hello = sim.decode(query.payload.to_bytes() if query.payload is not None else b"")
-            if not isinstance(hello, sim.Hello) or hello.role != role:
+            hello = control.decode(query.payload.to_bytes() if query.payload is not None else b"")
+            if not isinstance(hello, control.Hello) or hello.role != role:
                 raise DecodeError(f"expected a Hello for the {role}, got {hello}")
         except DecodeError as exn:
             query.reply_err(str(exn).encode())
@@ -132,14 +132,14 @@ def run_robot(
             return
         taken.set()
         query.reply(str(query.key_expr), b"ok")
-        control.put(("hello", hello))
+        events.put(("hello", hello))
 
     deadline = time.monotonic() + join_timeout_s
     with connect_client(conf, role, endpoint, join_timeout_s) as session:
         selector = keys.hello(run_id or "*", role)
         queryable = session.declare_queryable(selector, on_hello)
         try:
-            _, hello = control.get(timeout=max(0.1, deadline - time.monotonic()))
+            _, hello = events.get(timeout=max(0.1, deadline - time.monotonic()))
         except queue.Empty:
             _say(
                 f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
@@ -148,7 +148,7 @@ def run_robot(
             return EXIT_ERROR
         finally:
             queryable.undeclare()
-        assert isinstance(hello, sim.Hello)
+        assert isinstance(hello, control.Hello)
         run = hello.run_id
         log.info("joined run %s (mode %s)", run, hello.config.mode.upper())
         if (why := bit_identity_warning()) is not None:
@@ -174,7 +174,7 @@ def run_robot(
             )
 
         def forward(suffix: str) -> Callable[[zenoh.Sample], None]:
-            return lambda sample: control.put((suffix, sample.payload.to_bytes()))
+            return lambda sample: events.put((suffix, sample.payload.to_bytes()))
 
         inbox.channels = [
             (
@@ -191,7 +191,7 @@ def run_robot(
         ]
         world = session.liveliness().declare_subscriber(
             keys.alive(run, "world"),
-            lambda s: control.put(
+            lambda s: events.put(
                 ("world-" + ("up" if s.kind == zenoh.SampleKind.PUT else "down"), b"")
             ),
             history=True,
@@ -286,7 +286,7 @@ def _serve(
             return EXIT_PEER_LOST
         if topic == "end":
             log.info("the run ended: %s", _ending(payload))
-            publish(f"report/{role}", sim.encode(sim.Report(role, tcp_counters())), None)
+            publish(f"report/{role}", control.encode(control.Report(role, tcp_counters())), None)
             time.sleep(0.05)  # let the report leave before the session closes
             return EXIT_OK
         try:
@@ -302,17 +302,17 @@ def _serve(
 
 def _abort(publish: Publish, reason: str) -> int:
     """Tell every process the run is over (the world records why), then exit 1."""
-    publish("abort", sim.encode(sim.Abort(reason)), None)
+    publish("abort", control.encode(control.Abort(reason)), None)
     time.sleep(0.05)  # let the abort leave before the session closes
     return EXIT_ERROR
 
 
 def _ending(payload: bytes) -> str:
     try:
-        m = sim.decode(payload)
+        m = control.decode(payload)
     except DecodeError:
         return repr(payload[:80])
-    if not isinstance(m, sim.End):
+    if not isinstance(m, control.End):
         return str(m)
     how = "reached the goal" if m.reached else "stopped at the step cap"
     return f"{how} in {m.steps} steps, cost {m.cost:.3f}"
@@ -320,7 +320,7 @@ def _ending(payload: bytes) -> str:
 
 def _reason(payload: bytes) -> str:
     try:
-        m = sim.decode(payload)
-        return m.reason if isinstance(m, sim.Abort) else str(m)
+        m = control.decode(payload)
+        return m.reason if isinstance(m, control.Abort) else str(m)
     except DecodeError:
         return repr(payload[:80])

@@ -1,4 +1,4 @@
-"""Simulation-plane messages (msgpack): what the world and the robots say besides the bandwidth.
+"""Control-plane messages (msgpack): what the world and the robots say besides the bandwidth.
 
 These are not robot-to-robot bandwidth and are not bit-packed; they are still validated exactly
 like the bit-packed ones. Each message is a frozen dataclass that checks its fields on

@@ -70,7 +70,7 @@ def choose(truth: np.ndarray) -> tuple[Cell, Cell, Cell, str]:
 
 
 TEMPLATE = """\
-# Made by `commap scenario new {map_arg}` (tools/scenario_new.py); edit freely.
+# Made by `commap scenario new {map_arg}` (tools/maps/scenario_new.py); edit freely.
 # Coordinates are [row, column] from the top-left cell [0, 0]; `commap map` draws them.
 name = "{name}"
 seed = 0

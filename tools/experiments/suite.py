@@ -2,7 +2,7 @@
 method on the very same simulations, in one table (scenario × variant: r_oracle, r_time, r_bits).
 
 Each scenario runs ``FI``, ``AS:paper``, ``AS:guarded`` (the candidate default) and ``U`` (or the
-``frameworks`` given) through :func:`tools.experiment.run_experiment`; r_time and failures of a
+``frameworks`` given) through :func:`tools.experiments.experiment.run_experiment`; r_time and failures of a
 variant are counted in its own triple (FI, variant, U), r_oracle against the optimal path on
 the true map. :func:`criteria` checks issue 12's "what must hold" per scenario.
 """
@@ -18,7 +18,7 @@ from world.scenario import BUILTIN, Scenario, load_scenario
 
 from .experiment import run_experiment, tables
 
-SUITE_DIR = Path(__file__).resolve().parent.parent / "benchmarks" / "suite"
+SUITE_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "suite"
 VARIANTS = tuple(f"AS:{m}" for m in METHODS)  # every method: --frameworks FI,AS:paper,...,U
 FRAMEWORKS = ("FI", "AS:paper", f"AS:{CANDIDATE_METHOD}", "U")  # what the suite runs by default
 # the built-ins' findings the default must keep: r_bits bounds (issue 12)

@@ -4,7 +4,7 @@ Each simulation ``s`` draws its variation from ``numpy.random.default_rng([seed,
 do not depend on ``--jobs``): the realistic experiment draws the Supporter's start, which selects a
 route family (``world.routes``); the maze experiment draws a reachable pair of Seeker start and
 goal; ``vary = "scen"`` takes simulation ``s``'s pair from the ``s``-th usable problem of the
-map's Moving AI ``.scen`` (:func:`world.mapsource.scen_pairs`).
+map's Moving AI ``.scen`` (:func:`world.movingai_scen.scen_pairs`).
 Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
 
 - ``failures``: simulations where the framework alone had the highest cost of the three; a
@@ -35,10 +35,11 @@ import numpy as np
 
 from protocol.config import METHODS
 from seeker.planner import cell_cost, plan
-from tools.inprocess import run_episode
+from tools.experiments.inprocess import run_episode
 from world.episode import Episode
 from world.errors import ScenarioError
-from world.mapsource import build_map, scen_pairs
+from world.mapsource import build_map
+from world.movingai_scen import scen_pairs
 from world.routes import family_route, route_family
 from world.scenario import Scenario
 

@@ -1,0 +1,1 @@
+"""The experiments: many in-process episodes and their tables (the paper's Sec. V and beyond)."""
