@@ -18,7 +18,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from protocol import sim
+from protocol import control
 from protocol.codebook import (
     Codebook,
     codebook_from_dict,
@@ -81,11 +81,14 @@ def test_the_cases_cover_the_protocol() -> None:
     assert sim_types == {"hello", "sense", "move", "fly", "end", "abort", "report"}
     nothing = CASES["abstraction_10_nothing_interior"]  # the route-aware encoder's "send nothing"
     assert nothing["bits"] == 4 and nothing["expected"]["k"] == 0 and len(payload(nothing)) == 1
-    route = sim.decode(payload(CASES["sim_hello_route"]))
-    assert isinstance(route, sim.Hello) and route.config.method == "route"
+    route = control.decode(payload(CASES["sim_hello_route"]))
+    assert isinstance(route, control.Hello) and route.config.method == "route"
     assert route.config.walls == "paper" and route.config.codebook.templates[-1].blocks == ()
-    scout = sim.decode(payload(CASES["sim_hello_scout"]))
-    assert isinstance(scout, sim.Hello) and (scout.config.route, scout.config.speed) == ("scout", 2)
+    scout = control.decode(payload(CASES["sim_hello_scout"]))
+    assert isinstance(scout, control.Hello) and (scout.config.route, scout.config.speed) == (
+        "scout",
+        2,
+    )
     assert "route" not in CASES["sim_hello"]["expected"]["config"]  # a fixed Hello keeps its bytes
 
 
@@ -144,7 +147,7 @@ def test_the_longest_path_is_golden() -> None:
     assert len(_moves(CASES["path_max"]["expected"])) == MAX_PATH_MOVES
 
 
-def _message(doc: dict[str, Any]) -> sim.SimMessage:
+def _message(doc: dict[str, Any]) -> control.SimMessage:
     """The message a golden document describes, built field by field (independently of decode)."""
     kind = doc["t"]
     if kind == "hello":
@@ -159,19 +162,19 @@ def _message(doc: dict[str, Any]) -> sim.SimMessage:
             walls=c.get("walls", "measured"), method=c.get("method", "paper"),
             route=c.get("route", "fixed"), speed=c.get("speed", 1),
         )  # fmt: skip
-        return sim.Hello(doc["run"], doc["role"], cfg, doc["v"])
+        return control.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":
-        return sim.Sense(doc["tick"], tuple(doc["pos"]), tuple(doc["values"]))
+        return control.Sense(doc["tick"], tuple(doc["pos"]), tuple(doc["values"]))
     if kind == "move":
-        return sim.Move(doc["tick"], doc["move"])
+        return control.Move(doc["tick"], doc["move"])
     if kind == "fly":
-        return sim.Fly(doc["tick"], tuple(doc["pos"]))
+        return control.Fly(doc["tick"], tuple(doc["pos"]))
     if kind == "end":
-        return sim.End(doc["tick"], doc["reached"], doc["steps"], doc["cost"])
+        return control.End(doc["tick"], doc["reached"], doc["steps"], doc["cost"])
     if kind == "abort":
-        return sim.Abort(doc["reason"])
+        return control.Abort(doc["reason"])
     assert kind == "report"
-    return sim.Report(doc["role"], doc["tcp"])
+    return control.Report(doc["role"], doc["tcp"])
 
 
 @pytest.mark.parametrize("name", _of("sim"))
@@ -181,13 +184,13 @@ def test_sim_vector(name: str) -> None:
     assert msgpack.unpackb(data, raw=False) == case["expected"]
     expected = _message(case["expected"])
     window = {"shape": tuple(ctx["shape"]), "window": ctx["window"]} if "window" in ctx else {}
-    assert sim.decode(data, **window) == expected
-    assert sim.encode(expected) == data
+    assert control.decode(data, **window) == expected
+    assert control.encode(expected) == data
 
 
 def test_golden_hello_carries_the_default_codebook() -> None:
-    m = sim.decode(payload(CASES["sim_hello"]))
-    assert isinstance(m, sim.Hello) and m.config.codebook == load_codebook("default")
+    m = control.decode(payload(CASES["sim_hello"]))
+    assert isinstance(m, control.Hello) and m.config.codebook == load_codebook("default")
 
 
 @pytest.mark.parametrize("name", _of("reject"))
@@ -202,7 +205,7 @@ def test_reject_vector(name: str) -> None:
         elif ctx["decoder"] == "path":
             decode_path(data, tuple(ctx["shape"]))
         else:
-            sim.decode(data)
+            control.decode(data)
 
 
 # "Golden vector `name.json` (text without a code fence):" then a ```text block whose "hex" line

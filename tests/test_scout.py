@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol import sim
+from protocol import control
 from protocol.errors import DecodeError
 from protocol.scout import Scout, aim, fly, next_cell, reachable
 from protocol.window import window_cells
 from supporter.node import SupporterNode
-from tools.experiment import parse_frameworks, simulate
-from tools.inprocess import InProcessRobots, run_episode
+from tools.experiments.experiment import parse_frameworks, simulate
+from tools.experiments.inprocess import InProcessRobots, run_episode
 from tools.recording.grouping import supporter_cells, ticks
 from tools.recording.info import info
 from tools.recording.model import open_recording
@@ -146,14 +146,14 @@ def test_the_world_checks_each_fly(tmp_path: Path) -> None:
     cfg = run_config(load_scenario(_small(tmp_path, route="scout", t_max=10)), "as")
     f = Flight(cfg)
     with pytest.raises(DecodeError, match="cannot fly from \\[5, 10\\] to \\[5, 12\\]"):
-        f.check(0, sim.encode(sim.Fly(1, (5, 12))))
+        f.check(0, control.encode(control.Fly(1, (5, 12))))
     with pytest.raises(DecodeError, match="expected the Supporter's fly to tick 1"):
-        f.check(0, sim.encode(sim.Fly(2, (5, 11))))
+        f.check(0, control.encode(control.Fly(2, (5, 11))))
     with pytest.raises(DecodeError, match="expected the Supporter's fly"):
-        f.check(0, sim.encode(sim.Move(1, 0)))
-    assert f.accept(0, sim.encode(sim.Fly(1, (5, 11)))) == (5, 11)
+        f.check(0, control.encode(control.Move(1, 0)))
+    assert f.accept(0, control.encode(control.Fly(1, (5, 11)))) == (5, 11)
     with pytest.raises(DecodeError, match="second fly"):
-        f.accept(0, sim.encode(sim.Fly(1, (5, 11))))
+        f.accept(0, control.encode(control.Fly(1, (5, 11))))
     assert f.at(1) == (5, 11) and f.flies == 1
 
 
@@ -162,7 +162,7 @@ def test_a_lying_world_is_named(tmp_path: Path) -> None:
     cfg = run_config(load_scenario(_small(tmp_path, route="scout", t_max=10)), "as")
     node = SupporterNode(cfg, speculate=False)
     with pytest.raises(DecodeError, match="scout route put it at"):
-        node.on_message("sense/supporter", sim.encode(sim.Sense(0, (6, 10), (0.0,) * 49)))
+        node.on_message("sense/supporter", control.encode(control.Sense(0, (6, 10), (0.0,) * 49)))
 
 
 def test_the_supporter_node_sends_its_fly_after_the_abstraction(tmp_path: Path) -> None:
@@ -173,7 +173,7 @@ def test_the_supporter_node_sends_its_fly_after_the_abstraction(tmp_path: Path) 
     node = SupporterNode(cfg, speculate=True)
     start = cfg.supporter_route[0]
     vals = tuple(float(v) for v in truth[window_cells(start, cfg.supporter_window, cfg.shape)])
-    sense = sim.encode(sim.Sense(0, start, vals))
+    sense = control.encode(control.Sense(0, start, vals))
     assert node.on_message("sense/supporter", sense) == []
     while node.idle():  # speculation changes nothing sent
         pass
@@ -181,8 +181,8 @@ def test_the_supporter_node_sends_its_fly_after_the_abstraction(tmp_path: Path) 
     path = ref.seeker.on_sense(0, cfg.seeker_start, seen)
     out = node.on_message("path", path, 0)
     assert [k for k, _ in out] == ["abstraction", "fly"]
-    m = sim.decode(out[1][1])
-    assert isinstance(m, sim.Fly) and m.tick == 1 and reachable(start, m.pos, 1, cfg.shape)
+    m = control.decode(out[1][1])
+    assert isinstance(m, control.Fly) and m.tick == 1 and reachable(start, m.pos, 1, cfg.shape)
     assert node.on_message("path", path, 0) == out  # a repeat: the very bytes again
 
 
@@ -196,7 +196,13 @@ def test_frameworks_syntax() -> None:
     )
     assert "AS:guarded@scout" in parse_frameworks("FI,AS:guarded@scout,U")
     assert parse_frameworks("FI,FI@scout,U") == ("FI", "FI@scout", "U")  # no AS: FI@scout's triple
-    for bad in ("FI,U@scout,AS,U", "FI,AS@nowhere,U", "FI,AS:nope@scout,U", "FI,XS@scout,U", "FI,U"):
+    for bad in (
+        "FI,U@scout,AS,U",
+        "FI,AS@nowhere,U",
+        "FI,AS:nope@scout,U",
+        "FI,XS@scout,U",
+        "FI,U",
+    ):
         with pytest.raises(ScenarioError, match="--frameworks"):
             parse_frameworks(bad)
 
@@ -222,7 +228,7 @@ def test_a_scout_recording_verifies_and_accounts_its_flies(tmp_path: Path, mode:
     assert (i.flies, i.fly_bytes) == (ep.flies, ep.fly_bytes) and i.flies > 0
     assert i.paper_bits == ep.paper_bits and i.fi_bits == fi and i.summary_agrees is True
     assert i.robots["supporter"]["bytes"] == ep.payload_bytes + ep.fly_bytes + len(
-        sim.encode(sim.Report("supporter", REPORTS["supporter"]))
+        control.encode(control.Report("supporter", REPORTS["supporter"]))
     )
     assert not i.problems
     run = ticks(rec)
@@ -241,9 +247,9 @@ def test_verify_names_a_changed_fly(tmp_path: Path) -> None:
         seen["n"] += 1
         if seen["n"] != 3:
             return data
-        m = sim.decode(data)
-        assert isinstance(m, sim.Fly)
-        return sim.encode(sim.Fly(m.tick, (m.pos[0], m.pos[1] + 1)))
+        m = control.decode(data)
+        assert isinstance(m, control.Fly)
+        return control.encode(control.Fly(m.tick, (m.pos[0], m.pos[1] + 1)))
 
     rewrite(tmp_path / "r.mcap", bad, edit)
     v = verify(open_recording(bad))

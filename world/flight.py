@@ -10,7 +10,7 @@ recording's replay checks both agree).
 
 from __future__ import annotations
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 from protocol.scout import reachable
@@ -39,8 +39,8 @@ class Flight:
     def check(self, tick: int, payload: bytes) -> Cell:
         """The cell a ``fly`` sent at tick ``tick`` names, if the motion model allows it from the
         cell of ``tick``; else ``DecodeError`` naming the move and the limit."""
-        m = sim.decode(payload)
-        if not isinstance(m, sim.Fly) or m.tick != tick + 1:
+        m = control.decode(payload)
+        if not isinstance(m, control.Fly) or m.tick != tick + 1:
             raise DecodeError(
                 f"tick {tick}: expected the Supporter's fly to tick {tick + 1}, got {m}"
             )

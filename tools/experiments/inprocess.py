@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from protocol import sim
+from protocol import control
 from protocol.config import RunConfig
 from protocol.grid import cell_cost
 from seeker.agent import SeekerAgent
@@ -38,7 +38,7 @@ class InProcessRobots:
             sent = self.supporter.on_path(path)
             payload = sent.payload
             if sent.fly is not None:
-                fly = sim.encode(sim.Fly(tick + 1, sent.fly))
+                fly = control.encode(control.Fly(tick + 1, sent.fly))
             self.seeker.on_abstraction(payload)
         move = self.seeker.next_move()
         return Exchange(path if supporter is not None else None, payload, move, fly)
