@@ -19,7 +19,7 @@ from seeker.node import SeekerNode
 from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
 from tools.experiments.inprocess import run_episode
-from world.episode import Exchange, Window, lockstep, run_config
+from world.episode import Ahead, Exchange, Window, lockstep, run_config
 from world.scenario import Scenario, load_scenario
 
 
@@ -52,7 +52,7 @@ class NodeRobots:
             self.idle_calls += 1
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         sense = control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
@@ -71,18 +71,26 @@ class NodeRobots:
             assert out == []
             out = self.supporter.on_message("sense/supporter", theirs)
         assert not self.supporter.idle()  # the Path ends the speculation
-        ((topic, abstraction),) = out
-        assert topic == "abstraction"
+        sent = dict(out)
+        abstraction, fly = sent["abstraction"], sent.get("fly")  # fly: the scout route's
+        assert [t for t, _ in out] == ["abstraction", "fly"][: len(out)]
         self.twin.on_sense(tick, supporter.pos, supporter.values)
-        assert self.twin.on_path(path).payload == abstraction
+        twin = self.twin.on_path(path)
+        assert twin.payload == abstraction
+        assert fly == (
+            None if twin.fly is None else control.encode(control.Fly(tick + 1, twin.fly))
+        )
         assert_same_knowledge(self.supporter.agent.mirror, self.twin.mirror)
+        if ahead is not None and not isinstance(ahead, Window):
+            assert fly is not None
+            ahead = ahead(fly)  # the world checks the fly, then senses there
         if self.send_ahead and ahead is not None:
             early = control.encode(control.Sense(tick + 1, ahead.pos, tuple(ahead.values)))
             assert self.supporter.on_message("sense/supporter", early) == []
             self.sensed_ahead = tick + 1
             self._idle()  # the Supporter speculates while the Seeker decodes and moves
         ((topic, move),) = self.seeker.on_message("abstraction", abstraction)
-        return Exchange(path, abstraction, control.decode(move).move)
+        return Exchange(path, abstraction, control.decode(move).move, fly)
 
 
 def assert_same_knowledge(a: Knowledge, b: Knowledge) -> None:
@@ -108,6 +116,24 @@ def test_a_sense_sent_ahead_changes_no_byte(realistic: Scenario, idle_steps: int
     got = lockstep(realistic, cfg, robots)
     assert got.payloads == want.payloads and got.trail == want.trail
     assert robots.sensed_ahead == cfg.t_max - 1  # every Sense but the first went out ahead
+
+
+@pytest.mark.parametrize("idle_steps", [0, None])
+def test_the_scout_route_keeps_the_sense_ahead_and_its_bytes(
+    realistic: Scenario, idle_steps: int | None
+) -> None:
+    """Under the scout route the Supporter's next Sense goes out once its fly is in: the
+    speculation still overlaps the Seeker's work, and changes no byte."""
+    scout = realistic.scouting().replace(max_steps=70)
+    want = run_episode(scout, "as")
+    cfg = run_config(scout, "as")
+    robots = NodeRobots(cfg, True, idle_steps, send_ahead=True)
+    got = lockstep(scout, cfg, robots)
+    assert got.payloads == want.payloads and got.trail == want.trail
+    assert got.supporter_trail == want.supporter_trail and got.flies == want.flies > 0
+    assert robots.sensed_ahead == cfg.t_max - 1
+    if idle_steps is None:
+        assert robots.idle_calls >= cfg.t_max  # it did speculate
 
 
 @pytest.mark.parametrize("mode", ["as", "fi"])

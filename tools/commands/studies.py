@@ -93,6 +93,11 @@ def cmd_seeds(args: argparse.Namespace) -> int:
                 v = out["summary"][f].get(k)
                 cells.append("-" if v is None else f"{v['mean']:.3f} ±{v['std']:.2f}")
             print(f"{k:>8}" + "".join(f"{c:>{w}}" for c in cells))
+        cells = []
+        for f in frameworks:
+            v = out["summary"][f].get("vs_U")
+            cells.append("-" if v is None or f == "U" else f"{v['mean']:+.3f} ±{v['se']:.3f}")
+        print(f"{'vs U':>8}" + "".join(f"{c:>{w}}" for c in cells) + "  (paired, ± standard error)")
     if args.json:
         _write_json(args.json, out, args.force)
     return EXIT_OK

@@ -14,7 +14,9 @@ Metrics (paper eqs. ``acc_cost``, ``bit_ratio``, ``bit_ratio2``):
 - ``neutral``: simulations where all three costs are equal;
 - ``r_time``: mean of ``C_i / min_j C_j`` (the best framework of that simulation, as the paper);
 - ``r_oracle``: mean of ``C_i / C_oracle`` (the optimal path on the true map: the lower bound);
-- ``r_bits`` (AS): mean over simulations of ``Σ n_θ(AS) / Σ n_θ(FI)`` (not a ratio of sums).
+- ``r_bits`` (AS): mean over simulations of ``Σ n_θ(AS) / Σ n_θ(FI)`` (not a ratio of sums);
+- ``r_oracle_se``: the standard error of r_oracle; ``vs_U``: the mean of the per-simulation
+  differences of r_oracle against U (the same simulations, so paired) and its standard error.
 
 Several AS variants can run on the very same simulations (``frameworks``: ``AS`` is the
 scenario's encoder method, ``AS:<method>`` another one, e.g. ``AS:paper``). A suffix
@@ -287,6 +289,7 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
             "neutral": own["neutral"],
             "r_time": own["r_time"][col],
             "r_oracle": float(np.mean(c / oracle)),
+            "r_oracle_se": _se(c / oracle),
             "reached": int(sum(r.runs[f]["reached"] for r in results)),
             "mean_steps": float(np.mean([r.runs[f]["steps"] for r in results])),
             "paper_bits": int(sum(r.runs[f]["paper_bits"] for r in results)),
@@ -300,9 +303,19 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
                 if r.runs[fi]["paper_bits"]
             ]
             out["frameworks"][f]["r_bits"] = float(np.mean(ratios)) if ratios else float("nan")
+    if "U" in frameworks:  # each framework against U on the same simulations (paired)
+        u = costs_of(("U",))[:, 0] / oracle
+        for f in frameworks:
+            d = costs_of((f,))[:, 0] / oracle - u
+            out["frameworks"][f]["vs_U"] = {"diff": float(np.mean(d)), "se": _se(d)}
     out["oracle"] = {"mean_cost": float(oracle.mean())}
     out["rows"] = [dataclasses.asdict(r) for r in results]
     return out
+
+
+def _se(x: np.ndarray) -> float:
+    """The standard error of the mean of ``x`` (sample standard deviation / √n; 0 for n < 2)."""
+    return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else 0.0
 
 
 def default_jobs() -> int:

@@ -70,7 +70,8 @@ def seed_table(
     base: str = "realistic",
 ) -> dict[str, Any]:
     """The experiment on every map seed; per framework the mean over seeds of each seed's mean
-    r_time, r_oracle (and r_bits for AS variants) and their spread (standard deviation)."""
+    r_time, r_oracle (and r_bits for AS variants) and their spread (standard deviation), and its
+    r_oracle's paired difference against U over all simulations with its standard error."""
     scen = load_scenario(base)
     per_seed = []
     for s in seeds:
@@ -89,4 +90,10 @@ def seed_table(
             }
             for k in keys
         }
+        vs = [p["frameworks"][f]["vs_U"] for p in per_seed if "vs_U" in p["frameworks"][f]]
+        if vs:  # the paired difference against U over all simulations (seeds independent)
+            summary[f]["vs_U"] = {
+                "mean": float(np.mean([v["diff"] for v in vs])),
+                "se": float(np.sqrt(sum(v["se"] ** 2 for v in vs)) / len(vs)),
+            }
     return {"seeds": seeds, "sims": sims, "per_seed": per_seed, "summary": summary}

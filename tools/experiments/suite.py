@@ -71,7 +71,8 @@ def _frameworks(rows: list[dict[str, Any]]) -> list[str]:
 def format_suite(rows: list[dict[str, Any]]) -> str:
     """One line per scenario and framework: r_oracle, r_time, r_bits, reached, wall time."""
     head = (
-        f"{'scenario':<16}{'variant':<12}{'r_oracle':>10}{'r_time':>9}{'r_bits':>9}{'reached':>9}"
+        f"{'scenario':<16}{'variant':<18}{'r_oracle':>10}{'±se':>7}{'vs U':>8}{'±se':>7}"
+        f"{'r_time':>9}{'r_bits':>9}{'reached':>9}"
     )
     lines = [head + f"{'seconds':>9}"]
     for r in rows:
@@ -81,8 +82,10 @@ def format_suite(rows: list[dict[str, Any]]) -> str:
             reached = f"{fw['reached']}/{r['sims']}"
             secs = f"{r['seconds']:>9.1f}" if i == 0 else ""
             name = r["scenario"] if i == 0 else ""
+            vs = fw.get("vs_U", {"diff": 0.0, "se": 0.0})
             lines.append(
-                f"{name:<16}{f:<12}{fw['r_oracle']:>10.3f}{fw['r_time']:>9.3f}{bits}{reached:>9}{secs}"
+                f"{name:<16}{f:<18}{fw['r_oracle']:>10.3f}{fw.get('r_oracle_se', 0.0):>7.3f}"
+                f"{vs['diff']:>+8.3f}{vs['se']:>7.3f}{fw['r_time']:>9.3f}{bits}{reached:>9}{secs}"
             )
     return "\n".join(lines)
 
