@@ -15,8 +15,9 @@ Rules of this file (they make the route part of the shared contract, like the de
 The policy (docs/results.md, "The scout route", measured against its alternatives): take the
 cells of π*_t ahead of the Seeker (``path[1:]``) and find the first one that neither robot has
 sensed (not ``known`` to the Seeker, not in any window the Supporter has had); aim ``lead``
-path cells beyond it (the window then covers that cell and the way after it), or at the path's
-last cell when the path is shorter; with nothing unsensed on the path, aim at its last cell.
+path cells beyond it (:func:`lead_for`: one window side, so the window covers the way after
+it), or at the path's last cell when the path is shorter; with nothing unsensed on the path,
+aim at its last cell.
 Then fly up to ``speed`` 4-neighbour steps towards the aim (the axis with the larger distance
 first, rows on a tie), over obstacles, never leaving the map (the aim is on it).
 
@@ -43,9 +44,11 @@ MAX_SPEED = 64  # cells per tick: a bound on the motion model a scenario may set
 
 
 def lead_for(window: int) -> int:
-    """How many path cells beyond the first unsensed one the scout aims: half its window, so the
-    first unsensed cell sits at the window's trailing edge."""
-    return window // 2
+    """How many path cells beyond the first unsensed one the scout aims: one window side, so its
+    window covers the way from about half a window past that cell onwards. The cells just ahead
+    the Seeker measures itself a tick or two later; a wall further on is what makes it turn early
+    (measured against 0, half a window and an intercepting aim: docs/results.md)."""
+    return window
 
 
 def aim(

@@ -59,9 +59,6 @@ ROUTE_WEIGHT = 1e4
 # price a route that meets a sensed wall as walked up to it and then round it (:func:`_repaired`)
 # rather than through it at N(ε + a): measured and not adopted (docs/encoder.md)
 REPAIR = False
-# the guarded method sends nothing while the Seeker's path enters no cell the Supporter has
-# sensed infeasible (its route is then sound on everything the Supporter could tell it)
-GATE = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,12 +120,6 @@ def choose_route(
     to_go = _dist(price.reshape(shape), goal)  # the shortest way round the sensed walls
     floor = float(to_go[start[0] * shape[1] + start[1]])
     wall = seen & (truth > ctx.epsilon)
-    if guard and GATE and not _hits_wall(seen, truth, ctx, shape[1]):
-        nothing = _nothing(ready)
-        if nothing is not None:  # the Seeker's route is sound on every cell the Supporter knows
-            costs = [math.inf] * len(bits)
-            costs[nothing] = lambda0 * bits[nothing]
-            return Choice(nothing, [], ready.levels[nothing], bits[nothing], tuple(costs))
     scored: dict[bytes, float] = {}
     costs = [math.inf] * len(bits)
     best = (math.inf, len(bits))
@@ -207,14 +198,6 @@ def _repaired(
     i = int(hit[0])
     before = int(route[i - 1]) if i else start
     return float(price[route[:i]].sum()) + float(to_go[before])
-
-
-def _hits_wall(
-    seen: npt.NDArray[np.bool_], truth: FloatArray, ctx: RouteContext, cols: int
-) -> bool:
-    """Whether the Seeker's path π*_t enters a cell the Supporter has sensed to be infeasible."""
-    ahead = np.array([r * cols + c for r, c in ctx.path[1:]], dtype=np.int64)
-    return bool(ahead.size and (seen[ahead] & (truth[ahead] > ctx.epsilon)).any())
 
 
 def _nothing(ready: Candidates) -> int | None:

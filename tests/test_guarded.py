@@ -153,8 +153,8 @@ def test_a_route_into_a_sensed_wall_is_priced_as_walked_up_to_it_then_round() ->
 
 
 def test_a_candidate_that_does_not_shorten_the_way_is_not_sent() -> None:
-    """The Seeker's route meets a wall the Supporter sensed far from its window (so the gate
-    opens), but no candidate changes that route: nothing is sent. The route-aware method lets
+    """The Seeker's route meets a wall the Supporter sensed far from its window, but no candidate
+    changes that route: nothing is sent. The route-aware method lets
     the paper's J decide such a tie and, at λ₀ = 0, sends the window."""
     truth = _maze_window(1)
     truth[12:, :] = 0.0
