@@ -14,7 +14,15 @@ import logging
 import os
 import sys
 
-from .cliutil import EXIT_ERROR, EXIT_USAGE, MODES_TEXT, Formatter, Parser, UsageError
+from .cliutil import (
+    EXIT_ERROR,
+    EXIT_USAGE,
+    MODES_TEXT,
+    Formatter,
+    Parser,
+    UsageError,
+    add_global_flags,
+)
 
 # The modules whose register(sub) adds commands, in the order `commap --help` lists them.
 COMMANDS = (
@@ -23,6 +31,7 @@ COMMANDS = (
     "tools.commands.studies",  # suite, seeds
     "tools.commands.maps",  # map, scenario new
     "tools.recording.cli",  # info, doctor, replay, cat, filter, render, recover, export
+    "tools.recording.records_cli",  # list, get, du
 )
 
 DESCRIPTION = (
@@ -77,10 +86,7 @@ class _Version(argparse.Action):
 def build_parser() -> Parser:
     p = Parser(prog="commap", description=DESCRIPTION, epilog=EPILOG, formatter_class=Formatter)
     p.add_argument("--version", action=_Version)
-    p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    p.add_argument(
-        "-q", "--quiet", action="store_true", help="no progress or status lines (for scripts)"
-    )
+    add_global_flags(p)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
         importlib.import_module(name).register(sub)

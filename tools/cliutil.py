@@ -9,6 +9,13 @@ result is not the one hoped for (``run`` at the step cap, ``replay --verify`` di
 ``recover`` lost records, ``doctor`` found problems); 4 ``run``/``world``: the goal was reached
 only by crossing infeasible cells; 64 a usage error (EX_USAGE of sysexits.h:
 a bad option or value, an output that exists without ``--force``).
+
+The rule for 64, the same in every command: the command line itself cannot be used — an
+unknown option, a value that does not parse or is out of its range (``--ticks 5:x``,
+``--seeds 9-3``, ``--frameworks AS:nope``), a value out of the input's range (``render --tick
+999`` on a 50-tick run, a selection that keeps no message), an output that exists without
+``--force`` or is the command's input. Checked before any work. What a file *holds* that
+cannot be used (not MCAP, damaged, a bad scenario) is 1.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import os
+import re
 import secrets
 import sys
 import time
@@ -48,11 +56,19 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionH
     """Defaults shown after every option's help; descriptions and epilogs kept as written."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
-        # no "(default: None)" / "(default: False)" noise on options that have no default
+        # no "(default: None)" / "(default: False)" noise on options that have no default, and
+        # no second default on an option whose help already says it
         d = action.default
         if d is None or d is False or d is argparse.SUPPRESS or d == []:
             return action.help
+        if action.help and mentions_default(action.help):
+            return action.help
         return super()._get_help_string(action)
+
+
+def mentions_default(text: str) -> bool:
+    """Does a help text say a default itself ("default: X", "default X", "(default ...)")?"""
+    return re.search(r"\bdefault\b(?![_(])", text) is not None
 
 
 class Parser(argparse.ArgumentParser):
@@ -64,11 +80,49 @@ class Parser(argparse.ArgumentParser):
 
 
 def command(sub: Any, name: str, help: str, description: str | None = None) -> Parser:
-    """A subcommand parser with the shared formatter (``help`` is its line in ``commap -h``)."""
+    """A subcommand parser with the shared formatter (``help`` is its line in ``commap -h``).
+
+    It accepts ``-q`` and ``-v`` too, so ``commap run ... -q`` works as ``commap -q run ...``
+    (SUPPRESS: absent there, the value given before the command stays)."""
     p: Parser = sub.add_parser(
         name, help=help, description=description or help, formatter_class=Formatter
     )
+    add_global_flags(p, argparse.SUPPRESS)
     return p
+
+
+def add_global_flags(p: argparse.ArgumentParser, default: Any = False) -> None:
+    """``-v`` and ``-q``: on ``commap`` itself and, repeated, on every command."""
+    p.add_argument(
+        "-v", "--verbose", action="store_true", default=default, help="log debug messages"
+    )
+    p.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="no progress or status lines (for scripts)",
+    )
+
+
+def _number(kind: type, what: str, lo: float, open_lo: bool) -> Any:
+    def parse(text: str) -> Any:
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if v != v or v in (float("inf"), float("-inf")) or v < lo or (open_lo and v == lo):
+            raise argparse.ArgumentTypeError(f"{text!r}: give {what}")
+        return v
+
+    parse.__name__ = what  # argparse names the type in its message
+    return parse
+
+
+positive_int = _number(int, "a whole number >= 1", 1, False)
+count_int = _number(int, "a whole number >= 0", 0, False)
+positive_float = _number(float, "a number > 0", 0.0, True)
+seconds_float = _number(float, "a number of seconds >= 0", 0.0, False)
 
 
 def add_scenario_arg(p: argparse.ArgumentParser) -> None:

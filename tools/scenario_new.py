@@ -29,6 +29,8 @@ from world.mapsource import PAPER_EPSILON, load
 from world.reach import components
 from world.scenario import MapSpec
 
+from .cliutil import check_output
+
 Cell = tuple[int, int]
 A = 0.025
 MIN_SIDE = 7  # the default codebook's Supporter window
@@ -153,10 +155,9 @@ def scenario_text(
 
 def cmd_scenario_new(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    check_output(out, args.force)  # a usage error (64), before the map is read
     if not Path(args.map_file).is_file():
         raise ScenarioError(f"map file {args.map_file!r} does not exist; check the path")
-    if out.exists() and not args.force:
-        raise ScenarioError(f"{out} exists; pass --force to overwrite it or choose another --out")
     text = scenario_text(
         Path(args.map_file),
         out,

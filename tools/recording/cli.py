@@ -6,7 +6,9 @@ command runs (``commap --help`` imports none of it). Every bad input (not MCAP, 
 another protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`,
 printed as one line (``commap <command>: error: ...``) with exit code 1. Other exit codes:
 ``replay --verify`` 3 when the replay diverges; ``recover`` 3 when records were lost;
-``doctor`` 3 when it found a problem; 64 an output that exists without ``--force``. ``info``,
+``doctor`` 3 when it found a problem; 64 a usage error: a bad option value, an option that does
+not fit the recording (:class:`~tools.recording.model.OptionError`: ``render --tick 999``, a
+selection that keeps nothing), an output that exists without ``--force``. ``info``,
 ``cat``, ``render`` and ``replay --verify`` read a recording that holds messages left out of the
 run (malformed, unexpected, duplicated: :mod:`tools.recording.grouping`) to the end, print one
 ``problem`` line per message on stderr (and ``info --json`` lists them), and exit 3: read, with
@@ -20,19 +22,26 @@ import json
 import sys
 from collections.abc import Callable, Iterator
 from functools import wraps
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
     EXIT_ERROR,
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
+    EXIT_USAGE,
+    UsageError,
     add_force_arg,
     check_output,
     check_output_dir,
     command,
+    positive_float,
+    positive_int,
     progress,
+    seconds_float,
 )
 from ..runtime.net import DEFAULT_ENDPOINT
+from .selection import ticks_arg, time_arg
 
 if TYPE_CHECKING:
     from .model import Recording
@@ -48,10 +57,13 @@ def _guarded(name: str, fail: int = EXIT_ERROR) -> Callable[[Command], Command]:
         def run(args: argparse.Namespace) -> int:
             from protocol.errors import ProtocolError
 
-            from .model import RecordingError
+            from .model import OptionError, RecordingError
 
             try:
                 return fn(args)
+            except OptionError as exn:  # the options do not fit this file: a usage error
+                print(f"commap {name}: error: {exn}", file=sys.stderr)
+                return EXIT_USAGE
             except (RecordingError, ProtocolError) as exn:
                 print(f"commap {name}: error: {exn}", file=sys.stderr)
                 return fail
@@ -108,9 +120,14 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     for line in d.problems:
         print(f"{args.recording}: {line}" if not line.startswith(str(args.recording)) else line)
     if d.ok and not args.quiet:
+        what = (
+            "a selection made by `commap filter` (not a whole run: its ticks are not checked)"
+            if d.partial
+            else "every tick whole, the summary agrees"
+        )
         print(
             f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
-            f"{d.crcs_checked} CRCs match, every tick whole, the summary agrees"
+            f"{d.crcs_checked} CRCs match, {what}"
         )
     return EXIT_OK if d.ok else EXIT_NOT_AS_HOPED
 
@@ -122,6 +139,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     rec = open_recording(args.recording)
     if args.verify:
+        rec.require_whole("replay --verify")
         v = verify(rec, _bar(args, "tick", "verify"))
         if v.divergence is not None:
             print(
@@ -166,21 +184,31 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 return EXIT_OK
 
 
+def _check_times(args: argparse.Namespace) -> None:
+    s, e = args.start, args.end
+    if s is not None and e is not None and s.relative == e.relative and e.ns <= s.ns:
+        raise UsageError(f"--end {e.text} is not after --start {s.text}; give start < end")
+
+
+def _times(args: argparse.Namespace, rec: Recording) -> Any:
+    from .selection import time_range
+
+    return time_range(args.start, args.end, min((m.log_time for m in rec.messages), default=0))
+
+
 @_guarded("cat")
 def cmd_cat(args: argparse.Namespace) -> int:
-    from .cat import lines, raw_lines
-    from .filter import parse_ticks
-    from .model import RecordingError, open_recording
+    _check_times(args)
+    from .cat import limited, lines, raw_lines
+    from .model import open_recording
 
-    try:
-        span = parse_ticks(args.ticks) if args.ticks else None
-    except ValueError as exn:
-        raise RecordingError(str(exn)) from None
     rec = None if args.raw else open_recording(args.recording)
     docs: Iterator[dict[str, Any]] = (
-        raw_lines(args.recording, args.topics) if rec is None else lines(rec, args.topics, span)
+        raw_lines(args.recording, args.topics, args.ticks, args.start, args.end)
+        if rec is None
+        else lines(rec, args.topics, args.ticks, _times(args, rec))
     )
-    for doc in docs:
+    for doc in limited(docs, args.limit):
         if "damaged" in doc:
             for p in doc["damaged"]:
                 print(f"commap cat: warning: {args.recording}: damaged: {p}", file=sys.stderr)
@@ -191,25 +219,28 @@ def cmd_cat(args: argparse.Namespace) -> int:
 @_guarded("filter")
 def cmd_filter(args: argparse.Namespace) -> int:
     check_output(args.out, args.force, inputs=[args.recording])
-    from .filter import filter_recording, parse_ticks
+    _check_times(args)
+    from .filter import EmptySelection, filter_recording
     from .grouping import ticks
-    from .model import RecordingError, open_recording
+    from .model import OptionError, open_recording
 
-    try:
-        span = parse_ticks(args.ticks) if args.ticks else None
-    except ValueError as exn:
-        raise RecordingError(str(exn)) from None
     rec = open_recording(args.recording)
-    f = filter_recording(rec, args.out, args.topics, span, args.force)
-    print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}")
+    try:
+        f = filter_recording(rec, args.out, args.topics, args.ticks, args.force, _times(args, rec))
+    except EmptySelection as exn:
+        raise OptionError(str(exn)) from None
+    how = "a whole run from tick 0" if f.whole else "a selection (see `commap info`)"
+    print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}: {how}")
     # the copy is made either way; the source's left-out messages are named as every reader does
-    ticks(rec)
+    if not rec.partial:
+        ticks(rec)
     return _problems("filter", rec)
 
 
 @_guarded("render")
 def cmd_render(args: argparse.Namespace) -> int:
-    check_output_dir(args.out)
+    if Path(args.out).suffix.lower() not in (".png", ".gif"):  # render.ONE_FILE: no matplotlib
+        check_output_dir(args.out)
     from .model import open_recording
     from .render import render  # matplotlib: only this command imports it
 
@@ -217,8 +248,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     res = render(
         rec, args.out, args.tick, args.gif, args.dpi, args.force, _bar(args, "tick", "render")
     )
-    what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
-    print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
+    parts = []
+    if Path(args.out).suffix.lower() == ".png":
+        parts.append(f"{res.pngs[0]}: tick {res.ticks - 1 if args.tick is None else args.tick}")
+    elif res.pngs:
+        parts.append(
+            f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "") + f" in {args.out}"
+        )
+    if res.gif:
+        parts.append(f"animation {res.gif}")
+    print("; ".join(parts))
     return _problems("render", rec)
 
 
@@ -248,6 +287,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .model import open_recording
 
     rec = open_recording(args.recording)
+    rec.require_whole("export")
     e = export(rec, args.out, args.force, _bar(args, "tick", "export"))
     views = ", ".join(f"{t} ({n})" for t, n in e.added.items())
     print(f"{e.path}: {e.copied} recorded messages and Foxglove views {views}")
@@ -264,7 +304,20 @@ def _topics_arg(p: argparse.ArgumentParser) -> None:
 
 
 def _ticks_arg(p: argparse.ArgumentParser, what: str) -> None:
-    p.add_argument("--ticks", metavar="A:B", help=f"only the {what} of ticks A to B-1 (A:, :B, T)")
+    p.add_argument(
+        "--ticks",
+        type=ticks_arg,
+        metavar="A:B",
+        help=f"only the {what} of ticks A to B-1 (A:, :B, T)",
+    )
+    for name, side in (("--start", "at or after"), ("--end", "before")):
+        p.add_argument(
+            name,
+            type=time_arg,
+            metavar="TIME",
+            help=f"only the {what} logged {side} TIME: nanoseconds, an RFC 3339 date or "
+            "+SECONDS after the first message",
+        )
 
 
 def register(sub: Any) -> None:
@@ -301,11 +354,14 @@ def register(sub: Any) -> None:
         help="be the router instead, listening here (subscribers connect)",
     )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
-    p.add_argument("--rate", type=float, default=1.0, help="pace × RATE (1: as recorded)")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="pace × RATE (1: as recorded)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
-        "--wait", type=float, default=5.0, help="seconds to wait for a subscriber before starting"
+        "--wait",
+        type=seconds_float,
+        default=5.0,
+        help="seconds to wait for a subscriber before starting",
     )
     p.set_defaults(func=cmd_replay)
 
@@ -314,11 +370,14 @@ def register(sub: Any) -> None:
     _topics_arg(p)
     _ticks_arg(p, "messages")
     p.add_argument(
+        "--limit", type=positive_int, metavar="N", help="print at most N messages (the first)"
+    )
+    p.add_argument(
         "--raw", action="store_true", help="bytes in hex, no decoding (reads damaged files)"
     )
     p.set_defaults(func=cmd_cat)
 
-    p = command(sub, "filter", "a copy of a recording with only some topics and ticks")
+    p = command(sub, "filter", "a copy of a recording with only some topics, ticks or times")
     p.add_argument("recording", help=rec_help)
     p.add_argument("out", help="the new MCAP file")
     _topics_arg(p)
@@ -328,10 +387,16 @@ def register(sub: Any) -> None:
 
     p = command(sub, "render", "pictures of a run (the paper's Fig. 5): PNGs and a GIF")
     p.add_argument("recording", help=rec_help)
-    p.add_argument("--out", required=True, metavar="DIR", help="directory for the images")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR|FILE.png|FILE.gif",
+        help="a directory for the images (a PNG per tick, <run>-tickNNNN.png); FILE.png: one "
+        "picture (--tick T, else the last tick); FILE.gif: the animation of every tick alone",
+    )
     p.add_argument("--tick", type=int, help="only this tick (default: one PNG per tick)")
-    p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick")
-    p.add_argument("--dpi", type=int, default=90, help="resolution of the images")
+    p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick (DIR)")
+    p.add_argument("--dpi", type=positive_int, default=90, help="resolution of the images")
     add_force_arg(p)
     p.set_defaults(func=cmd_render)
 

@@ -23,6 +23,7 @@ from protocol.errors import ProtocolError
 from .grouping import ticks
 from .mcapio import McapFileError, Scan, scan
 from .model import RecordingError, open_recording
+from .selection import FILTER_METADATA
 
 
 @dataclass
@@ -32,6 +33,7 @@ class Diagnosis:
     messages: int = 0
     chunks: int = 0
     crcs_checked: int = 0
+    partial: bool = False  # a filtered selection (not a whole run): its ticks are not checked
 
     @property
     def ok(self) -> bool:
@@ -95,6 +97,8 @@ def diagnose(path: str | Path) -> Diagnosis:
     if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
         d.problems.append("the commap-level checks were skipped: the file is damaged")
     else:
+        sel = {m.name: m.metadata for m in sc.of(Metadata)}.get(FILTER_METADATA)
+        d.partial = sel is not None and sel.get("whole") != "true"
         d.problems += commap_problems(sc.path)
     return d
 
@@ -105,6 +109,8 @@ def commap_problems(path: Path) -> list[str]:
 
     try:
         rec = open_recording(path, allow_damaged=True)
+        if rec.partial:  # a filtered selection: its ticks are not a run's, nothing to check
+            return []
         run = ticks(rec)
         out = []
         last = run.ticks[-1] if run.ticks else None

@@ -6,6 +6,11 @@ recorded Abstractions decoded by the normative side (:class:`protocol.link.Seeke
 bits from the recorded Paths, FI's bits from the trail (:func:`world.episode.fi_equivalent_bits`),
 TCP bytes from the robots' recorded Reports. The figures are those ``commap demo`` prints; the
 summary metadata is only compared with them (``summary_agrees``).
+
+A filtered copy that is not a whole run (``Recording.partial``: some topics, or ticks from A > 0)
+has no accounting (it needs every message from tick 0): its Info holds the file, the topics and
+the selection, ``partial`` is true, and ``--json`` leaves the accounting keys out rather than
+print zeros as if they were figures.
 """
 
 from __future__ import annotations
@@ -148,9 +153,44 @@ class Info:
     warnings: list[str] = field(default_factory=list)  # what `commap doctor` would report
     # the messages left out and the messages ticks lack (grouping.describe): key, tick, what
     problems: list[dict[str, Any]] = field(default_factory=list)
+    messages: int = 0  # every message in the file, on every topic
+    selection: dict[str, str] | None = None  # a filtered copy's selection (commap filter)
+    partial: bool = False  # a selection that is not a whole run: no accounting
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if self.partial:
+            for k in ACCOUNTING:
+                d.pop(k, None)
+        return d
+
+
+# the figures a partial copy cannot have (Info.to_dict leaves them out)
+ACCOUNTING = [
+    "ticks",
+    "reached",
+    "steps",
+    "cost",
+    "abstractions",
+    "paper_bits",
+    "payload_bytes",
+    "padding_bits",
+    "theta_histogram",
+    "fi_bits",
+    "fi_route_messages",
+    "fi_route_bits",
+    "fi_route_bytes",
+    "r_bits",
+    "paths",
+    "path_bits",
+    "path_bytes",
+    "zenoh_messages",
+    "zenoh_framing_bytes",
+    "tcp",
+    "robots",
+    "per_tick",
+    "summary_agrees",
+]
 
 
 def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
@@ -161,6 +201,8 @@ def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
         return f"aborted at tick {len(run.ticks) - 1}: {run.abort.reason}"
     if max_steps and dec.steps >= max_steps:
         return "stopped at the step cap"
+    if rec.selection is not None and run.end is None:
+        return f"the copy ends at tick {len(run.ticks) - 1} ({rec.selection_text()})"
     if not rec.complete or run.end is None:
         return f"recording ends at tick {len(run.ticks) - 1} (the writer did not finish)"
     return "stopped at the step cap"
@@ -200,17 +242,68 @@ def _agrees(rec: Recording, info: Info) -> bool | None:
     return same and abs(float(s.get("cost", "nan")) - info.cost) <= 1e-9 * max(1.0, info.cost)
 
 
-def info(rec: Recording) -> Info:
-    """The accounting of ``rec``, every figure recomputed from the recorded bytes."""
-    run = ticks(rec)
-    dec = decode_run(rec, run)
-    link = [lt for lt in dec.link if lt.received is not None]
-    n_msgs = len(link)
+def _topics(rec: Recording) -> list[TopicStats]:
     topics: dict[str, TopicStats] = {}
     for m in rec.messages:
         ts = topics.setdefault(m.topic, TopicStats(m.topic, 0, 0, m.encoding))
         ts.messages += 1
         ts.bytes += len(m.data)
+    return list(topics.values())
+
+
+def _partial(rec: Recording) -> Info:
+    """A selection's Info: file, topics, selection; no accounting (module docstring)."""
+    times = [m.log_time for m in rec.messages]
+    out = Info(
+        file=str(rec.path),
+        file_bytes=rec.scan.size,
+        complete=rec.complete,
+        stop=rec.scan.stop,
+        run_id=rec.run_id,
+        scenario=str(rec.scenario.get("name", "?")),
+        mode=rec.config.mode,
+        protocol_version=rec.meta.get("protocol_version", "?"),
+        versions={k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
+        duration_s=(max(times) - min(times)) / 1e9 if times else 0.0,
+        ticks=0,
+        outcome=rec.selection_text(),
+        reached=False,
+        steps=0,
+        cost=0.0,
+        topics=_topics(rec),
+        abstractions=0,
+        paper_bits=0,
+        payload_bytes=0,
+        padding_bits=0,
+        theta_histogram={},
+        fi_bits=0,
+        fi_route_messages=0,
+        fi_route_bits=0,
+        fi_route_bytes=0,
+        r_bits=None,
+        paths=0,
+        path_bits=0,
+        path_bytes=0,
+        zenoh_messages=0,
+        zenoh_framing_bytes=0,
+        tcp={},
+        robots={},
+        messages=len(rec.messages),
+        selection=rec.selection,
+        partial=True,
+    )
+    _file_facts(rec, None, out)
+    return out
+
+
+def info(rec: Recording) -> Info:
+    """The accounting of ``rec``, every figure recomputed from the recorded bytes."""
+    if rec.partial:
+        return _partial(rec)
+    run = ticks(rec)
+    dec = decode_run(rec, run)
+    link = [lt for lt in dec.link if lt.received is not None]
+    n_msgs = len(link)
     by_theta = Counter(lt.received.theta for lt in link if lt.received)
     names = [t.name for t in rec.config.active_codebook.templates]
     flown = n_msgs if rec.config.mode != "u" else min(dec.steps, rec.config.t_max)
@@ -236,7 +329,7 @@ def info(rec: Recording) -> Info:
         reached=dec.reached,
         steps=dec.steps,
         cost=dec.cost,
-        topics=list(topics.values()),
+        topics=_topics(rec),
         abstractions=n_msgs,
         paper_bits=paper_bits,
         payload_bytes=payload_bytes,
@@ -255,6 +348,8 @@ def info(rec: Recording) -> Info:
         tcp={role: dict(r.tcp) for role, r in sorted(run.reports.items())},
         robots=_robots(rec),
         per_tick=per_tick,
+        messages=len(rec.messages),
+        selection=rec.selection,
     )
     out.summary_agrees = _agrees(rec, out)
     _file_facts(rec, run, out)
@@ -266,7 +361,7 @@ def _iso(ns: int) -> str:
     return datetime.fromtimestamp(ns / 1e9, UTC).isoformat(timespec="milliseconds")
 
 
-def _file_facts(rec: Recording, run: Run, out: Info) -> None:
+def _file_facts(rec: Recording, run: Run | None, out: Info) -> None:
     """Dates, rates, attachments, metadata, chunks; the warnings `commap doctor` would give."""
     from .doctor import summary_problems
 
@@ -291,7 +386,7 @@ def _file_facts(rec: Recording, run: Run, out: Info) -> None:
     out.warnings = list(sc.notes) + summary_problems(sc)
     if not sc.complete:
         out.warnings.append(f"not finished: {sc.stop}")
-    if any(t.move is None for t in run.ticks):
+    if run is not None and any(t.move is None for t in run.ticks):
         out.warnings.append(f"tick {run.ticks[-1].tick} is not whole (no Move recorded)")
     if out.summary_agrees is False:
         out.warnings.append("the writer's summary metadata differs from the recorded bytes")

@@ -30,6 +30,7 @@ from protocol.link import Received
 from protocol.messages import Path as PathMsg
 
 from .mcapio import McapFileError, Scan, scan
+from .selection import FILTER_METADATA
 
 PROFILE = "commap"
 TRUTH = "truth.npy"
@@ -39,6 +40,11 @@ RE_RECORD = "re-record the run with `commap world --record FILE` (or `commap dem
 
 class RecordingError(Exception):
     """A file that the tools cannot use; the message names the file, the record and the fix."""
+
+
+class OptionError(RecordingError):
+    """An option that does not fit this recording (``--tick 999`` of a 50-tick run, a selection
+    that keeps nothing, an output that exists): a usage error, exit 64 (``tools.cliutil``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +74,28 @@ class Recording:
     channels: dict[int, Channel]
     # what the tools left out, by message index (or (tick, key) for a message a tick lacks)
     faults: dict[int | tuple[int, str], Fault] = field(default_factory=dict)
+    # a copy made by `commap filter`: its selection (tools.recording.selection.FILTER_METADATA)
+    selection: dict[str, str] | None = None
+
+    @property
+    def partial(self) -> bool:
+        """A filtered copy that is not a whole run from tick 0 (some topics, later ticks or
+        later times only): its ticks cannot be rebuilt, so the tools that need them say so."""
+        return self.selection is not None and self.selection.get("whole") != "true"
+
+    def selection_text(self) -> str:
+        s = self.selection or {}
+        how = " ".join(f"--{k} {s[k]}" for k in ("topics", "ticks", "start", "end") if s.get(k))
+        return f"a selection of {s.get('source', '?')} (commap filter {how})".replace(" )", ")")
+
+    def require_whole(self, what: str) -> None:
+        """Refuse a partial copy for a tool that needs every message from tick 0."""
+        if self.partial:
+            raise RecordingError(
+                f"{self.path} is {self.selection_text()}: {what} needs every message of the run "
+                "from tick 0; give it the source recording, or a copy made with `commap filter "
+                "--ticks 0:B` (whole ticks from 0, every topic)"
+            )
 
     def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
         """Leave ``m`` out of the run and remember why (once: the command reports it)."""
@@ -249,6 +277,7 @@ def open_recording(path: str | Path, allow_damaged: bool = False) -> Recording:
             f"{cfg.shape[0]}x{cfg.shape[1]}; {RE_RECORD}"
         )
     rec = Recording(p, sc, run_id, meta, scenario, summary, truth, cfg, msgs, channels)
+    rec.selection = {m.name: dict(m.metadata) for m in sc.of(Metadata)}.get(FILTER_METADATA)
     for i, what in bad_hellos.items():
         rec.fault(msgs[i], None, what)
     return rec

@@ -30,13 +30,59 @@ from protocol.config import RunConfig
 
 from .grouping import ticks
 from .info import decode_run
-from .model import Recording, RecordingError
+from .model import OptionError, Recording, RecordingError
 from .replay import Step, replay_steps
 
 Cell = tuple[int, int]
 TRAIL, PLAN, ROUTE, GOAL = "#1f5fd6", "#1a9e3a", "#d62728", "#f2b705"
 FRAME_MS, LAST_FRAME_MS = 120, 2000
 MAX_GIF_FRAMES = 2000
+
+
+ONE_FILE = (".png", ".gif")  # an --out with one of these suffixes is one file, not a directory
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """The files a render writes: a PNG per tick drawn, and the animation (or none)."""
+
+    pngs: dict[int, Path]
+    gif: Path | None
+
+    @property
+    def files(self) -> list[Path]:
+        return [*self.pngs.values(), *([self.gif] if self.gif is not None else [])]
+
+
+def plan(run_id: str, n: int, out: str | Path, tick: int | None, gif: bool) -> Plan:
+    """What ``render`` writes for ``--out``: ``FILE.png`` is one picture (``--tick T``, or the
+    last tick), ``FILE.gif`` the animation of every tick alone, anything else a directory of
+    ``<run>-tickNNNN.png`` (every tick, or ``--tick T``) and, with ``--gif``, ``<run>.gif``.
+    Raises :class:`OptionError` for options that do not fit."""
+    if tick is not None and not 0 <= tick < n:
+        raise OptionError(f"--tick {tick} is outside the recorded ticks 0..{n - 1}")
+    p = Path(out)
+    kind = p.suffix.lower()
+    if kind == ".png":
+        if gif:
+            raise OptionError(
+                f"--out {p} is one PNG picture; for an animation give --out FILE.gif, or a "
+                "directory with --gif"
+            )
+        return Plan({n - 1 if tick is None else tick: p}, None)
+    if kind == ".gif":
+        if tick is not None:
+            raise OptionError(
+                f"--out {p} is the animation of every tick; for tick {tick} alone give "
+                "--out FILE.png"
+            )
+        return Plan({}, p)
+    if p.exists() and not p.is_dir():
+        raise OptionError(f"--out {p} is a file, not a directory; give a directory")
+    chosen = [tick] if tick is not None else list(range(n))
+    return Plan(
+        {t: p / f"{run_id}-tick{t:04d}.png" for t in chosen}, p / f"{run_id}.gif" if gif else None
+    )
 
 
 @dataclass
@@ -167,31 +213,27 @@ def render(
     overwrite: bool = False,
     progress: Callable[[Iterator[Any], int], Iterator[Any]] | None = None,
 ) -> Rendered:
-    """PNGs (one per tick, or only ``tick``) and optionally an animated GIF of every tick.
+    """PNGs (one per tick, or only ``tick``) and optionally an animated GIF of every tick, as
+    :func:`plan` lays them out for ``out``.
 
-    Files that exist are refused before any drawing unless ``overwrite``; ``progress`` wraps
-    the replay of the ticks (a progress bar)."""
+    Files that exist are refused before any drawing unless ``overwrite`` (:class:`OptionError`);
+    ``progress`` wraps the replay of the ticks (a progress bar)."""
+    rec.require_whole("render")
     run = ticks(rec)
     n = len(run.ticks)
     if n == 0:
         raise RecordingError(f"{rec.path}: no tick was recorded, so there is nothing to draw")
-    if tick is not None and not 0 <= tick < n:
-        raise RecordingError(f"{rec.path}: --tick {tick} is outside the recorded ticks 0..{n - 1}")
-    out_dir = Path(out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise RecordingError(f"--out {out_dir} is a file, not a directory; give a directory")
-    wanted_files = [
-        out_dir / f"{rec.run_id}-tick{t:04d}.png"
-        for t in ([tick] if tick is not None else range(n))
-    ]
-    wanted_files += [out_dir / f"{rec.run_id}.gif"] if gif else []
-    there = [f for f in wanted_files if f.exists()]
+    todo = plan(rec.run_id, n, out, tick, gif)
+    there = [f for f in todo.files if f.exists()]
     if there and not overwrite:
-        raise RecordingError(
+        raise OptionError(
             f"{there[0]} exists ({len(there)} of the files to draw do); give another --out, or "
             "--force to replace them"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
+    for f in todo.files:
+        f.parent.mkdir(parents=True, exist_ok=True)
+    gif = todo.gif is not None
+    last = max(todo.pngs, default=-1)
     frame, res = _Frame(rec, dpi), Rendered(ticks=n)
     dec = decode_run(rec, run)
     names = [t.name for t in rec.config.active_codebook.templates]
@@ -203,11 +245,11 @@ def render(
     )
     wrap = progress or (lambda it, n: it)
     for t, step in wrap(replay_steps(rec, run), len(run.ticks)):
-        if tick is not None and t.tick > tick and not gif:
+        if t.tick > last and not gif:
             break
         got = dec.link[t.tick].received if t.tick < len(dec.link) else None
         paper_bits += got.bits if got is not None else 0
-        wanted = tick is None or t.tick == tick
+        wanted = t.tick in todo.pngs
         if not (wanted or gif):
             continue
         caption = f"the Seeker's estimate after tick {t.tick} (of 0..{n - 1}), what it moves on"
@@ -224,16 +266,16 @@ def render(
         frame.draw(step, dec.trail[: t.tick + 1], caption)
         image = frame.image()
         if wanted:
-            p = out_dir / f"{rec.run_id}-tick{t.tick:04d}.png"
-            image.save(p, compress_level=3)
+            p = todo.pngs[t.tick]
+            image.save(p, format="PNG", compress_level=3)
             res.pngs.append(p)
         if gif and len(frames) < MAX_GIF_FRAMES:
             # one palette for the whole animation, from the first frame (its colour bar holds
             # every grey): no flicker between frames, and mapping to it is fast
             palette = palette or image.quantize(255, Image.Quantize.MEDIANCUT)
             frames.append(image.quantize(palette=palette, dither=Image.Dither.NONE))
-    if gif and frames:
-        res.gif = out_dir / f"{rec.run_id}.gif"
+    if todo.gif is not None and frames:
+        res.gif = todo.gif
         durations = [FRAME_MS] * (len(frames) - 1) + [LAST_FRAME_MS]
         frames[0].save(res.gif, save_all=True, append_images=frames[1:], duration=durations, loop=0)
     return res

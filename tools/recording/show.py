@@ -71,6 +71,20 @@ def _robot_rows(i: Info) -> list[str]:
     return rows
 
 
+def _topic_rows(i: Info) -> list[str]:
+    """The topics table, its first column as wide as the longest topic name."""
+    w = max([len("topic"), *(len(t.topic) for t in i.topics)]) + 2
+    total = sum(t.bytes for t in i.topics)
+    rows = [f"  {'topic':<{w}}{'messages':>9}{'bytes':>9}{'share':>7}{'rate':>10}  encoding"]
+    rows += [
+        f"  {t.topic:<{w}}{t.messages:>9}{t.bytes:>9}{t.bytes / total if total else 0:>7.1%}"
+        f"{f'{t.rate_hz:.1f} Hz':>10}  {t.encoding}"
+        for t in i.topics
+    ]
+    rows.append(f"  {'all topics':<{w}}{i.messages:>9}{total:>9}")
+    return rows
+
+
 def format_info(i: Info) -> list[str]:
     versions = ", ".join(f"{k} {v}" for k, v in i.versions.items())
     state = "finished by its writer" if i.complete else f"NOT finished: {i.stop}"
@@ -88,8 +102,28 @@ def format_info(i: Info) -> list[str]:
         f"{i.crcs_checked} CRCs checked, all match",
         f"  attachments: {atts or 'none'}",
         f"  metadata: {metas or 'none'}",
+    ]
+    if i.selection is not None:
+        sel = i.selection
+        out.append(
+            f"  a copy made by `commap filter` of {sel.get('source', '?')}: "
+            f"{sel.get('kept', '?')} messages kept, {sel.get('dropped', '?')} dropped"
+        )
+    if i.partial:
+        return out + [
+            f"from {i.start} to {i.end} (UTC) · duration {i.duration_s:.3f} s · {i.messages} "
+            "messages",
+            "",
+            f"{i.outcome}: not a whole run from tick 0, so no accounting here (the trail, the "
+            "cost and the bits need every message from tick 0); `commap info` on the source has "
+            "it, `commap cat` decodes these messages one by one",
+            "",
+            "topics:",
+            *_topic_rows(i),
+        ]
+    out += [
         f"from {i.start} to {i.end} (UTC) · duration {i.duration_s:.3f} s · {i.ticks} ticks · "
-        f"{i.outcome}",
+        f"{i.messages} messages · {i.outcome}",
         "",
         "summary (as `commap demo` prints it; recomputed from the recorded bytes):",
         *(f"  {line}" for line in summary_lines(i)),
@@ -100,11 +134,7 @@ def format_info(i: Info) -> list[str]:
             if i.summary_agrees
             else "  WARNING: the writer's summary metadata differs from these figures"
         )
-    out += ["", "topics:", f"  {'topic':<44}{'messages':>9}{'bytes':>9}{'rate':>9}  encoding"]
-    out += [
-        f"  {t.topic:<44}{t.messages:>9}{t.bytes:>9}{f'{t.rate_hz:.1f} Hz':>9}  {t.encoding}"
-        for t in i.topics
-    ]
+    out += ["", "topics (share: of the message bytes):", *_topic_rows(i)]
     out += ["", "supporter → seeker bits by framework, on this run's trail:", *_framework_rows(i)]
     if i.theta_histogram:
         top = max(i.theta_histogram.values())
