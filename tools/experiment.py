@@ -275,5 +275,26 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
     return out
 
 
+COST_ROWS = ("failures", "ties", "neutral", "r_time")  # compare the costs of a whole triple
+
+
+def unfinished(fw: dict[str, Any], sims: int) -> int:
+    """Runs of a framework that did not reach the goal (the step cap): their cost stops short."""
+    return sims - int(fw.get("reached", sims))
+
+
+def ratio_or_dash(
+    fw: dict[str, dict[str, Any]], key: str, f: str, sims: int, triple: tuple[str, ...]
+) -> Any:
+    """``fw[f][key]``, or None when it is a ratio or comparison over a run that did not reach
+    the goal (a cost that stops short is no cost of the path: never printed as if it were)."""
+    over = (f,) if key == "r_oracle" else (f, "FI") if key == "r_bits" else triple
+    if key in (*COST_ROWS, "r_bits", "r_oracle") and any(
+        unfinished(fw[g], sims) for g in over if g in fw
+    ):
+        return None
+    return fw[f].get(key)
+
+
 def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)))

@@ -16,7 +16,7 @@ from typing import Any
 from protocol.config import CANDIDATE_METHOD, METHODS
 from world.scenario import BUILTIN, Scenario, load_scenario
 
-from .experiment import run_experiment, tables
+from .experiment import ratio_or_dash, run_experiment, tables, unfinished
 
 SUITE_DIR = Path(__file__).resolve().parent.parent / "benchmarks" / "suite"
 VARIANTS = tuple(f"AS:{m}" for m in METHODS)  # every method: --frameworks FI,AS:paper,...,U
@@ -68,8 +68,25 @@ def _frameworks(rows: list[dict[str, Any]]) -> list[str]:
     return list(rows[0]["frameworks"]) if rows else list(FRAMEWORKS)
 
 
+def _cell(r: dict[str, Any], f: str, key: str, width: int) -> str:
+    """A ratio of ``r``'s framework ``f``, or ``-`` when it would be over an unfinished run."""
+    v = ratio_or_dash(r["frameworks"], key, f, r["sims"], ("FI", f, "U"))
+    return f"{'-':>{width}}" if v is None else f"{v:>{width}.3f}"
+
+
+def short_runs(rows: list[dict[str, Any]]) -> int:
+    return sum(unfinished(fw, r["sims"]) for r in rows for fw in r["frameworks"].values())
+
+
+SUITE_LEGEND = """\
+r_oracle: mean of cost / the optimal path's cost on the true map (>= 1); r_time: mean of cost /
+the lowest cost of (FI, variant, U) in that simulation; r_bits: mean of the variant's Σ n_θ /
+FI's; reached: simulations that reached the goal, of all; seconds: the scenario's wall time."""
+
+
 def format_suite(rows: list[dict[str, Any]]) -> str:
-    """One line per scenario and framework: r_oracle, r_time, r_bits, reached, wall time."""
+    """One line per scenario and framework: r_oracle, r_time, r_bits, reached, wall time; then
+    what the columns mean. A ratio over a run that did not reach the goal is ``-``."""
     head = (
         f"{'scenario':<16}{'variant':<12}{'r_oracle':>10}{'r_time':>9}{'r_bits':>9}{'reached':>9}"
     )
@@ -77,14 +94,21 @@ def format_suite(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         for i, f in enumerate(r["frameworks"]):
             fw = r["frameworks"][f]
-            bits = f"{fw['r_bits']:>9.3f}" if "r_bits" in fw else f"{'-':>9}"
+            bits = _cell(r, f, "r_bits", 9) if "r_bits" in fw else f"{'-':>9}"
             reached = f"{fw['reached']}/{r['sims']}"
             secs = f"{r['seconds']:>9.1f}" if i == 0 else ""
             name = r["scenario"] if i == 0 else ""
             lines.append(
-                f"{name:<16}{f:<12}{fw['r_oracle']:>10.3f}{fw['r_time']:>9.3f}{bits}{reached:>9}{secs}"
+                f"{name:<16}{f:<12}{_cell(r, f, 'r_oracle', 10)}{_cell(r, f, 'r_time', 9)}{bits}"
+                f"{reached:>9}{secs}"
             )
-    return "\n".join(lines)
+    if short_runs(rows):
+        lines.append(
+            f"-: not computed: {short_runs(rows)} runs did not reach the goal (the step cap; "
+            "--quick stops at 60 steps), and a cost that stops short of the goal is no path's "
+            "cost: no ratio is made over such a run"
+        )
+    return "\n".join([*lines, "", SUITE_LEGEND])
 
 
 def criteria(row: dict[str, Any], new: str = f"AS:{CANDIDATE_METHOD}") -> dict[str, bool]:
@@ -93,8 +117,8 @@ def criteria(row: dict[str, Any], new: str = f"AS:{CANDIDATE_METHOD}") -> dict[s
     and the built-in's r_bits bound. Absent frameworks are not checked."""
     fw = row["frameworks"]
     out: dict[str, bool] = {}
-    if new not in fw:
-        return out
+    if new not in fw or any(unfinished(f, row.get("sims", 0)) for f in fw.values()):
+        return out  # nothing is checked over runs that stopped short of the goal
     g = fw[new]
     if "U" in fw:
         out["r_oracle <= U"] = g["r_oracle"] <= fw["U"]["r_oracle"]
@@ -116,10 +140,14 @@ def markdown_suite(rows: list[dict[str, Any]]) -> str:
     cols += [f"r_time {f}" for f in fws] + ["wall s", "checks failed"]
     lines = ["| scenario | sims | " + " | ".join(cols) + " |", "|---" * (len(cols) + 2) + "|"]
     for r in rows:
-        fw = r["frameworks"]
-        cells = [f"{fw[f]['r_oracle']:.3f}" for f in fws] + [f"{fw[f]['r_bits']:.3f}" for f in ases]
-        cells += [f"{fw[f]['r_time']:.3f}" for f in fws] + [f"{r['seconds']:.0f}"]
+
+        def cell(f: str, key: str, r: dict[str, Any] = r) -> str:
+            return _cell(r, f, key, 0).strip()
+
+        cells = [cell(f, "r_oracle") for f in fws] + [cell(f, "r_bits") for f in ases]
+        cells += [cell(f, "r_time") for f in fws] + [f"{r['seconds']:.0f}"]
         failed = [k for k, ok in criteria(r).items() if not ok]
-        cells.append(", ".join(failed) or "none")
+        short = any(unfinished(f, r["sims"]) for f in r["frameworks"].values())
+        cells.append("not checked (unfinished runs)" if short else ", ".join(failed) or "none")
         lines.append(f"| {r['scenario']} | {r['sims']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

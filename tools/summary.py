@@ -36,7 +36,9 @@ def summary_lines(
         )
     n = framing_messages(steps, abstractions)
     lines.append(
-        f"zenoh framing estimate: ~{ZENOH_FRAMING_BYTES} B x {n} messages = {ZENOH_FRAMING_BYTES * n} B"
+        f"zenoh framing estimate: ~{ZENOH_FRAMING_BYTES} B x {n} link crossings = "
+        f"{ZENOH_FRAMING_BYTES * n} B (per tick a Sense and a Move cross one link; a Path and an "
+        "Abstraction two, robot → world's router → robot; the recording holds each message once)"
     )
     for role, counters in sorted(tcp.items()):
         if counters:

@@ -26,6 +26,7 @@ from ..cliutil import (
     check_output,
     check_output_dir,
     command,
+    count_int,
     progress,
 )
 from ..cluster import add_cluster_arg
@@ -88,12 +89,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if ep.reached else EXIT_NOT_AS_HOPED
 
 
+# the rows of the experiment's table and what each one means, printed under it
+TABLE_LEGEND = """\
+what the rows mean (each over the N simulations, the same ones for every framework):
+      failures  simulations where this framework alone had the highest cost of the three (the
+                paper's count; a tie for it counts for neither), not runs that missed the goal
+   ties, neut.  simulations where two share the highest cost / where all three costs are equal
+        r_time  mean of cost / the lowest of the three costs in that simulation (1: the best)
+        r_bits  mean of AS's Σ n_θ / FI's Σ n_θ (1: as many bits as FI)
+      r_oracle  mean of cost / the optimal path's cost on the true map (>= 1)
+       reached  simulations that reached the goal, of N"""
+
+
 def format_table(tb: dict[str, Any]) -> str:
     """The paper's Table I/II layout (FI, AS, U), plus our extra rows; then, when more than one
-    AS variant ran, every variant counted in its own triple (FI, variant, U)."""
-    from tools.experiment import FRAMEWORKS
+    AS variant ran, every variant counted in its own triple (FI, variant, U); then what each
+    row means. A cost ratio over a run that did not reach the goal is printed as ``-``."""
+    from tools.experiment import FRAMEWORKS, ratio_or_dash, unfinished
 
     fw = tb["frameworks"]
+    sims = int(tb.get("sims", 0))
     cols = tb.get("paper", {}).get("columns", list(FRAMEWORKS))
     head = f"{'':>14}" + "".join(
         f"{n:>18}" for n in ("Fully-Informed", "Abstraction Sel.", "Uninformed")
@@ -103,8 +118,12 @@ def format_table(tb: dict[str, Any]) -> str:
     def row(label: str, key: str, fmt: str, names: list[str], width: int = 18) -> None:
         cells = []
         for f in names:
-            v = fw[f].get(key)
-            cells.append(f"{'-':>{width}}" if v is None else f"{v:>{width}{fmt}}")
+            triple = tuple(names) if names is cols else ("FI", f, "U")
+            v = ratio_or_dash(fw, key, f, sims, triple)
+            if key == "reached" and v is not None:
+                cells.append(f"{f'{v}/{sims}':>{width}}")
+            else:
+                cells.append(f"{'-':>{width}}" if v is None else f"{v:>{width}{fmt}}")
         lines.append(f"{label:>14}" + "".join(cells))
 
     rows = [
@@ -129,6 +148,15 @@ def format_table(tb: dict[str, Any]) -> str:
         for label, key, fmt in rows:
             if key not in ("ties", "neutral"):
                 row(label, key, fmt, variants, 14)
+    short = {f: unfinished(fw[f], sims) for f in fw if unfinished(fw[f], sims)}
+    if short:
+        lines.append(
+            "-: not computed: "
+            + ", ".join(f"{n} of {sims} {f} runs" for f, n in short.items())
+            + " did not reach the goal (the step cap), and a cost that stops short of the goal "
+            "is no path's cost: no ratio or comparison is made over such a run"
+        )
+    lines += ["", TABLE_LEGEND]
     return "\n".join(lines)
 
 
@@ -145,12 +173,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         check_output(out, args.force)
     if args.plot:
         check_output_dir(args.plot)
-    from tools.experiment import default_jobs, parse_frameworks, run_experiment, tables
+    frameworks = frameworks_arg(args.frameworks)
+    from tools.experiment import default_jobs, run_experiment, tables
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
     scen = with_encoder(scen, args.encoder)
-    frameworks = parse_frameworks(args.frameworks)
     if args.plot:  # the figure's name (tools.plots) is known once the scenario is
         check_output(Path(args.plot) / f"{scen.name}-experiment.png", args.force)
     jobs = args.jobs or default_jobs()
@@ -273,7 +301,7 @@ def _add_many(p: argparse.ArgumentParser, sims: int) -> None:
     p.add_argument("--sims", type=int, default=sims, help="number of simulations (random routes)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
     p.add_argument(
-        "--seed", type=int, default=0, help="simulation s draws from default_rng([seed, s])"
+        "--seed", type=count_int, default=0, help="simulation s draws from default_rng([seed, s])"
     )
 
 
@@ -295,6 +323,17 @@ def with_encoder(scen: Scenario, method: str | None) -> Scenario:
     if method not in METHODS:
         raise UsageError(f"--encoder {method!r}: choose one of {', '.join(METHODS)}")
     return scen.replace(method=method)
+
+
+def frameworks_arg(spec: str) -> tuple[str, ...]:
+    """``--frameworks`` checked (:func:`tools.experiment.parse_frameworks`): a usage error (64)."""
+    from tools.experiment import parse_frameworks
+    from world.errors import ScenarioError
+
+    try:
+        return parse_frameworks(spec)
+    except ScenarioError as exn:
+        raise UsageError(str(exn)) from None
 
 
 FRAMEWORKS_HELP = (
@@ -339,7 +378,7 @@ def register(sub: Any) -> None:
     s.add_argument(
         "--methods",
         default="paper,guarded",
-        help="encoder methods, one curve each (default paper,guarded; route also exists)",
+        help="encoder methods, one curve each (route also exists)",
     )
     add_cluster_arg(s)
     add_force_arg(s)

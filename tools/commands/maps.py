@@ -10,7 +10,7 @@ import argparse
 import importlib
 from typing import Any
 
-from ..cliutil import add_force_arg, command
+from ..cliutil import add_force_arg, command, positive_int
 
 
 def _lazy(module: str, name: str) -> Any:
@@ -34,7 +34,7 @@ def register(sub: Any) -> None:
     )
     n = command(ssub, "new", "write an annotated scenario for a map file")
     n.add_argument("map_file", help="a ROS map_server YAML, a Moving AI .map or a .npy")
-    n.add_argument("--size", type=int, default=64, help="cells on the longer side")
+    n.add_argument("--size", type=positive_int, default=64, help="cells on the longer side")
     n.add_argument("--out", required=True, help="the scenario TOML to write")
     n.add_argument(
         "--resample", choices=("mean", "max"), default="max", help="max keeps thin walls"

@@ -27,6 +27,8 @@ from ..cliutil import (
     check_output,
     command,
     new_run_id,
+    positive_float,
+    seconds_float,
 )
 from ..runtime.latency import add_latency_arg
 from ..runtime.net import add_network_args
@@ -181,9 +183,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
-    print(
-        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+    procs = (
+        "two processes (world, seeker: U has no Supporter)"
+        if args.mode == "u"
+        else "three processes (world, seeker, supporter)"
     )
+    print(f"demo: {procs} over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all")
     return code
 
 
@@ -205,7 +210,10 @@ def register(sub: Any) -> None:
         help="the MCAP recording (default runs/<run-id>.mcap; '' for none)",
     )
     w.add_argument(
-        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
+        "--pace",
+        type=seconds_float,
+        default=0.0,
+        help="minimum seconds per tick (for people watching)",
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
     add_force_arg(w)
@@ -219,10 +227,16 @@ def register(sub: Any) -> None:
         add_network_args(r, router=False)
         add_latency_arg(r)
         r.set_defaults(func=cmd_robot)
-    d = command(sub, "demo", "world, seeker and supporter as three processes on this machine")
+    d = command(
+        sub,
+        "demo",
+        "world, seeker and supporter as three processes on this machine (two in mode u)",
+    )
     add_scenario_arg(d)
     add_mode_arg(d)
-    d.add_argument("--timeout", type=float, default=600.0, help="seconds before the demo gives up")
+    d.add_argument(
+        "--timeout", type=positive_float, default=600.0, help="seconds before the demo gives up"
+    )
     d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
     add_latency_arg(d)

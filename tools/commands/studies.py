@@ -9,17 +9,18 @@ import argparse
 import time
 from typing import Any
 
-from ..cliutil import EXIT_OK, UsageError, add_force_arg, check_output, command
-from .episodes import FRAMEWORKS_HELP, _check_counts, _write_json
+from ..cliutil import EXIT_OK, UsageError, add_force_arg, check_output, command, count_int
+from .episodes import FRAMEWORKS_HELP, _check_counts, _write_json, frameworks_arg
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
     _check_counts(args)
     check_output(args.json, args.force)
-    from tools.experiment import default_jobs, parse_frameworks
+    frameworks = frameworks_arg(args.frameworks) if args.frameworks else None
+    from tools.experiment import default_jobs
     from tools.suite import FRAMEWORKS, format_suite, markdown_suite, run_suite, suite_scenarios
 
-    frameworks = parse_frameworks(args.frameworks) if args.frameworks else FRAMEWORKS
+    frameworks = frameworks or FRAMEWORKS
     sources = args.scenarios or suite_scenarios()
     sims, steps, route = (2, 60, 12) if args.quick else (args.sims, None, None)
     if args.quick and not args.scenarios:
@@ -40,18 +41,23 @@ def cmd_suite(args: argparse.Namespace) -> int:
 
 
 def _seed_range(text: str) -> list[int]:
+    """``N`` or ``FIRST-LAST`` (inclusive, FIRST <= LAST); a usage error otherwise."""
     lo, _, hi = text.partition("-")
     try:
-        return list(range(int(lo), int(hi or lo) + 1))
+        first, last = int(lo), int(hi or lo)
     except ValueError:
         raise UsageError(f"--seeds {text!r} must be N or FIRST-LAST, e.g. 40-59") from None
+    if last < first:
+        raise UsageError(f"--seeds {text!r}: FIRST-LAST with FIRST <= LAST, e.g. {last}-{first}")
+    return list(range(first, last + 1))
 
 
 def cmd_seeds(args: argparse.Namespace) -> int:
     _check_counts(args)
     seeds = _seed_range(args.seeds)
     check_output(args.json, args.force)
-    from tools.experiment import default_jobs, parse_frameworks
+    frameworks = frameworks_arg(args.frameworks)
+    from tools.experiment import default_jobs, ratio_or_dash, unfinished
     from tools.seeds import scan, seed_table
 
     t0 = time.perf_counter()
@@ -64,10 +70,13 @@ def cmd_seeds(args: argparse.Namespace) -> int:
         )
         print(f"{'seed':>6}{'U/oracle':>10}  start -> goal")
         for r in rows:
-            print(f"{r['seed']:>6}{r['u_ratio']:>10.3f}  {r['start']} -> {r['goal']}")
+            ratio = f"{r['u_ratio']:>10.3f}" if r.get("reached", True) else f"{'-':>10}"
+            print(f"{r['seed']:>6}{ratio}  {r['start']} -> {r['goal']}")
+        if not all(r.get("reached", True) for r in rows):
+            print("-: U did not reach the goal on that seed (the step cap): no ratio is made")
+        print("U/oracle: U's cost over the optimal path's cost on the true map (>= 1)")
         out = rows
     else:
-        frameworks = parse_frameworks(args.frameworks)
         out = seed_table(seeds, args.sims, frameworks, args.seed, args.jobs or default_jobs())
         print(
             f"{len(seeds)} map seeds x {args.sims} simulations ({time.perf_counter() - t0:.1f} s)"
@@ -75,18 +84,37 @@ def cmd_seeds(args: argparse.Namespace) -> int:
         w = max(15, max(len(f) for f in frameworks) + 2)  # a column per framework
         print(f"{'':>8}" + "".join(f"{f:>{w}}" for f in frameworks))
         print("r_oracle by map seed:")
+        sims = out["sims"]
         for p in out["per_seed"]:
+            cells = [
+                ratio_or_dash(p["frameworks"], "r_oracle", f, sims, ("FI", f, "U"))
+                for f in frameworks
+            ]
             print(
                 f"{p['seed']:>8}"
-                + "".join(f"{p['frameworks'][f]['r_oracle']:>{w}.3f}" for f in frameworks)
+                + "".join(f"{'-':>{w}}" if v is None else f"{v:>{w}.3f}" for v in cells)
             )
         print("over the seeds, mean ± standard deviation:")
         for k in ("r_time", "r_oracle", "r_bits"):
             cells = []
             for f in frameworks:
                 v = out["summary"][f].get(k)
-                cells.append("-" if v is None else f"{v['mean']:.3f} ±{v['std']:.2f}")
+                short = any(
+                    ratio_or_dash(p["frameworks"], k, f, sims, ("FI", f, "U")) is None
+                    for p in out["per_seed"]
+                    if k in p["frameworks"][f]
+                )
+                cells.append("-" if v is None or short else f"{v['mean']:.3f} ±{v['std']:.2f}")
             print(f"{k:>8}" + "".join(f"{c:>{w}}" for c in cells))
+        if any(unfinished(fw, sims) for p in out["per_seed"] for fw in p["frameworks"].values()):
+            print(
+                "-: not computed: some runs did not reach the goal (the step cap), and no ratio "
+                "is made over a run that stopped short of it"
+            )
+        print(
+            "r_time: cost / the lowest cost of the three; r_oracle: cost / the optimal path's "
+            "cost on the true map; r_bits: Σ n_θ / FI's; each a mean over the seed's simulations"
+        )
     if args.json:
         _write_json(args.json, out, args.force)
     return EXIT_OK
@@ -99,7 +127,7 @@ def register(sub: Any) -> None:
     su.add_argument("scenarios", nargs="*", help="scenarios (default: the whole suite)")
     su.add_argument("--sims", type=int, default=100, help="simulations per scenario")
     su.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
-    su.add_argument("--seed", type=int, default=0, help="the experiment seed")
+    su.add_argument("--seed", type=count_int, default=0, help="the experiment seed")
     su.add_argument("--json", metavar="PATH", help="write the rows to this JSON file")
     su.add_argument(
         "--frameworks",
@@ -120,7 +148,7 @@ def register(sub: Any) -> None:
     se.add_argument("--sims", type=int, default=50, help="simulations per seed (--table)")
     se.add_argument("--frameworks", default="FI,AS,U", help=FRAMEWORKS_HELP)
     se.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
-    se.add_argument("--seed", type=int, default=0, help="the experiment seed")
+    se.add_argument("--seed", type=count_int, default=0, help="the experiment seed")
     se.add_argument("--json", metavar="PATH", help="write the results to this JSON file")
     add_force_arg(se)
     se.set_defaults(func=cmd_seeds)

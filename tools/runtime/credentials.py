@@ -32,6 +32,11 @@ def common_name(role: str) -> str:
     return f"commap-{role}"
 
 
+def file_names() -> list[str]:
+    """The files :func:`create` writes: the CA's certificate and key, a pair per role."""
+    return ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in ROLES for e in ("pem", "key")]
+
+
 def create(directory: Path, hosts: list[str]) -> list[Path]:
     """Write a CA and one key pair per role into ``directory`` (refusing to overwrite)."""
     from cryptography import x509
@@ -40,7 +45,7 @@ def create(directory: Path, hosts: list[str]) -> list[Path]:
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
     directory.mkdir(parents=True, exist_ok=True)
-    names = ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in ROLES for e in ("pem", "key")]
+    names = file_names()
     taken = [n for n in names if (directory / n).exists()]
     if taken:
         raise NetError(

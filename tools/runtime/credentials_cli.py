@@ -6,10 +6,18 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..cliutil import UsageError, command
+
 
 def cmd_credentials(args: argparse.Namespace) -> int:
-    from .credentials import create, default_hosts
+    from .credentials import create, default_hosts, file_names
 
+    taken = [n for n in file_names() if (Path(args.dir) / n).exists()]
+    if taken:  # an output that exists: a usage error (64), as in every command
+        raise UsageError(
+            f"{args.dir} already holds {', '.join(taken)}; give an empty directory "
+            "(credentials are never overwritten)"
+        )
     hosts = args.host or default_hosts()
     written = create(Path(args.dir), hosts)
     print(f"credentials in {args.dir}: " + ", ".join(p.name for p in written))
@@ -19,9 +27,7 @@ def cmd_credentials(args: argparse.Namespace) -> int:
 
 
 def register_credentials_command(sub: Any) -> None:
-    c = sub.add_parser(
-        "credentials", help="make a CA and one certificate per role for the secure mode"
-    )
+    c = command(sub, "credentials", "make a CA and one certificate per role for the secure mode")
     c.add_argument("dir", help="an empty or new directory")
     c.add_argument(
         "--host",
