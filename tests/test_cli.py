@@ -92,12 +92,9 @@ def test_usage_errors_exit_64_in_one_line(tmp_path: Path) -> None:
         (["run", "--mode", "x"], "invalid choice"),
         (["experiment", "--sims", "0"], "--sims 0"),
         (["sweep", "--lambdas", "a,b"], "comma-separated"),
-        (["cat", str(tmp_path / "x.mcap"), "--ticks", "x"], None),
+        (["cat", str(tmp_path / "x.mcap"), "--ticks", "x"], "--ticks"),  # before the file
     ]:
         r = commap(*args)
-        if why is None:
-            assert r.returncode == 1 and "Traceback" not in r.stderr
-            continue
         assert r.returncode == 64, (args, r.stderr)
         assert why in r.stderr and "Traceback" not in r.stderr
 

@@ -157,7 +157,7 @@ def test_filter_keeps_whole_ticks_that_still_verify(
     docs = [json.loads(line) for line in r.stdout.splitlines()]
     assert docs and {d["tick"] for d in docs} == {3, 4}
     r = commap("cat", str(path), "--ticks", "5:3")
-    assert r.returncode == 1 and "0 <= A < B" in r.stderr
+    assert r.returncode == 64 and "0 <= A < B" in r.stderr  # a usage error (issue 24)
 
 
 def _node_ready() -> str | None:

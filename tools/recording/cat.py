@@ -11,7 +11,8 @@ only a readable MCAP file (a damaged one too: its first line is then ``{"damaged
 Selections (:mod:`tools.recording.selection`): ``--topics``, ``--ticks A:B``, ``--start`` /
 ``--end`` (log times) and ``--limit N`` (the first N selected messages) apply in both forms.
 Without decoding the run, a message's tick is the one its bytes name (:func:`file_ticks`: a
-Sense, Move, End or Abort carries its tick; a Path or an Abstraction is of the tick of the
+Sense or a Move carries its tick (the End, Abort, Hellos and Reports have none, as in
+the decoded form); a Path or an Abstraction is of the tick of the
 Seeker's last Sense before it, as the world records them); ``--raw`` lines carry it as
 ``tick`` and ``--raw --ticks`` selects by it, so a damaged file can be cut by tick too. A
 filtered copy that is not a whole run (``Recording.partial``) is decoded message by message the
@@ -43,7 +44,7 @@ from .model import Msg, Recording, RecordingError, messages_of
 from .selection import TimeBound, TimeRange, matches, time_range
 
 __all__ = ["file_ticks", "limited", "lines", "matches", "raw_lines"]
-TICKED = ("sense/", "move", "end", "abort")  # the messages whose bytes name their tick
+TICKED = ("sense/", "move")  # the lockstep messages whose bytes name their tick
 
 
 def file_ticks(msgs: Iterable[Msg]) -> dict[int, int]:
