@@ -127,6 +127,7 @@ def test_info_reads_past_every_bad_message(files: dict[str, Path]) -> None:
     assert all(w in p["what"] for p, (_, _, w) in zip(b["problems"], EXPECTED, strict=True))
     # every figure but the file's own facts is the clean recording's: the bits, the trail, ...
     file_facts = {"file", "file_bytes", "topics", "chunks", "crcs_checked", "problems"}
+    file_facts.add("messages")  # the file's count, the bad messages included
     assert {k: v for k, v in b.items() if k not in file_facts} == {
         k: v for k, v in a.items() if k not in file_facts
     }
