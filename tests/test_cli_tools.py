@@ -265,7 +265,7 @@ def test_experiment_table_has_a_legend_and_no_ratio_over_unfinished_runs() -> No
 
 
 def test_suite_never_prints_a_ratio_over_an_unfinished_run() -> None:
-    from tools.suite import format_suite, markdown_suite
+    from tools.experiments.suite import format_suite, markdown_suite
 
     rows = [
         {

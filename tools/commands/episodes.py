@@ -29,7 +29,7 @@ from ..cliutil import (
     count_int,
     progress,
 )
-from ..cluster import add_cluster_arg
+from ..experiments.cluster import add_cluster_arg
 
 if TYPE_CHECKING:
     from world.episode import Episode
@@ -63,7 +63,7 @@ def _write_json(path: str, doc: Any, force: bool) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     check_output(args.json, args.force)
-    from tools.inprocess import run_episode
+    from tools.experiments.inprocess import run_episode
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
@@ -105,7 +105,7 @@ def format_table(tb: dict[str, Any]) -> str:
     """The paper's Table I/II layout (FI, AS, U), plus our extra rows; then, when more than one
     AS variant ran, every variant counted in its own triple (FI, variant, U); then what each
     row means. A cost ratio over a run that did not reach the goal is printed as ``-``."""
-    from tools.experiment import FRAMEWORKS, ratio_or_dash, unfinished
+    from tools.experiments.experiment import FRAMEWORKS, ratio_or_dash, unfinished
 
     fw = tb["frameworks"]
     sims = int(tb.get("sims", 0))
@@ -174,12 +174,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.plot:
         check_output_dir(args.plot)
     frameworks = frameworks_arg(args.frameworks)
-    from tools.experiment import default_jobs, run_experiment, tables
+    from tools.experiments.experiment import default_jobs, run_experiment, tables
     from world.scenario import load_scenario
 
     scen = load_scenario(args.scenario)
     scen = with_encoder(scen, args.encoder)
-    if args.plot:  # the figure's name (tools.plots) is known once the scenario is
+    if args.plot:  # the figure's name (tools.experiments.plots) is known once the scenario is
         check_output(Path(args.plot) / f"{scen.name}-experiment.png", args.force)
     jobs = args.jobs or default_jobs()
     t0 = time.perf_counter()
@@ -215,7 +215,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, tb, args.force)
     if args.plot:
-        from tools.plots import plot_experiment  # matplotlib only when asked for
+        from tools.experiments.plots import plot_experiment  # matplotlib only when asked for
 
         for path in plot_experiment(tb, Path(args.plot), scen.name):
             print(f"figure: {path}")
@@ -248,8 +248,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot:
         check_output_dir(args.plot)
     from protocol.config import METHODS
-    from tools.experiment import default_jobs
-    from tools.sweep import run_sweep
+    from tools.experiments.experiment import default_jobs
+    from tools.experiments.sweep import run_sweep
     from world.scenario import load_scenario
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -290,7 +290,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, sw, args.force)
     if args.plot:
-        from tools.plots import plot_sweep
+        from tools.experiments.plots import plot_sweep
 
         print(f"figure: {plot_sweep(sw, Path(args.plot), scen.name)}")
     return EXIT_OK
@@ -327,7 +327,7 @@ def with_encoder(scen: Scenario, method: str | None) -> Scenario:
 
 def frameworks_arg(spec: str) -> tuple[str, ...]:
     """``--frameworks`` checked (:func:`tools.experiment.parse_frameworks`): a usage error (64)."""
-    from tools.experiment import parse_frameworks
+    from tools.experiments.experiment import parse_frameworks
     from world.errors import ScenarioError
 
     try:

@@ -17,8 +17,14 @@ def cmd_suite(args: argparse.Namespace) -> int:
     _check_counts(args)
     check_output(args.json, args.force)
     frameworks = frameworks_arg(args.frameworks) if args.frameworks else None
-    from tools.experiment import default_jobs
-    from tools.suite import FRAMEWORKS, format_suite, markdown_suite, run_suite, suite_scenarios
+    from tools.experiments.experiment import default_jobs
+    from tools.experiments.suite import (
+        FRAMEWORKS,
+        format_suite,
+        markdown_suite,
+        run_suite,
+        suite_scenarios,
+    )
 
     frameworks = frameworks or FRAMEWORKS
     sources = args.scenarios or suite_scenarios()
@@ -57,8 +63,8 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     seeds = _seed_range(args.seeds)
     check_output(args.json, args.force)
     frameworks = frameworks_arg(args.frameworks)
-    from tools.experiment import default_jobs, ratio_or_dash, unfinished
-    from tools.seeds import scan, seed_table
+    from tools.experiments.experiment import default_jobs, ratio_or_dash, unfinished
+    from tools.experiments.seeds import scan, seed_table
 
     t0 = time.perf_counter()
     out: Any

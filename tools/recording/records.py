@@ -26,7 +26,6 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
 from .mcapio import McapFileError, Scan, scan
 from .model import OptionError, RecordingError
-from .records_cli import KINDS
 
 
 def read(path: str) -> Scan:
@@ -95,7 +94,9 @@ def listing(sc: Scan, kind: str) -> list[dict[str, Any]]:
         ]
     if kind == "metadata":
         return [{"name": m.name, "keys": sorted(m.metadata)} for m in sc.of(Metadata)]
-    raise OptionError(f"list {kind!r}: choose one of {', '.join(KINDS)}")
+    raise OptionError(
+        f"list {kind!r}: choose one of chunks, schemas, channels, attachments, metadata"
+    )
 
 
 def attachment(sc: Scan, name: str) -> bytes:
