@@ -300,3 +300,28 @@ def test_demo_counts_its_processes(mode, says, monkeypatch, capsys) -> None:
     assert main(["demo", "--mode", mode]) == 0
     out = capsys.readouterr().out
     assert says in out and ("three" not in out if mode == "u" else True)
+
+
+def test_sweep_prints_no_ratio_over_unfinished_runs(monkeypatch, capsys) -> None:
+    import tools.experiments.sweep as sweep
+
+    def fake(scen, lambdas, sims, **kw):
+        pts = [{"lambda0": 0.0, "r_bits": 0.5, "r_oracle": 0.904, "reached": 1}]
+        pts.append({"lambda0": 0.01, "r_bits": 0.25, "r_oracle": 1.25, "reached": 2})
+        return {
+            "scenario": scen.name,
+            "sims": 2,
+            "methods": {"paper": pts},
+            "points": pts,
+            "FI": {"r_oracle": 1.125, "reached": 2},
+            "U": {"r_oracle": 0.875, "reached": 1},
+        }
+
+    monkeypatch.setattr(sweep, "run_sweep", fake)
+    assert main(["sweep", "--scenario", "maze", "--lambdas", "0,0.01", "--sims", "2", "-q"]) == 0
+    out = capsys.readouterr().out
+    rows = {tuple(line.split()[:2]): line.split() for line in out.splitlines() if line.strip()}
+    assert rows[("paper", "0")][2:] == ["-", "-", "1/2"]  # AS did not finish one run
+    assert rows[("paper", "0.01")][2:] == ["0.250", "1.250", "2/2"]
+    assert "0.904" not in out and "0.875" not in out and "1.125" in out
+    assert "did not reach the goal" in out

@@ -14,8 +14,9 @@ The rule for 64, the same in every command: the command line itself cannot be us
 unknown option, a value that does not parse or is out of its range (``--ticks 5:x``,
 ``--seeds 9-3``, ``--frameworks AS:nope``), a value out of the input's range (``render --tick
 999`` on a 50-tick run, a selection that keeps no message), an output that exists without
-``--force`` or is the command's input. Checked before any work. What a file *holds* that
-cannot be used (not MCAP, damaged, a bad scenario) is 1.
+``--force`` or is the command's input. Checked before any work. An input that is not there or
+cannot be used — a missing file or scenario, what a file *holds* (not MCAP, damaged, a bad
+scenario) — is 1, as a file a command cannot read is in every tool.
 """
 
 from __future__ import annotations

@@ -281,12 +281,35 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         f"scenario {scen.name}: λ₀ sweep over {args.sims} simulations "
         f"({time.perf_counter() - t0:.1f} s)"
     )
-    print(f"{'method':>10}{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}")
+    n = sw["sims"]
+
+    def ratio(v: float, reached: int, also: int | None = None) -> str:
+        done = reached == n and (also is None or also == n)
+        return f"{v:>10.3f}" if done else f"{'-':>10}"
+
+    fi_done = sw["FI"].get("reached", n)
+    print(f"{'method':>10}{'lambda0':>10}{'r_bits':>10}{'r_oracle':>10}{'reached':>9}")
     for m, pts in sw["methods"].items():
         for p in pts:
-            print(f"{m:>10}{p['lambda0']:>10g}{p['r_bits']:>10.3f}{p['r_oracle']:>10.3f}")
-    print(f"{'FI':>10}{'':>10}{1.0:>10.3f}{sw['FI']['r_oracle']:>10.3f}")
-    print(f"{'U':>10}{'':>10}{0.0:>10.3f}{sw['U']['r_oracle']:>10.3f}")
+            got = p.get("reached", n)
+            print(
+                f"{m:>10}{p['lambda0']:>10g}{ratio(p['r_bits'], got, fi_done)}"
+                f"{ratio(p['r_oracle'], got)}{f'{got}/{n}':>9}"
+            )
+    for name, bits in (("FI", 1.0), ("U", 0.0)):
+        got = sw[name].get("reached", n)
+        print(f"{name:>10}{'':>10}{bits:>10.3f}{ratio(sw[name]['r_oracle'], got)}{f'{got}/{n}':>9}")
+    if any(p.get("reached", n) < n for pts in sw["methods"].values() for p in pts) or any(
+        sw[f].get("reached", n) < n for f in ("FI", "U")
+    ):
+        print(
+            "-: not computed: some runs did not reach the goal (the step cap), and no ratio is "
+            "made over a run that stopped short of it"
+        )
+    print(
+        "r_bits: mean of AS's Σ n_θ / FI's; r_oracle: mean of cost / the optimal path's cost on "
+        "the true map (>= 1); reached: simulations that reached the goal, of all"
+    )
     if args.json:
         _write_json(args.json, sw, args.force)
     if args.plot:

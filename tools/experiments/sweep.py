@@ -3,7 +3,9 @@
 For each simulation the variant is drawn as in the experiment; FI and U run once (they do not
 depend on λ₀) and AS once per encoder method and λ₀. The time axis is ``r_oracle`` (cost over
 the optimal path on the true map), which does not depend on which other frameworks ran. With
-several methods, each draws its own curve over the same simulations.
+several methods, each draws its own curve over the same simulations. Each point and reference
+counts the simulations that reached the goal (``reached``, of ``sims``): a ratio over a run that
+stopped at the step cap is not one, and ``commap sweep`` prints ``-`` for it.
 """
 
 from __future__ import annotations
@@ -31,9 +33,18 @@ def _task(args: tuple[Scenario, int, int, float | None, str]) -> dict[str, Any]:
             "fi_bits": fi.paper_bits,
             "u_cost": u.cost,
             "oracle": oracle_cost(v),
+            "fi_reached": fi.reached,
+            "u_reached": u.reached,
         }
     ep = run_episode(v.replace(lambda0=lam, method=method), "as")
-    return {"s": s, "lambda0": lam, "method": method, "cost": ep.cost, "bits": ep.paper_bits}
+    return {
+        "s": s,
+        "lambda0": lam,
+        "method": method,
+        "cost": ep.cost,
+        "bits": ep.paper_bits,
+        "reached": ep.reached,
+    }
 
 
 def run_sweep(
@@ -72,8 +83,14 @@ def run_sweep(
         "seed": seed,
         "points": curves.get(scen.method, curves[methods[0]]),
         "methods": curves,
-        "FI": {"r_oracle": float(np.mean([b["fi_cost"] / b["oracle"] for b in base.values()]))},
-        "U": {"r_oracle": float(np.mean([b["u_cost"] / b["oracle"] for b in base.values()]))},
+        "FI": {
+            "r_oracle": float(np.mean([b["fi_cost"] / b["oracle"] for b in base.values()])),
+            "reached": sum(bool(b["fi_reached"]) for b in base.values()),
+        },
+        "U": {
+            "r_oracle": float(np.mean([b["u_cost"] / b["oracle"] for b in base.values()])),
+            "reached": sum(bool(b["u_reached"]) for b in base.values()),
+        },
     }
 
 
@@ -96,6 +113,7 @@ def _points(
                         ]
                     )
                 ),
+                "reached": sum(bool(r["reached"]) for r in rows),
             }
         )
     return points

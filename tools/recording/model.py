@@ -86,7 +86,8 @@ class Recording:
     def selection_text(self) -> str:
         s = self.selection or {}
         how = " ".join(f"--{k} {s[k]}" for k in ("topics", "ticks", "start", "end") if s.get(k))
-        return f"a selection of {s.get('source', '?')} (commap filter {how})".replace(" )", ")")
+        what = "a selection" if self.partial else "a copy"
+        return f"{what} of {s.get('source', '?')} (commap filter {how})".replace(" )", ")")
 
     def require_whole(self, what: str) -> None:
         """Refuse a partial copy for a tool that needs every message from tick 0."""
