@@ -325,3 +325,19 @@ def test_sweep_prints_no_ratio_over_unfinished_runs(monkeypatch, capsys) -> None
     assert rows[("paper", "0.01")][2:] == ["0.250", "1.250", "2/2"]
     assert "0.904" not in out and "0.875" not in out and "1.125" in out
     assert "did not reach the goal" in out
+
+
+def test_run_prints_no_cost_ratio_when_it_stops_short(tmp_path, capsys) -> None:
+    from .procs import SMALL_SCENARIO
+
+    scen = tmp_path / "short.toml"
+    scen.write_text(SMALL_SCENARIO.replace("max_steps = 300", "max_steps = 5"))
+    assert main(["run", "--scenario", str(scen), "--mode", "u"]) == 3  # the step cap
+    out = capsys.readouterr().out
+    assert "ratio -" in out and "stopped short of the goal" in out
+    full = tmp_path / "full.toml"
+    full.write_text(SMALL_SCENARIO)
+    assert main(["run", "--scenario", str(full), "--mode", "fi"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "accumulated cost" in x)
+    cost, oracle, ratio = (float(line.split()[i]) for i in (2, 4, 6))
+    assert ratio == pytest.approx(cost / oracle, abs=1e-3) and ratio >= 1

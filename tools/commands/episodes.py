@@ -73,10 +73,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     outcome = ep.outcome + ("" if ep.reached else f" ({scen.max_steps})")
     print(f"scenario {scen.name} mode {args.mode}: {outcome} in {ep.steps} steps ({dt:.2f} s)")
-    print(
-        f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   "
+    ratio = (
         f"ratio {ep.cost / ep.oracle_cost:.3f}"
+        if ep.reached
+        else "ratio - (the run stopped short of the goal: its cost is no path's cost)"
     )
+    print(f"  accumulated cost  {ep.cost:.3f}   oracle {ep.oracle_cost:.3f}   {ratio}")
     print(
         f"  supporter → seeker: {ep.messages} messages, {ep.paper_bits} paper bits (Σ n_θ), "
         f"{ep.payload_bytes} payload bytes"
