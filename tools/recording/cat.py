@@ -43,7 +43,7 @@ from .mcapio import McapFileError, scan
 from .model import Msg, Recording, RecordingError, messages_of
 from .selection import TimeBound, TimeRange, matches, time_range
 
-__all__ = ["file_ticks", "limited", "lines", "matches", "raw_lines"]
+__all__ = ["file_ticks", "limited", "lines", "raw_lines"]
 TICKED = ("sense/", "move")  # the lockstep messages whose bytes name their tick
 
 

@@ -30,9 +30,9 @@ from mcap.records import Message, Metadata
 from .grouping import ticks
 from .mcapio import RecordWriter
 from .model import Recording, RecordingError
-from .selection import FILTER_METADATA, TickRange, TimeRange, matches, parse_ticks
+from .selection import FILTER_METADATA, TickRange, TimeRange, matches
 
-__all__ = ["Filtered", "TickRange", "filter_recording", "parse_ticks", "selected"]
+__all__ = ["EmptySelection", "Filtered", "filter_recording", "selected"]
 
 
 class EmptySelection(RecordingError):

@@ -120,29 +120,30 @@ class Info:
     protocol_version: str
     versions: dict[str, str]
     duration_s: float
-    ticks: int
     outcome: str
-    reached: bool
-    steps: int
-    cost: float
     topics: list[TopicStats]
-    abstractions: int
-    paper_bits: int  # Σ n_θ
-    payload_bytes: int
-    padding_bits: int
-    theta_histogram: dict[str, int]  # "θ name" -> count
-    fi_bits: int  # FI's bits on the ticks the Supporter flew (0 in U), as the world reports it
-    fi_route_messages: int  # the ticks of the Supporter's route on this trail (also in U)
-    fi_route_bits: int  # what FI would have sent on them
-    fi_route_bytes: int
-    r_bits: float | None
-    paths: int
-    path_bits: int
-    path_bytes: int
-    zenoh_messages: int
-    zenoh_framing_bytes: int
-    tcp: dict[str, dict[str, int]]
-    robots: dict[str, dict[str, int]]
+    # the accounting (none for a partial copy: ACCOUNTING, left out of its --json)
+    ticks: int = 0
+    reached: bool = False
+    steps: int = 0
+    cost: float = 0.0
+    abstractions: int = 0
+    paper_bits: int = 0  # Σ n_θ
+    payload_bytes: int = 0
+    padding_bits: int = 0
+    theta_histogram: dict[str, int] = field(default_factory=dict)  # "θ name" -> count
+    fi_bits: int = 0  # FI's bits on the ticks the Supporter flew (0 in U), as the world reports
+    fi_route_messages: int = 0  # the ticks of the Supporter's route on this trail (also in U)
+    fi_route_bits: int = 0  # what FI would have sent on them
+    fi_route_bytes: int = 0
+    r_bits: float | None = None
+    paths: int = 0
+    path_bits: int = 0
+    path_bytes: int = 0
+    zenoh_messages: int = 0
+    zenoh_framing_bytes: int = 0
+    tcp: dict[str, dict[str, int]] = field(default_factory=dict)
+    robots: dict[str, dict[str, int]] = field(default_factory=dict)
     per_tick: list[dict[str, Any]] = field(default_factory=list)
     summary_agrees: bool | None = None  # the writer's summary metadata vs these figures
     start: str = ""  # the first and last messages' log times, ISO 8601 UTC
@@ -203,7 +204,7 @@ def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
     if max_steps and dec.steps >= max_steps:
         return "stopped at the step cap"
     if rec.selection is not None and run.end is None:
-        return f"the copy ends at tick {len(run.ticks) - 1} ({rec.selection_text()})"
+        return f"the copy ends at tick {len(run.ticks) - 1}: {rec.selection_text()}"
     if not rec.complete or run.end is None:
         return f"recording ends at tick {len(run.ticks) - 1} (the writer did not finish)"
     return "stopped at the step cap"
@@ -252,47 +253,29 @@ def _topics(rec: Recording) -> list[TopicStats]:
     return list(topics.values())
 
 
+def _file(rec: Recording) -> dict[str, Any]:
+    """The Info fields that come from the file alone (a partial copy has only these)."""
+    times = [m.log_time for m in rec.messages]
+    return {
+        "file": str(rec.path),
+        "file_bytes": rec.scan.size,
+        "complete": rec.complete,
+        "stop": rec.scan.stop,
+        "run_id": rec.run_id,
+        "scenario": str(rec.scenario.get("name", "?")),
+        "mode": rec.config.mode,
+        "protocol_version": rec.meta.get("protocol_version", "?"),
+        "versions": {k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
+        "duration_s": (max(times) - min(times)) / 1e9 if times else 0.0,
+        "topics": _topics(rec),
+        "messages": len(rec.messages),
+        "selection": rec.selection,
+    }
+
+
 def _partial(rec: Recording) -> Info:
     """A selection's Info: file, topics, selection; no accounting (module docstring)."""
-    times = [m.log_time for m in rec.messages]
-    out = Info(
-        file=str(rec.path),
-        file_bytes=rec.scan.size,
-        complete=rec.complete,
-        stop=rec.scan.stop,
-        run_id=rec.run_id,
-        scenario=str(rec.scenario.get("name", "?")),
-        mode=rec.config.mode,
-        protocol_version=rec.meta.get("protocol_version", "?"),
-        versions={k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
-        duration_s=(max(times) - min(times)) / 1e9 if times else 0.0,
-        ticks=0,
-        outcome=rec.selection_text(),
-        reached=False,
-        steps=0,
-        cost=0.0,
-        topics=_topics(rec),
-        abstractions=0,
-        paper_bits=0,
-        payload_bytes=0,
-        padding_bits=0,
-        theta_histogram={},
-        fi_bits=0,
-        fi_route_messages=0,
-        fi_route_bits=0,
-        fi_route_bytes=0,
-        r_bits=None,
-        paths=0,
-        path_bits=0,
-        path_bytes=0,
-        zenoh_messages=0,
-        zenoh_framing_bytes=0,
-        tcp={},
-        robots={},
-        messages=len(rec.messages),
-        selection=rec.selection,
-        partial=True,
-    )
+    out = Info(**_file(rec), outcome=rec.selection_text(), partial=True)
     _file_facts(rec, None, out)
     return out
 
@@ -312,25 +295,14 @@ def info(rec: Recording) -> Info:
     paper_bits = sum(lt.received.bits for lt in link if lt.received)
     payload_bytes = sum(len(t.abstraction.data) for t in run.ticks if t.abstraction is not None)
     path_msgs = [t.path for t in run.ticks if t.path is not None]
-    times = [m.log_time for m in rec.messages]
     per_tick = [_tick_row(t, lt, fi, names) for t, lt in zip(run.ticks, dec.link, strict=False)]
     out = Info(
-        file=str(rec.path),
-        file_bytes=rec.scan.size,
-        complete=rec.complete,
-        stop=rec.scan.stop,
-        run_id=rec.run_id,
-        scenario=str(rec.scenario.get("name", "?")),
-        mode=rec.config.mode,
-        protocol_version=rec.meta.get("protocol_version", "?"),
-        versions={k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
-        duration_s=(max(times) - min(times)) / 1e9 if times else 0.0,
+        **_file(rec),
         ticks=len(run.ticks),
         outcome=_outcome(rec, run, dec),
         reached=dec.reached,
         steps=dec.steps,
         cost=dec.cost,
-        topics=_topics(rec),
         abstractions=n_msgs,
         paper_bits=paper_bits,
         payload_bytes=payload_bytes,
@@ -349,8 +321,6 @@ def info(rec: Recording) -> Info:
         tcp={role: dict(r.tcp) for role, r in sorted(run.reports.items())},
         robots=_robots(rec),
         per_tick=per_tick,
-        messages=len(rec.messages),
-        selection=rec.selection,
     )
     out.summary_agrees = _agrees(rec, out)
     _file_facts(rec, run, out)
