@@ -289,9 +289,9 @@ def test_the_framing_line_says_what_it_counts() -> None:
     from tools.summary import framing_messages, summary_lines
 
     lines = summary_lines("reached the goal in 10 steps", 1.0, 3, 30, 6, 20, 5, 60, 10, {})
-    framing = next(line for line in lines if "framing" in line)
-    assert f"x {framing_messages(10, 3)} link crossings" in framing
-    assert "each message once" in framing
+    at = next(i for i, line in enumerate(lines) if "framing" in line)
+    assert f"x {framing_messages(10, 3)} link crossings" in lines[at]
+    assert "each message once" in lines[at + 1]
 
 
 @pytest.mark.parametrize("mode,says", [("u", "two processes"), ("as", "three processes")])

@@ -37,7 +37,7 @@ def creds(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_credentials_are_never_overwritten(creds: Path) -> None:
     code, out = commap("credentials", str(creds))
-    assert code == 1
+    assert code == 64  # an output that exists: a usage error, as in every command (issue 24)
     assert out == (
         f"commap credentials: error: {creds} already holds ca.pem, ca.key, world.pem, world.key, "
         "seeker.pem, seeker.key, supporter.pem, supporter.key; give an empty directory "

@@ -37,8 +37,11 @@ def summary_lines(
     n = framing_messages(steps, abstractions)
     lines.append(
         f"zenoh framing estimate: ~{ZENOH_FRAMING_BYTES} B x {n} link crossings = "
-        f"{ZENOH_FRAMING_BYTES * n} B (per tick a Sense and a Move cross one link; a Path and an "
-        "Abstraction two, robot → world's router → robot; the recording holds each message once)"
+        f"{ZENOH_FRAMING_BYTES * n} B"
+    )
+    lines.append(
+        "(a Sense and a Move cross one link, a Path and an Abstraction two: robot → the "
+        "world's router → robot; the recording holds each message once)"
     )
     for role, counters in sorted(tcp.items()):
         if counters:
