@@ -71,7 +71,7 @@ def test_scenario_new_writes_a_runnable_scenario(
     assert way & set(scen.supporter_route)
     labels = components(truth, scen.epsilon)
     assert labels[scen.seeker_start] == labels[scen.goal] != 0
-    assert cli.main(args) == 1  # never overwrites without --force
+    assert cli.main(args) == 64  # never overwrites without --force: a usage error (issue 24)
 
 
 def test_scenario_new_picks_up_a_scen_beside_the_map(tmp_path: Path) -> None:
