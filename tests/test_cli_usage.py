@@ -180,3 +180,37 @@ def test_sweep_and_world_help_name_their_defaults_once(capsys) -> None:
             main(argv)
         out = capsys.readouterr().out
         assert out.count(default) == 1 + (argv[0] == "world"), out  # world: --listen's 0.0.0.0 too
+
+
+def _subparsers(p: argparse.ArgumentParser, name: str = "") -> dict[str, argparse.ArgumentParser]:
+    subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+    out = {name.strip(): p} if not subs else {}
+    for n, sp in subs[0].choices.items() if subs else ():
+        out.update(_subparsers(sp, f"{name} {n}"))
+    return out
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/tools.md"])
+def test_the_documented_command_lines_are_true(page: str) -> None:
+    """Every `commap X ...` line of the page's code blocks names a command and only its options;
+    the README names every command."""
+    text = (Path(__file__).resolve().parent.parent / page).read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", text, re.S)
+    parsers = _subparsers(build_parser())
+    named, wrong = set(), []
+    for line in (ln for b in blocks for ln in b.splitlines() if ln.startswith("commap ")):
+        words = line.split("#")[0].split()[1:]
+        name = " ".join(words[:2]) if " ".join(words[:2]) in parsers else words[0]
+        if name not in parsers:
+            wrong.append(line)
+            continue
+        named.add(name)
+        options = {s for a in parsers[name]._actions for s in a.option_strings}
+        wrong += [
+            f"{name} {w}"
+            for w in words
+            if w.startswith("--") and w.split("=")[0].strip("[]|") not in options
+        ]
+    assert not wrong, wrong
+    if page == "README.md":
+        assert named == set(parsers), set(parsers) - named
