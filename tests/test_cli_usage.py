@@ -149,6 +149,7 @@ def test_quiet_and_verbose_after_the_command(files: dict[str, Path], capsys) -> 
     assert "OK:" in capsys.readouterr().out
 
 
+DOCS = Path(__file__).resolve().parent.parent / "docs"
 DEFAULT = re.compile(r"\bdefault\b(?![_(])")
 
 
@@ -190,7 +191,9 @@ def _subparsers(p: argparse.ArgumentParser, name: str = "") -> dict[str, argpars
     return out
 
 
-@pytest.mark.parametrize("page", ["README.md", "docs/tools.md"])
+@pytest.mark.parametrize(
+    "page", ["README.md", *(f"docs/{p.name}" for p in sorted(DOCS.glob("*.md")))]
+)
 def test_the_documented_command_lines_are_true(page: str) -> None:
     """Every `commap X ...` line of the page's code blocks names a command and only its options;
     the README names every command."""
