@@ -48,9 +48,9 @@ CASES: dict[str, list[list[str]]] = {
         ["world", "--run-id", "a b"],
         ["world", "--record", "{taken}"],
     ],
-    "seeker": [["seeker", "--join-timeout", "0"]],
+    "seeker": [["seeker", "--join-timeout", "0"], ["seeker", "--cpu-latency", "x"]],
     "supporter": [["supporter", "--peer-timeout", "-1"]],
-    "demo": [["demo", "--timeout", "0"], ["demo", "--mode", "x"]],
+    "demo": [["demo", "--timeout", "0"], ["demo", "--mode", "x"], ["demo", "--cpu-latency", "-1"]],
     "credentials": [["credentials", "{dir}/creds"]],
     "run": [["run", "--encoder", "nope"], ["run", "--json", "{taken}"]],
     "experiment": [

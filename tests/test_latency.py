@@ -47,12 +47,12 @@ def test_the_request_holds_while_open_and_ends_with_it() -> None:
     assert current() == before
 
 
-def test_the_cli_reports_a_bad_request_and_exits_1() -> None:
+def test_the_cli_refuses_a_bad_value_as_a_usage_error() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "tools.cli", "seeker", "--cpu-latency", "-3", "--join-timeout", "1"],
         capture_output=True,
         text=True,
         timeout=60,
     )
-    assert out.returncode == 1
-    assert "--cpu-latency -3 must be in" in out.stderr
+    assert out.returncode == 64  # a bad option value (issue 24: one rule for usage errors)
+    assert "argument --cpu-latency: -3 must be in" in out.stderr

@@ -26,10 +26,23 @@ class LatencyError(Exception):
     """The CPU latency request could not be made (no such device, no permission)."""
 
 
+def _latency_us(text: str) -> int:
+    """``--cpu-latency``'s value, checked when parsed (a bad one is a usage error, exit 64)."""
+    try:
+        us = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a whole number of microseconds"
+        ) from None
+    if not 0 <= us <= MAX_LATENCY_US:
+        raise argparse.ArgumentTypeError(f"{us} must be in [0, {MAX_LATENCY_US}] microseconds")
+    return us
+
+
 def add_latency_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cpu-latency",
-        type=int,
+        type=_latency_us,
         metavar="US",
         default=None,
         help=f"hold a PM QoS request on {DEVICE} (0: idle CPUs poll instead of sleeping) "
