@@ -35,6 +35,7 @@ from ..cliutil import (
     check_output,
     check_output_dir,
     command,
+    count_int,
     positive_float,
     positive_int,
     progress,
@@ -394,7 +395,7 @@ def register(sub: Any) -> None:
         help="a directory for the images (a PNG per tick, <run>-tickNNNN.png); FILE.png: one "
         "picture (--tick T, else the last tick); FILE.gif: the animation of every tick alone",
     )
-    p.add_argument("--tick", type=int, help="only this tick (default: one PNG per tick)")
+    p.add_argument("--tick", type=count_int, help="only this tick (default: one PNG per tick)")
     p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick (DIR)")
     p.add_argument("--dpi", type=positive_int, default=90, help="resolution of the images")
     add_force_arg(p)
