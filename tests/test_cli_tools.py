@@ -341,3 +341,21 @@ def test_run_prints_no_cost_ratio_when_it_stops_short(tmp_path, capsys) -> None:
     line = next(x for x in capsys.readouterr().out.splitlines() if "accumulated cost" in x)
     cost, oracle, ratio = (float(line.split()[i]) for i in (2, 4, 6))
     assert ratio == pytest.approx(cost / oracle, abs=1e-3) and ratio >= 1
+
+
+def test_tables_count_the_unfinished_runs_and_the_table_blanks_them() -> None:
+    from tools.commands.episodes import format_table
+    from tools.experiments.experiment import SimResult, tables
+
+    def run(cost: float, reached: bool) -> dict:
+        return {"cost": cost, "steps": 9, "reached": reached, "paper_bits": 8, "payload_bytes": 1}
+
+    results = [
+        SimResult(0, {}, 2.0, {"FI": run(2.0, True), "AS": run(2.5, True), "U": run(3.0, True)}),
+        SimResult(1, {}, 2.0, {"FI": run(2.0, True), "AS": run(2.2, True), "U": run(1.5, False)}),
+    ]
+    tb = tables(results)
+    assert [tb["frameworks"][f]["unfinished"] for f in ("FI", "AS", "U")] == [0, 0, 1]
+    assert tb["frameworks"]["U"]["r_oracle"] < 1  # the partial cost: below the optimum
+    row = next(x for x in format_table(tb).splitlines() if x.strip().startswith("r_oracle"))
+    assert row.split()[1:] == ["1.000", "1.175", "-"]

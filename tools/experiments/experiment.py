@@ -260,6 +260,9 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
             "r_time": own["r_time"][col],
             "r_oracle": float(np.mean(c / oracle)),
             "reached": int(sum(r.runs[f]["reached"] for r in results)),
+            # runs stopped short of the goal: their cost (and so every ratio over them) is
+            # partial; the printed tables show none of those ratios (ratio_or_dash)
+            "unfinished": int(sum(not r.runs[f]["reached"] for r in results)),
             "mean_steps": float(np.mean([r.runs[f]["steps"] for r in results])),
             "paper_bits": int(sum(r.runs[f]["paper_bits"] for r in results)),
             "payload_bytes": int(sum(r.runs[f]["payload_bytes"] for r in results)),
