@@ -352,7 +352,7 @@ def test_tables_count_the_unfinished_runs_and_the_table_blanks_them() -> None:
 
     results = [
         SimResult(0, {}, 2.0, {"FI": run(2.0, True), "AS": run(2.5, True), "U": run(3.0, True)}),
-        SimResult(1, {}, 2.0, {"FI": run(2.0, True), "AS": run(2.2, True), "U": run(1.5, False)}),
+        SimResult(1, {}, 2.0, {"FI": run(2.0, True), "AS": run(2.2, True), "U": run(0.5, False)}),
     ]
     tb = tables(results)
     assert [tb["frameworks"][f]["unfinished"] for f in ("FI", "AS", "U")] == [0, 0, 1]
