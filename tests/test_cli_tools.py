@@ -127,6 +127,9 @@ def test_a_selection_is_read_by_every_tool(recorded, tmp_path, capsys, how) -> N
         code, text, err = run(capsys, *argv)
         assert code == 1 and err.count("\n") == 1 and "a selection of" in err, err
         assert "never started" not in err
+    assert run(capsys, "filter", out, tmp_path / "again.mcap", "--ticks", "0:3")[0] == 64
+    code, _, _ = run(capsys, "filter", out, tmp_path / "again.mcap", "--topics", "abstraction")
+    assert code == 0 and open_recording(tmp_path / "again.mcap").partial
     assert run(capsys, "list", "chunks", out)[0] == 0
     assert run(capsys, "cat", out, "--raw")[0] == 0
     assert len(source.messages) > len(docs)

@@ -29,7 +29,7 @@ from mcap.records import Message, Metadata
 
 from .grouping import ticks
 from .mcapio import RecordWriter
-from .model import Recording, RecordingError
+from .model import OptionError, Recording, RecordingError
 from .selection import FILTER_METADATA, TickRange, TimeRange, matches
 
 __all__ = ["EmptySelection", "Filtered", "filter_recording", "selected"]
@@ -54,8 +54,11 @@ def selected(
     times: TimeRange | None = None,
 ) -> set[int]:
     """The indexes of the messages of ``rec`` that the selection keeps (module docstring)."""
-    if span is not None:
-        rec.require_whole("--ticks")  # a selection's ticks cannot be rebuilt
+    if span is not None and rec.partial:  # a selection's ticks cannot be rebuilt
+        raise OptionError(
+            f"{rec.path} is {rec.selection_text()}: its ticks cannot be rebuilt, so --ticks "
+            "does not apply; filter the source by ticks, or this copy by --topics/--start/--end"
+        )
     run = ticks(rec) if span is not None else None
     last = len(run.ticks) if run is not None else 0
     keep = set()
