@@ -33,9 +33,9 @@ def _steps(method: str, ticks: int) -> list[float]:
     times: list[float] = []
     original = sup.on_path
 
-    def timed(payload: bytes) -> Any:
+    def timed(payload: bytes, seeker: int = 0) -> Any:
         t0 = time.perf_counter()
-        out = original(payload)
+        out = original(payload, seeker)
         times.append(time.perf_counter() - t0)
         return out
 

@@ -1,4 +1,10 @@
-"""The parameters both robots share for one run (sent by the world at the handshake)."""
+"""The parameters every robot of a run shares (sent by the world at the handshake).
+
+A run is a team: Seekers ``0..M-1`` and Supporters ``0..K-1`` (docs/protocol.md, "Teams"). The
+pair's fields (``seeker_start``, ``goal``, ``seeker_window``, ``supporter_route``) are robot 0's;
+``more_seekers`` and ``more_routes`` hold robots 1 and up, so a pair's config, and its Hello
+bytes, are what they were before teams.
+"""
 
 from __future__ import annotations
 
@@ -17,11 +23,21 @@ DEFAULT_METHOD = "paper"
 # the method the suite compares with the paper's (issue 12's candidate for the default)
 CANDIDATE_METHOD = "guarded"
 Cell = tuple[int, int]
+MAX_TEAM = 16  # robots of one role in a run (Seekers, and Supporters): bounds the Hello
+
+
+@dataclass(frozen=True, slots=True)
+class SeekerSpec:
+    """One Seeker of a team: where it starts, its goal and its window's side."""
+
+    start: Cell
+    goal: Cell
+    window: int
 
 
 @dataclass(frozen=True, slots=True)
 class RunConfig:
-    """What the Seeker and the Supporter both know before tick 0."""
+    """What every robot of the run knows before tick 0."""
 
     shape: tuple[int, int]
     mode: str  # "as" abstraction selection, "fi" fully informed, "u" uninformed
@@ -38,8 +54,12 @@ class RunConfig:
     codebook: Codebook
     walls: str = "measured"
     method: str = "paper"
+    more_seekers: tuple[SeekerSpec, ...] = ()  # Seekers 1..M-1
+    more_routes: tuple[tuple[Cell, ...], ...] = ()  # the routes of Supporters 1..K-1
 
     def __post_init__(self) -> None:
+        if len(self.more_seekers) >= MAX_TEAM or len(self.more_routes) >= MAX_TEAM:
+            raise ValueError(f"a run has at most {MAX_TEAM} Seekers and {MAX_TEAM} Supporters")
         if self.mode not in MODES:
             raise ValueError(f"mode {self.mode!r} is not one of {', '.join(MODES)}")
         if self.walls not in WALLS:
@@ -49,7 +69,39 @@ class RunConfig:
 
     @property
     def t_max(self) -> int:
+        """``T_B,max`` of Supporter 0 (the pair's); :meth:`helpers` for a team's tick."""
         return len(self.supporter_route)
+
+    @property
+    def seekers(self) -> tuple[SeekerSpec, ...]:
+        """Every Seeker, by index (0 is the pair's Seeker)."""
+        return (SeekerSpec(self.seeker_start, self.goal, self.seeker_window), *self.more_seekers)
+
+    @property
+    def routes(self) -> tuple[tuple[Cell, ...], ...]:
+        """Every Supporter's route, by index (0 is the pair's Supporter)."""
+        return (self.supporter_route, *self.more_routes)
+
+    @property
+    def supporters(self) -> int:
+        """How many Supporters take part: K, or none in U mode."""
+        return 0 if self.mode == "u" else len(self.routes)
+
+    @property
+    def team(self) -> bool:
+        """More than one Seeker or more than one Supporter: robots are named with an index."""
+        return bool(self.more_seekers or self.more_routes)
+
+    @property
+    def ticks_helped(self) -> int:
+        """The ticks in which at least one Supporter senses and sends (the longest route)."""
+        return max((len(r) for r in self.routes), default=0) if self.supporters else 0
+
+    def helpers(self, tick: int) -> tuple[int, ...]:
+        """The Supporters that sense and send at ``tick``: those whose route has not ended."""
+        if self.mode == "u":
+            return ()
+        return tuple(j for j, r in enumerate(self.routes) if tick < len(r))
 
     @property
     def active_codebook(self) -> Codebook:

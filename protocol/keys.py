@@ -15,6 +15,13 @@ commap/<run>/abort                     any → all       msgpack              Ab
 commap/<run>/report/<role>             robot → world   msgpack              Report
 =====================================  ==============  ===================  ========================
 
+In a team (more than one Seeker or Supporter; docs/protocol.md, "Teams") every robot is named by
+role and index, ``seeker/0``, ``supporter/1`` (:func:`robot`), and the per-robot keys carry that
+name: ``sense/seeker/1``, ``hello/supporter/2``, ``alive/...``, ``report/...``; the link keys
+name their ends: ``path/seeker/<i>`` (Seeker i to every Supporter), ``abstraction/supporter/<j>/
+seeker/<i>`` (one per link; every other Supporter subscribes to it too: its mirror of Seeker i
+needs it), ``move/seeker/<i>``. A pair keeps the keys above, byte for byte.
+
 Paths and abstractions carry no tick, so their publisher attaches one (:func:`tick_tag`, a Zenoh
 attachment outside the payload): a copy sent again after an outage is then told from the next
 tick's message, even when their bytes are equal.
@@ -43,6 +50,17 @@ def check_run_id(run_id: str) -> str:
     return run_id
 
 
+def robot(role: str, index: int, team: bool) -> str:
+    """A robot's name in keys and recordings: ``seeker/1`` in a team, the bare role in a pair."""
+    return f"{role}/{index}" if team else role
+
+
+def index_of(name: str) -> int:
+    """The index in a robot's name (``supporter/2`` → 2; a pair's bare role is index 0)."""
+    _, _, index = name.partition("/")
+    return int(index) if index.isdigit() else 0
+
+
 def hello(run: str, role: str) -> str:
     return f"{ROOT}/{run}/hello/{role}"
 
@@ -55,16 +73,27 @@ def sense(run: str, role: str) -> str:
     return f"{ROOT}/{run}/sense/{role}"
 
 
-def path(run: str) -> str:
-    return f"{ROOT}/{run}/path"
+def path(run: str, seeker: str | None = None) -> str:
+    """Seeker ``seeker``'s paths (a team's name, or None in a pair)."""
+    return f"{ROOT}/{run}/path" + (f"/{seeker}" if seeker else "")
 
 
-def abstraction(run: str) -> str:
-    return f"{ROOT}/{run}/abstraction"
+def abstraction(run: str, supporter: str | None = None, seeker: str | None = None) -> str:
+    """The link from ``supporter`` to ``seeker`` (team names, or both None in a pair)."""
+    return f"{ROOT}/{run}/abstraction" + (f"/{supporter}/{seeker}" if supporter else "")
 
 
-def move(run: str) -> str:
-    return f"{ROOT}/{run}/move"
+def move(run: str, seeker: str | None = None) -> str:
+    return f"{ROOT}/{run}/move" + (f"/{seeker}" if seeker else "")
+
+
+def kind_of(key: str) -> str:
+    """What a key carries: the segment after ``commap/<run>/`` (``path``, ``abstraction``, ...);
+    a key suffix (``abstraction/supporter/1/seeker/0``) is read the same way."""
+    parts = key.split("/")
+    if parts[0] == ROOT and len(parts) > 2:
+        parts = parts[2:]
+    return parts[0]
 
 
 def end(run: str) -> str:
@@ -84,7 +113,7 @@ BIT_PACKED_TOPICS = ("path", "abstraction")
 
 def encoding_of(key: str) -> str:
     """The MCAP ``message_encoding`` of the channel recording ``key``."""
-    return BITS_ENCODING if key.rsplit("/", 1)[-1] in BIT_PACKED_TOPICS else SIM_ENCODING
+    return BITS_ENCODING if kind_of(key) in BIT_PACKED_TOPICS else SIM_ENCODING
 
 
 # ---- the tick tag (a Zenoh attachment on path and abstraction; docs/protocol.md, "Outages") ----

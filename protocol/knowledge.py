@@ -135,6 +135,14 @@ class Knowledge:
                 np.concatenate([np.asarray(b, dtype=np.int64) for b in blocks])
             )
 
+    def mark_described(self, blocks: list[IndexArray]) -> None:
+        """Blocks that a row describes, whose row is not added: a cell alone in one becomes
+        known all the same (a team's Supporter mirrors the rows it cannot evaluate this way:
+        ``supporter.agent.SupporterAgent.on_peers``)."""
+        for b in blocks:
+            if b.size == 1:
+                self.known[b] = True
+
     @property
     def rows(self) -> Rows:
         """All rows so far, in the order they were added (extended by the rows added since the

@@ -19,12 +19,18 @@ Cell = tuple[int, int]
 
 
 class SeekerAgent:
-    def __init__(self, cfg: RunConfig) -> None:
+    """Seeker ``index`` of the run (0 in a pair): it plans alone toward its own goal and knows
+    nothing of the other Seekers (docs/protocol.md, "Teams")."""
+
+    def __init__(self, cfg: RunConfig, index: int = 0) -> None:
         incremental.load()  # the compiled planner, before the run rather than in its first tick
         self.cfg = cfg
-        self.model = SeekerModel(cfg)
+        self.index = index
+        me = cfg.seekers[index]
+        self.goal: Cell = me.goal
+        self.model = SeekerModel(cfg, index)
         self.decoder = Decoder()
-        self.position: Cell = cfg.seeker_start
+        self.position: Cell = me.start
         self.tick = -1
         self.estimate = np.full(cfg.shape[0] * cfg.shape[1], 0.5)
         self.plan: Plan | None = None
@@ -48,7 +54,7 @@ class SeekerAgent:
             cost = planning_cost(
                 self.estimate, k.fixed, self.cfg.a, self.cfg.epsilon, self.cfg.walls
             )
-            self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.cfg.goal)
+            self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.goal)
             self._fixed = k.fixed.copy()
         else:
             t = k.touched
@@ -76,7 +82,12 @@ class SeekerAgent:
 
     def on_abstraction(self, payload: bytes) -> None:
         """The Supporter's (θ, o) for this tick: add its rows, decode, replan."""
-        self.model.abstraction(self.tick, payload)
+        self.on_abstractions([(0, payload)])
+
+    def on_abstractions(self, got: list[tuple[int, bytes]]) -> None:
+        """This tick's (θ, o) of every Supporter, ``(index, payload)`` in index order: add
+        their rows (``SeekerModel.abstractions``), decode once, replan."""
+        self.model.abstractions(self.tick, got)
         self._replan()
 
     def next_move(self) -> int:

@@ -30,6 +30,39 @@ sigma = 3.33
 lambda0 = 0.001
 """
 
+# a team on the small maze: 2 Seekers, 3 Supporters (the third's route ends early)
+TEAM_SCENARIO = """
+name = "small-team"
+max_steps = 300
+[map]
+generator = "maze"
+size = 21
+seed = 3
+[[seeker]]
+start = [1, 1]
+goal = [19, 19]
+window = 3
+[[seeker]]
+start = [19, 1]
+goal = [1, 19]
+window = 3
+[[supporter]]
+start = [5, 10]
+route = "DDDDDDDDRRRRRRRR"
+window = 7
+[[supporter]]
+start = [15, 3]
+route = "RRRRRRRRRRRRUUUU"
+window = 7
+[[supporter]]
+start = [3, 3]
+route = "RRRRRRRR"
+window = 7
+[encoder]
+sigma = 3.33
+lambda0 = 0.001
+"""
+
 
 class Procs:
     """Processes started by a test; all killed by PID at the end, whatever happens."""

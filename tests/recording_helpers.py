@@ -20,7 +20,15 @@ from mcap.writer import CompressionType, Writer
 
 from protocol import keys, sim
 from tools.inprocess import InProcessRobots
-from world.episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from world.episode import (
+    Episode,
+    Exchange,
+    PairRobots,
+    Window,
+    fi_equivalent_bits,
+    lockstep,
+    run_config,
+)
 from world.mapsource import build_map
 from world.node import summary_metadata
 from world.recorder import Recorder
@@ -48,14 +56,14 @@ def small_scenario(tmp: Path) -> Scenario:
 FLUSH_TICKS = 20
 
 
-class _Recording:
+class _Recording(PairRobots):
     """Records what the world would: the Supporter's next Sense right after its abstraction."""
 
     def __init__(self, robots: InProcessRobots, rec: Recorder) -> None:
         self.robots, self.rec = robots, rec
         self.sensed_ahead = -1
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         r = self.rec
@@ -65,7 +73,7 @@ class _Recording:
         if supporter is not None and self.sensed_ahead != tick:
             sense = sim.Sense(tick, supporter.pos, tuple(supporter.values))
             r.record(keys.sense(RUN, "supporter"), sim.encode(sense))
-        ex = self.robots.step(tick, seeker, supporter)
+        ex = self.robots.step(tick, {0: seeker}, {} if supporter is None else {0: supporter}, {})
         if ex.path is not None and ex.abstraction is not None:
             r.record(keys.path(RUN), ex.path)
             r.record(keys.abstraction(RUN), ex.abstraction)

@@ -34,8 +34,8 @@ def _bits_per_message(scen, mode) -> list[int]:
     assert robots.supporter is not None
     original = robots.supporter.on_path
 
-    def spy(payload: bytes):
-        sent = original(payload)
+    def spy(payload: bytes, seeker: int = 0):
+        sent = original(payload, seeker)
         bits.append(sent.bits)  # what the Supporter says it sent
         return sent
 
@@ -104,10 +104,14 @@ def test_sense_ahead_only_for_a_tick_that_surely_comes() -> None:
     whatever the Seeker's move, and the Supporter still senses then."""
     scen = load_scenario("realistic")
     cfg = run_config(scen, "as")
-    far = (cfg.goal[0] - 3, cfg.goal[1] - 3)
+    g = cfg.goal
+    far = [((g[0] - 3, g[1] - 3), g)]
     assert sense_ahead(cfg, 5, far, scen.max_steps) == 6
-    for next_to_goal in ((cfg.goal[0] - 1, cfg.goal[1]), (cfg.goal[0], cfg.goal[1] + 1)):
-        assert sense_ahead(cfg, 5, next_to_goal, scen.max_steps) is None  # the move may end it
+    for next_to_goal in ((g[0] - 1, g[1]), (g[0], g[1] + 1)):
+        near = [(next_to_goal, g)]
+        assert sense_ahead(cfg, 5, near, scen.max_steps) is None  # the move may end it
+        # a team's tick comes while one Seeker still going is far from its goal
+        assert sense_ahead(cfg, 5, [*near, *far], scen.max_steps) == 6
     assert sense_ahead(cfg, cfg.t_max - 2, far, scen.max_steps) == cfg.t_max - 1
     assert sense_ahead(cfg, cfg.t_max - 1, far, scen.max_steps) is None  # the route has ended
     assert sense_ahead(cfg, 5, far, 6) is None  # tick 6 is past the step cap

@@ -47,19 +47,20 @@ def _run(
     cfg = run_config(scen, mode)
     seen: list[Seen] = []
     sent: list[Sent] = []
-    on_path, on_abstraction = SupporterAgent.on_path, SeekerAgent.on_abstraction
+    on_path, on_abstractions = SupporterAgent.on_path, SeekerAgent.on_abstractions
 
-    def spy_path(self: SupporterAgent, payload: bytes) -> Sent:
-        out = on_path(self, payload)
+    def spy_path(self: SupporterAgent, payload: bytes, seeker: int = 0) -> Sent:
+        out = on_path(self, payload, seeker)
         sent.append(out)
         return out
 
-    def spy_abstraction(self: SeekerAgent, payload: bytes) -> Any:
+    def spy_abstractions(self: SeekerAgent, got: list[tuple[int, bytes]]) -> Any:
+        ((_, payload),) = got  # a pair: one Supporter
         seen.append(Seen(self.tick, self.knowledge.known.copy(), payload))
-        return on_abstraction(self, payload)
+        return on_abstractions(self, got)
 
     monkeypatch.setattr(SupporterAgent, "on_path", spy_path)
-    monkeypatch.setattr(SeekerAgent, "on_abstraction", spy_abstraction)
+    monkeypatch.setattr(SeekerAgent, "on_abstractions", spy_abstractions)
     ep = lockstep(scen, cfg, InProcessRobots(cfg))
     assert len(seen) == len(sent) == ROUTE_TICKS
     for s, out in zip(seen, sent, strict=True):

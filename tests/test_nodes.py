@@ -19,11 +19,11 @@ from seeker.node import SeekerNode
 from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
 from tools.inprocess import run_episode
-from world.episode import Exchange, Window, lockstep, run_config
+from world.episode import Exchange, PairRobots, Window, lockstep, run_config
 from world.scenario import Scenario, load_scenario
 
 
-class NodeRobots:
+class NodeRobots(PairRobots):
     """The lockstep's robots as the two nodes, fed in a chosen order; with the Sense first, the
     Supporter's node gets ``idle_steps`` calls of idle work (None: until it has none left).
 
@@ -51,13 +51,13 @@ class NodeRobots:
                 break
             self.idle_calls += 1
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
             (out,) = self.seeker.on_message("sense/seeker", sense)
-            return Exchange(None, None, sim.decode(out[1]).move)
+            return Exchange.of_pair(None, None, sim.decode(out[1]).move)
         theirs = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
         if self.sense_first and self.sensed_ahead != tick:
             assert self.supporter.on_message("sense/supporter", theirs) == []
@@ -82,7 +82,7 @@ class NodeRobots:
             self.sensed_ahead = tick + 1
             self._idle()  # the Supporter speculates while the Seeker decodes and moves
         ((topic, move),) = self.seeker.on_message("abstraction", abstraction)
-        return Exchange(path, abstraction, sim.decode(move).move)
+        return Exchange.of_pair(path, abstraction, sim.decode(move).move)
 
 
 def assert_same_knowledge(a: Knowledge, b: Knowledge) -> None:
@@ -146,10 +146,10 @@ def _solves_in_on_path(
     cfg = run_config(scen, "as")
     robots = NodeRobots(cfg, True, idle_steps)
 
-    def on_path(self, payload):
+    def on_path(self, payload, seeker=0):
         inside[0] = self is robots.supporter.agent  # not the twin that checks it
         try:
-            return real_on_path(self, payload)
+            return real_on_path(self, payload, seeker)
         finally:
             inside[0] = False
 

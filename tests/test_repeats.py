@@ -15,7 +15,7 @@ from seeker.node import SeekerNode
 from supporter.agent import SupporterAgent
 from supporter.node import SupporterNode
 from tools.inprocess import run_episode
-from world.episode import Exchange, Window, lockstep, run_config
+from world.episode import Exchange, PairRobots, Window, lockstep, run_config
 from world.mapsource import build_map
 from world.scenario import Scenario, load_scenario
 
@@ -23,7 +23,7 @@ from .procs import SMALL_SCENARIO
 from .test_nodes import assert_same_knowledge
 
 
-class RepeatingRobots:
+class RepeatingRobots(PairRobots):
     """The nodes, with the world sending each tick's Senses twice and every robot message
     delivered twice (the second copy after the first has been answered)."""
 
@@ -31,14 +31,14 @@ class RepeatingRobots:
         self.seeker, self.supporter = SeekerNode(cfg), SupporterNode(cfg)
         self.twin = SupporterAgent(cfg)
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         sense = sim.encode(sim.Sense(tick, seeker.pos, tuple(seeker.values)))
         if supporter is None:
             (out,) = self.seeker.on_message("sense/seeker", sense)
             assert self.seeker.on_message("sense/seeker", sense) == [out]  # the same Move again
-            return Exchange(None, None, sim.decode(out[1]).move)
+            return Exchange.of_pair(None, None, sim.decode(out[1]).move)
         theirs = sim.encode(sim.Sense(tick, supporter.pos, tuple(supporter.values)))
         assert self.supporter.on_message("sense/supporter", theirs) == []
         assert self.supporter.on_message("sense/supporter", theirs) == []  # waiting: dropped
@@ -65,7 +65,7 @@ class RepeatingRobots:
             assert self.seeker.on_message("abstraction", self.last, tick - 1) == []
             assert self.supporter.on_message("path", self.last_path, tick - 1) == []
         self.last, self.last_path = abstraction, path
-        return Exchange(path, abstraction, sim.decode(move).move)
+        return Exchange.of_pair(path, abstraction, sim.decode(move).move)
 
 
 @pytest.fixture(scope="module")

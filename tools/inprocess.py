@@ -15,39 +15,80 @@ from world.scenario import Scenario
 
 
 class InProcessRobots:
-    """Both agents in this process, exchanging the encoded bytes directly."""
+    """Every agent in this process, exchanging the encoded bytes directly, in the tick's order
+    (docs/protocol.md, "Teams"): every Seeker senses and plans; every Supporter chooses, for each
+    Seeker, against that Seeker's knowledge at the tick's start; the abstractions reach every
+    Supporter's mirror and every Seeker in Supporter index order; the Seekers move."""
 
     def __init__(self, cfg: RunConfig, share_decoder: bool = True) -> None:
-        self.seeker = SeekerAgent(cfg)
-        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
-        if self.supporter is not None and share_decoder:
-            # one content-keyed cache for both decoders: the Seeker's decode after θ* is the
+        self.cfg = cfg
+        self.seekers = [SeekerAgent(cfg, i) for i in range(len(cfg.seekers))]
+        self.supporters = [SupporterAgent(cfg, j) for j in range(cfg.supporters)]
+        if share_decoder:
+            # one content-keyed cache for every decoder: the Seeker's decode after θ* is the
             # Supporter's decode of that candidate, so it is a cache hit (same results, less
-            # time). Two processes cannot share it: share_decoder=False is their computation.
-            self.supporter.decoder = self.seeker.decoder
+            # time). Processes cannot share it: share_decoder=False is their computation.
+            for sup in self.supporters:
+                sup.decoder = self.seekers[0].decoder
+            for sk in self.seekers[1:]:
+                sk.decoder = self.seekers[0].decoder
+
+    @property
+    def seeker(self) -> SeekerAgent:
+        """Seeker 0 (the pair's)."""
+        return self.seekers[0]
+
+    @property
+    def supporter(self) -> SupporterAgent | None:
+        """Supporter 0 (the pair's), None in U mode."""
+        return self.supporters[0] if self.supporters else None
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window] | None = None,
     ) -> Exchange:
         """One tick, in order (``ahead`` is of no use to one thread)."""
-        path = self.seeker.on_sense(tick, seeker.pos, seeker.values)
-        payload = None
-        if supporter is not None and self.supporter is not None:
-            self.supporter.on_sense(tick, supporter.pos, supporter.values)
-            payload = self.supporter.on_path(path).payload
-            self.seeker.on_abstraction(payload)
-        return Exchange(path if supporter is not None else None, payload, self.seeker.next_move())
+        paths = {i: self.seekers[i].on_sense(tick, w.pos, w.values) for i, w in seekers.items()}
+        got: dict[tuple[int, int], bytes] = {}
+        if supporters:
+            for j, w in sorted(supporters.items()):
+                self.supporters[j].on_sense(tick, w.pos, w.values)
+            for i in sorted(seekers):
+                for j in sorted(supporters):
+                    got[(j, i)] = self.supporters[j].on_path(paths[i], i).payload
+                if len(supporters) > 1:
+                    for j in sorted(supporters):
+                        peers = {k: got[(k, i)] for k in sorted(supporters) if k != j}
+                        self.supporters[j].on_peers(i, peers)
+                self.seekers[i].on_abstractions([(j, got[(j, i)]) for j in sorted(supporters)])
+        return Exchange(
+            paths if supporters else {},
+            got,
+            {i: self.seekers[i].next_move() for i in sorted(seekers)},
+        )
 
 
 def run_episode(scen: Scenario, mode: str = "as", share_decoder: bool = True) -> Episode:
     """One episode in this process (``share_decoder``: see :class:`InProcessRobots`)."""
     cfg = run_config(scen, mode)
     ep = lockstep(scen, cfg, InProcessRobots(cfg, share_decoder))
-    ep.oracle_cost = oracle_cost(scen)
+    for run, best in zip(ep.seekers, oracle_costs(scen), strict=True):
+        run.oracle_cost = best
+    ep.oracle_cost = sum(r.oracle_cost for r in ep.seekers)
     return ep
 
 
 def oracle_cost(scen: Scenario) -> float:
-    """Cost of the optimal path on the true map: the lower bound of every framework."""
+    """Cost of the optimal paths on the true map (summed over a team's Seekers): the lower
+    bound of every framework."""
+    return sum(oracle_costs(scen))
+
+
+def oracle_costs(scen: Scenario) -> list[float]:
+    """Each Seeker's optimal cost on the true map."""
     truth = np.asarray(build_map(scen.map))
-    return plan(cell_cost(truth, scen.a, scen.epsilon), scen.seeker_start, scen.goal).cost
+    cost = cell_cost(truth, scen.a, scen.epsilon)
+    return [plan(cost, s.start, s.goal).cost for s in scen.seekers]

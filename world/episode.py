@@ -46,33 +46,109 @@ class Window:
 
 @dataclass(frozen=True, slots=True)
 class Exchange:
-    """The bytes of one tick: the Seeker's path and the Supporter's abstraction (if any), and
-    the Seeker's move."""
+    """The bytes of one tick: each Seeker's path (by Seeker index; none in a tick no Supporter
+    senses), each link's abstraction (by ``(supporter, seeker)``) and each Seeker's move."""
 
-    path: bytes | None
-    abstraction: bytes | None
-    move: int
+    paths: dict[int, bytes]
+    abstractions: dict[tuple[int, int], bytes]
+    moves: dict[int, int]
+
+    @staticmethod
+    def of_pair(path: bytes | None, abstraction: bytes | None, move: int) -> Exchange:
+        """A pair's tick: Seeker 0's path and move, the one link's abstraction (or none)."""
+        return Exchange(
+            {} if path is None else {0: path},
+            {} if abstraction is None else {(0, 0): abstraction},
+            {0: move},
+        )
+
+    @property
+    def path(self) -> bytes | None:
+        """Seeker 0's path (a pair's)."""
+        return self.paths.get(0)
+
+    @property
+    def abstraction(self) -> bytes | None:
+        """The abstraction of link (0, 0) (a pair's)."""
+        return self.abstractions.get((0, 0))
+
+    @property
+    def move(self) -> int:
+        return self.moves[0]
+
+
+class PairRobots:
+    """The :class:`Robots` of a pair written pair-shaped: ``pair_step(tick, seeker, supporter,
+    ahead)`` with Supporter 0's windows (None when it does not sense) returns the tick's
+    :class:`Exchange`. For test doubles that drive the nodes of a pair directly."""
+
+    def pair_step(
+        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None
+    ) -> Exchange:
+        raise NotImplementedError
+
+    def step(
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window],
+    ) -> Exchange:
+        return self.pair_step(tick, seekers[0], supporters.get(0), ahead.get(0))
 
 
 class Robots(Protocol):
-    """What the loop needs from the two robots, however they are reached."""
+    """What the loop needs from the robots, however they are reached."""
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window],
     ) -> Exchange:
-        """Hand both robots their windows (``supporter`` is None once its route has ended or in
-        U mode) and return what they exchanged and the Seeker's move.
+        """Hand every Seeker still going and every Supporter that senses at ``tick`` (none in U
+        mode, none once its route has ended) their windows, by index; return what they
+        exchanged and the Seekers' moves.
 
-        ``ahead`` is the Supporter's window of tick ``tick + 1`` when that tick surely comes
-        (:func:`sense_ahead`): robots that run concurrently may hand it over as soon as the
-        Supporter has answered (the world's Zenoh node does); the next call repeats it as
-        ``supporter``."""
+        ``ahead`` holds the Supporters' windows of tick ``tick + 1`` when that tick surely comes
+        (:func:`sense_ahead`): robots that run concurrently may hand one over as soon as its
+        Supporter has answered (the world's Zenoh node does); the next call repeats it."""
         ...
 
 
 @dataclass
+class SeekerRun:
+    """One Seeker's part of an episode."""
+
+    trail: list[Cell]
+    reached: bool = False
+    steps: int = 0  # its moves (the tick it reached its goal + 1, or the episode's length)
+    cost: float = 0.0
+    oracle_cost: float = 0.0  # filled in by whoever can plan on the truth (tools)
+    infeasible: int = 0
+
+
+@dataclass
+class LinkStats:
+    """What one link (Supporter j → Seeker i) carried: the law's bits and the payloads."""
+
+    paper_bits: int = 0  # Σ n_θ
+    payload_bytes: int = 0  # Σ ceil(n_θ / 8)
+    messages: int = 0
+    thetas: list[int] = field(default_factory=list)
+
+
+@dataclass
 class Episode:
-    """The outcome of one episode, with the per-tick trace used by determinism checks."""
+    """The outcome of one episode, with the per-tick trace used by determinism checks.
+
+    The top-level figures are the team's: ``reached`` when every Seeker reached its goal,
+    ``steps`` the ticks run, ``cost`` (and ``oracle_cost``) summed over the Seekers, the bits
+    summed over the links; ``seekers`` and ``links`` hold each robot's and each link's part.
+    ``trail`` is Seeker 0's; ``thetas`` and ``payloads`` every abstraction, tick by tick, Seeker
+    by Seeker, Supporter by Supporter. For a pair these are the pair's figures.
+    """
 
     mode: str
     reached: bool = False
@@ -89,6 +165,8 @@ class Episode:
     payloads: list[bytes] = field(default_factory=list)
     tick_seconds: list[float] = field(default_factory=list)  # wall time of each robots.step
     infeasible: int = 0  # cells entered whose true value is above ε (a wall driven through)
+    seekers: list[SeekerRun] = field(default_factory=list)
+    links: dict[tuple[int, int], LinkStats] = field(default_factory=dict)
 
     @property
     def outcome(self) -> str:
@@ -115,15 +193,16 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
         )
     if scen.method != "paper":  # not sending must always be a choice (supporter.route_aware)
         codebook = with_nothing(codebook)
-    for what, cell in (("seeker.start", scen.seeker_start), ("seeker.goal", scen.goal)):
-        if truth[cell] > scen.epsilon:
-            raise ScenarioError(
-                f"{scen.source}: {what} {list(cell)} is on an infeasible cell (x = {truth[cell]:.3f} > "
-                f"epsilon = {scen.epsilon}); move it to a free cell"
-            )
-    check_reachable(
-        feasible_components(scen.map, scen.epsilon), scen.seeker_start, scen.goal, scen.source
-    )
+    comps = feasible_components(scen.map, scen.epsilon)
+    for i, sk in enumerate(scen.seekers):
+        name = "seeker" if not scen.team else f"seeker[{i}]"
+        for what, cell in ((f"{name}.start", sk.start), (f"{name}.goal", sk.goal)):
+            if truth[cell] > scen.epsilon:
+                raise ScenarioError(
+                    f"{scen.source}: {what} {list(cell)} is on an infeasible cell (x = "
+                    f"{truth[cell]:.3f} > epsilon = {scen.epsilon}); move it to a free cell"
+                )
+        check_reachable(comps, sk.start, sk.goal, scen.source)
     return RunConfig(
         shape=(int(truth.shape[0]), int(truth.shape[1])),
         mode=mode,
@@ -140,83 +219,146 @@ def run_config(scen: Scenario, mode: str) -> RunConfig:
         codebook=codebook,
         walls=scen.walls,
         method=scen.method,
+        more_seekers=scen.more_seekers,
+        more_routes=scen.more_routes,
     )
 
 
-def supporter_window(cfg: RunConfig, truth: FloatArray, tick: int) -> Window | None:
-    """What the Supporter senses at ``tick`` (``truth`` flat): its route alone decides where it
-    is, so this is known before the tick starts. None in U mode and once the route has ended."""
-    if cfg.mode == "u" or tick >= cfg.t_max:
+def supporter_window(
+    cfg: RunConfig, truth: FloatArray, tick: int, supporter: int = 0
+) -> Window | None:
+    """What Supporter ``supporter`` senses at ``tick`` (``truth`` flat): its route alone decides
+    where it is, so this is known before the tick starts. None in U mode and once its route has
+    ended."""
+    route = cfg.routes[supporter]
+    if cfg.mode == "u" or tick >= len(route):
         return None
-    pos = cfg.supporter_route[tick]
+    pos = route[tick]
     return Window(pos, truth[window_cells(pos, cfg.supporter_window, cfg.shape)])
 
 
-def sense_ahead(cfg: RunConfig, tick: int, seeker: Cell, max_steps: int) -> int | None:
-    """The tick whose Supporter Sense may go out as soon as tick ``tick`` is answered: ``tick + 1``
-    if that tick surely comes and the Supporter senses in it, else None.
+def sense_ahead(
+    cfg: RunConfig, tick: int, seekers: list[tuple[Cell, Cell]], max_steps: int, supporter: int = 0
+) -> int | None:
+    """The tick whose Sense for Supporter ``supporter`` may go out as soon as tick ``tick`` is
+    answered: ``tick + 1`` if that tick surely comes and the Supporter senses in it, else None.
 
-    Tick t may be the last when the Seeker (at ``seeker`` during tick t) is next to its goal or
-    t+1 is the step cap; a Sense is never sent for a tick that does not come.
+    ``seekers``: (position during tick t, goal) of every Seeker still going. Tick t may be the
+    last when each of them is next to its goal (a goal next to a Seeker is always reached in
+    that tick: its one-move path is strictly cheapest) or t+1 is the step cap; a Sense is never
+    sent for a tick that does not come.
     """
     nxt = tick + 1
-    near_goal = abs(seeker[0] - cfg.goal[0]) + abs(seeker[1] - cfg.goal[1]) <= 1
-    if cfg.mode == "u" or nxt >= min(cfg.t_max, max_steps) or near_goal:
+    far = any(_dist(p, g) > 1 for p, g in seekers)
+    if cfg.mode == "u" or nxt >= min(len(cfg.routes[supporter]), max_steps) or not far:
         return None
     return nxt
 
 
+def _dist(a: Cell, b: Cell) -> int:
+    return abs(a[0] - b[0]) + abs(a[1] - b[1])
+
+
 def lockstep(scen: Scenario, cfg: RunConfig, robots: Robots) -> Episode:
-    """Run one episode tick by tick (DESIGN.md §3).
+    """Run one episode tick by tick (DESIGN.md §3; a team's tick: docs/protocol.md, "Teams").
 
     Every figure is recomputed here from the bytes the robots exchanged: θ and ``n_θ`` by the
-    normative decoding side (:class:`protocol.link.SeekerModel`), path bits from the Path.
+    normative decoding side (:class:`protocol.link.SeekerModel`, one per Seeker), path bits
+    from the Paths. A Seeker that reaches its goal leaves the run; the episode ends when every
+    Seeker has, or at ``max_steps``.
     """
     truth = np.asarray(build_map(scen.map))
     flat = truth.ravel()
     true_cost = cell_cost(truth, scen.a, scen.epsilon)
-    ep = Episode(mode=cfg.mode, trail=[scen.seeker_start])
-    model = SeekerModel(cfg)
-    pos = scen.seeker_start
+    specs = cfg.seekers
+    runs = [SeekerRun(trail=[s.start]) for s in specs]
+    ep = Episode(mode=cfg.mode, trail=runs[0].trail, seekers=runs)
+    models = [SeekerModel(cfg, i) for i in range(len(specs))]
+    pos = [s.start for s in specs]
+    going = list(range(len(specs)))
     for tick in range(scen.max_steps):
-        cells = window_cells(pos, scen.seeker_window, cfg.shape)
-        bwin = supporter_window(cfg, flat, tick)
-        nxt = sense_ahead(cfg, tick, pos, scen.max_steps)
-        ahead = None if nxt is None else supporter_window(cfg, flat, nxt)
+        wins = {
+            i: Window(pos[i], flat[window_cells(pos[i], specs[i].window, cfg.shape)]) for i in going
+        }
+        helpers = cfg.helpers(tick)
+        bwins = {j: w for j in helpers if (w := supporter_window(cfg, flat, tick, j)) is not None}
+        ahead: dict[int, Window] = {}
+        for j in range(cfg.supporters):
+            nxt = sense_ahead(
+                cfg, tick, [(pos[i], specs[i].goal) for i in going], scen.max_steps, j
+            )
+            if nxt is not None and (w := supporter_window(cfg, flat, nxt, j)) is not None:
+                ahead[j] = w
         t0 = time.perf_counter()
-        ex = robots.step(tick, Window(pos, flat[cells]), bwin, ahead)
+        ex = robots.step(tick, wins, bwins, ahead)
         ep.tick_seconds.append(time.perf_counter() - t0)
-        model.seeker_at(pos)
-        if bwin is not None:
-            if ex.path is None or ex.abstraction is None:
-                raise RuntimeError(f"tick {tick}: the robots exchanged no path or no abstraction")
-            path = decode_path(ex.path, cfg.shape)
-            if path.start != pos:
+        for i in going:
+            _account(ep, models[i], cfg, tick, i, pos[i], helpers, ex)
+            run = runs[i]
+            move = ex.moves.get(i)
+            if move is None or not 0 <= move < len(MOVES):
+                raise DecodeError(f"tick {tick}: seeker {i}'s move {move} is not one of 0..3")
+            dr, dc = MOVES[move]
+            p = (pos[i][0] + dr, pos[i][1] + dc)
+            if not (0 <= p[0] < cfg.shape[0] and 0 <= p[1] < cfg.shape[1]):
+                raise DecodeError(f"tick {tick}: seeker {i}'s move leaves the map at {p}")
+            if _dist(pos[i], specs[i].goal) == 1 and p != specs[i].goal:
                 raise DecodeError(
-                    f"tick {tick}: the Seeker's path starts at {path.start}, not at {pos}"
+                    f"tick {tick}: seeker {i} is next to its goal {list(specs[i].goal)} but moved "
+                    f"to {list(p)}; a Seeker next to its goal takes that step"
                 )
-            ep.path_bits += path_bits(path, cfg.shape)
-            ep.path_bytes += len(ex.path)
-            got = model.abstraction(tick, ex.abstraction)
-            ep.paper_bits += got.bits
-            ep.payload_bytes += len(ex.abstraction)
-            ep.messages += 1
-            ep.thetas.append(got.theta)
-            ep.payloads.append(ex.abstraction)
-        if not 0 <= ex.move < len(MOVES):
-            raise DecodeError(f"tick {tick}: move {ex.move} is not one of 0..3")
-        dr, dc = MOVES[ex.move]
-        pos = (pos[0] + dr, pos[1] + dc)
-        if not (0 <= pos[0] < cfg.shape[0] and 0 <= pos[1] < cfg.shape[1]):
-            raise DecodeError(f"tick {tick}: the Seeker's move leaves the map at {pos}")
-        ep.trail.append(pos)
-        ep.cost += float(true_cost[pos])
-        ep.infeasible += int(truth[pos] > scen.epsilon)
+            pos[i] = p
+            run.trail.append(p)
+            run.cost += float(true_cost[p])
+            run.infeasible += int(truth[p] > scen.epsilon)
+            run.steps = tick + 1
+            run.reached = p == specs[i].goal
+        going = [i for i in going if not runs[i].reached]
         ep.steps = tick + 1
-        if pos == scen.goal:
-            ep.reached = True
+        if not going:
             break
+    ep.reached = all(r.reached for r in runs)
+    ep.cost = sum(r.cost for r in runs)
+    ep.infeasible = sum(r.infeasible for r in runs)
     return ep
+
+
+def _account(
+    ep: Episode,
+    model: SeekerModel,
+    cfg: RunConfig,
+    tick: int,
+    i: int,
+    pos: Cell,
+    helpers: tuple[int, ...],
+    ex: Exchange,
+) -> None:
+    """Seeker ``i``'s share of tick ``tick``: its measurement, its path, every link to it."""
+    model.seeker_at(pos)
+    if not helpers:
+        return
+    payload = ex.paths.get(i)
+    got = [(j, ex.abstractions.get((j, i))) for j in helpers]
+    if payload is None or any(p is None for _, p in got):
+        raise RuntimeError(f"tick {tick}: seeker {i} exchanged no path or lacks an abstraction")
+    path = decode_path(payload, cfg.shape)
+    if path.start != pos:
+        raise DecodeError(f"tick {tick}: seeker {i}'s path starts at {path.start}, not at {pos}")
+    ep.path_bits += path_bits(path, cfg.shape)
+    ep.path_bytes += len(payload)
+    received = model.abstractions(tick, [(j, p) for j, p in got if p is not None])
+    for (j, p), r in zip(got, received, strict=True):
+        assert p is not None
+        link = ep.links.setdefault((j, i), LinkStats())
+        link.paper_bits += r.bits
+        link.payload_bytes += len(p)
+        link.messages += 1
+        link.thetas.append(r.theta)
+        ep.paper_bits += r.bits
+        ep.payload_bytes += len(p)
+        ep.messages += 1
+        ep.thetas.append(r.theta)
+        ep.payloads.append(p)
 
 
 def fi_equivalent_bits(cfg: RunConfig, trail: list[Cell], ticks: int) -> int:

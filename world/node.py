@@ -38,7 +38,15 @@ from protocol import keys, sim
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
-from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from .episode import (
+    Episode,
+    Exchange,
+    PairRobots,
+    Window,
+    fi_equivalent_bits,
+    lockstep,
+    run_config,
+)
 from .errors import JoinTimeout, PeerLost, RecordingFailed
 from .mapsource import build_map
 from .recorder import Recorder
@@ -71,7 +79,7 @@ def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
     return put
 
 
-class ZenohRobots:
+class ZenohRobots(PairRobots):
     """The :class:`world.episode.Robots` of a distributed run."""
 
     def __init__(
@@ -307,7 +315,7 @@ class ZenohRobots:
         self._publish(keys.sense(self.run, "supporter"), sense)
         self.sensed_ahead, self.ahead = nxt, sense
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         t0 = time.monotonic()
@@ -339,7 +347,9 @@ class ZenohRobots:
             )
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange(got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move)
+        return Exchange.of_pair(
+            got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move
+        )
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
         """Tell the robots the episode ended and collect their TCP reports (bounded).

@@ -18,13 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from protocol.codebook import DEFAULT_CODEBOOK
-from protocol.config import DEFAULT_METHOD, METHODS, WALLS
+from protocol.config import DEFAULT_METHOD, MAX_TEAM, METHODS, WALLS, SeekerSpec
 
 from .errors import ScenarioError
 from .routes import family_route, route_from_moves
 
 Cell = tuple[int, int]
-BUILTIN = ("realistic", "maze")
+BUILTIN = ("realistic", "maze", "team")
 MAX_STEPS_LIMIT = 1_000_000
 VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints", "scen")
 # The keys of [map]; any other key is a generator option (see world/realistic.py, world/maps.maze).
@@ -54,6 +54,8 @@ KEYS: dict[str, tuple[str, ...]] = {
     "planner": ("a", "epsilon", "walls"),
     "encoder": ("sigma", "n_m", "codebook", "lambda0", "method"),
 }
+# sections that may also be arrays of tables, one per robot (a team: ``[[seeker]]``)
+ROBOT_SECTIONS = ("seeker", "supporter")
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,11 +98,28 @@ class Scenario:
     seed: int = 0
     vary: str = "none"  # what an experiment varies between simulations
     source: str = "<memory>"
+    # a team (docs/protocol.md, "Teams"): Seekers 1.. and the routes of Supporters 1..
+    more_seekers: tuple[SeekerSpec, ...] = ()
+    more_routes: tuple[tuple[Cell, ...], ...] = ()
 
     @property
     def t_max(self) -> int:
-        """``T_B,max``: the ticks during which the Supporter senses and sends."""
+        """``T_B,max``: the ticks during which the Supporter (0) senses and sends."""
         return len(self.supporter_route)
+
+    @property
+    def seekers(self) -> tuple[SeekerSpec, ...]:
+        """Every Seeker, by index (0 is the pair's)."""
+        return (SeekerSpec(self.seeker_start, self.goal, self.seeker_window), *self.more_seekers)
+
+    @property
+    def routes(self) -> tuple[tuple[Cell, ...], ...]:
+        """Every Supporter's route, by index (0 is the pair's)."""
+        return (self.supporter_route, *self.more_routes)
+
+    @property
+    def team(self) -> bool:
+        return bool(self.more_seekers or self.more_routes)
 
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
@@ -135,7 +154,19 @@ def check_keys(doc: dict[str, Any]) -> None:
     """Unknown sections and keys, and numbers that are NaN or infinite, are errors (:data:`KEYS`)."""
     sections = [k for k in KEYS if k]
     for key, value in doc.items():
-        if isinstance(value, dict):
+        if key in ROBOT_SECTIONS and isinstance(value, list):
+            if not 1 <= len(value) <= MAX_TEAM or not all(isinstance(v, dict) for v in value):
+                raise ScenarioError(
+                    f"[[{key}]] must be 1 to {MAX_TEAM} tables, one per robot; got {len(value)} items"
+                )
+            for i, table in enumerate(value):
+                for k, v in table.items():
+                    if k not in KEYS[key]:
+                        raise ScenarioError(
+                            f"unknown key {key}[{i}].{k}{_near(k, list(KEYS[key]))}"
+                        )
+                    _finite(v, f"{key}[{i}].{k}")
+        elif isinstance(value, dict):
             if key not in KEYS or not key:
                 raise ScenarioError(f"unknown section [{key}]{_near(key, sections)}")
             for k, v in value.items():
@@ -162,8 +193,9 @@ def scenario_from_dict(
     try:
         check_keys(doc)
         m = doc.get("map", {})
-        sk = doc.get("seeker", {})
-        sp = doc.get("supporter", {})
+        seekers = _robots(doc, "seeker")
+        supporters = _robots(doc, "supporter")
+        sk, sp = seekers[0], supporters[0]
         pl = doc.get("planner", {})
         en = doc.get("encoder", {})
         mapspec = _mapspec(m, base, doc.get("seed", 0))
@@ -199,7 +231,52 @@ def scenario_from_dict(
         and not Path(scen.codebook).is_absolute()
     ):
         scen = scen.replace(codebook=str(base / scen.codebook))
-    return _with_route(scen, route_spec, t_max)
+    scen = _with_route(scen, route_spec, t_max)
+    if len(seekers) == 1 and len(supporters) == 1:
+        return scen
+    return _team(scen, seekers, supporters)
+
+
+def _robots(doc: dict[str, Any], role: str) -> list[dict[str, Any]]:
+    """The tables of every robot of ``role``: ``[role]`` is one, ``[[role]]`` one per robot."""
+    v = doc.get(role, {})
+    return v if isinstance(v, list) else [v]
+
+
+def _team(
+    scen: Scenario, seekers: list[dict[str, Any]], supporters: list[dict[str, Any]]
+) -> Scenario:
+    """``scen`` (robot 0 of each role, parsed) with Seekers and Supporters 1.. added. Every
+    Supporter shares robot 0's window: the codebook is over that window."""
+    more = []
+    try:
+        for i, sk in enumerate(seekers[1:], 1):
+            where = f"seeker[{i}]"
+            more.append(
+                SeekerSpec(
+                    _cell(sk, "start", where),
+                    _cell(sk, "goal", where),
+                    _get(sk, "window", int, where, scen.seeker_window),
+                )
+            )
+        routes = []
+        for j, sp in enumerate(supporters[1:], 1):
+            where = f"supporter[{j}]"
+            w = _get(sp, "window", int, where, scen.supporter_window)
+            if w != scen.supporter_window:
+                raise ScenarioError(
+                    f"{where}.window = {w} but supporter[0].window = {scen.supporter_window}; "
+                    "every Supporter senses the codebook's window: make them equal"
+                )
+            one = _with_route(
+                scen.replace(supporter_route=(_cell(sp, "start", where),)),
+                sp.get("route", "family"),
+                _get(sp, "t_max", int, where, None),
+            )
+            routes.append(one.supporter_route)
+    except ScenarioError as exn:
+        raise ScenarioError(f"{scen.source}: {exn}") from None
+    return scen.replace(more_seekers=tuple(more), more_routes=tuple(routes))
 
 
 def _mapspec(m: dict[str, Any], base: Path | None, seed: Any) -> MapSpec:
@@ -291,22 +368,25 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
                 f"rows must be in [0, {shape[0] - 1}] and columns in [0, {shape[1] - 1}]"
             )
 
-    inside(scen.seeker_start, "seeker.start")
-    inside(scen.goal, "seeker.goal")
-    for i, c in enumerate(scen.supporter_route):
-        inside(c, f"supporter route cell {i}")
-        if (
-            i
-            and abs(c[0] - scen.supporter_route[i - 1][0])
-            + abs(c[1] - scen.supporter_route[i - 1][1])
-            != 1
-        ):
-            raise ScenarioError(
-                f"{src}: supporter route step {i} goes from {list(scen.supporter_route[i - 1])} to "
-                f"{list(c)}, which is not a neighbouring cell; the Supporter moves one cell per tick"
-            )
+    seeker = ["seeker"] if not scen.team else [f"seeker[{i}]" for i in range(len(scen.seekers))]
+    supporter = (
+        ["supporter"] if not scen.team else [f"supporter[{j}]" for j in range(len(scen.routes))]
+    )
+    for name, sk in zip(seeker, scen.seekers, strict=True):
+        inside(sk.start, f"{name}.start")
+        inside(sk.goal, f"{name}.goal")
+    for name, route in zip(supporter, scen.routes, strict=True):
+        for i, c in enumerate(route):
+            inside(c, f"{name} route cell {i}")
+            if i and abs(c[0] - route[i - 1][0]) + abs(c[1] - route[i - 1][1]) != 1:
+                raise ScenarioError(
+                    f"{src}: {name} route step {i} goes from {list(route[i - 1])} to "
+                    f"{list(c)}, which is not a neighbouring cell; the Supporter moves one cell "
+                    "per tick"
+                )
+    windows = [(f"{n}.window", sk.window) for n, sk in zip(seeker, scen.seekers, strict=True)]
     for key, w in (
-        ("seeker.window", scen.seeker_window),
+        *windows,
         ("supporter.window", scen.supporter_window),
     ):
         if w < 3 or w % 2 == 0 or w > min(shape):
@@ -342,8 +422,9 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
         raise ScenarioError(
             f'{src}: vary = "scen" and map.scen (a Moving AI .scen file) go together'
         )
-    if not scen.supporter_route:
-        raise ScenarioError(f"{src}: the supporter route is empty; set supporter.t_max >= 1")
+    for name, route in zip(supporter, scen.routes, strict=True):
+        if not route:
+            raise ScenarioError(f"{src}: the {name} route is empty; set {name}.t_max >= 1")
 
 
 def load_scenario(source: str | Path) -> Scenario:

@@ -291,7 +291,11 @@ def _serve(
             return EXIT_OK
         try:
             for suffix, out in node.on_message(topic, payload, tick):
-                publish(suffix, out, node.out_tick if suffix in keys.TAGGED_TOPICS else None)
+                publish(
+                    suffix,
+                    out,
+                    node.out_tick if keys.kind_of(suffix) in keys.TAGGED_TOPICS else None,
+                )
         except ProtocolError as exn:
             _say(f"commap {role}: error: {topic}: {exn}")
             return _abort(publish, f"{role}: {topic}: {exn}")
