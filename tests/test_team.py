@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tools.inprocess import InProcessRobots, run_episode
+from tools.experiments.inprocess import InProcessRobots, run_episode
 from world.episode import Episode, Window, lockstep, run_config
 from world.errors import ScenarioError
 from world.scenario import Scenario, load_scenario, scenario_from_dict
