@@ -20,12 +20,18 @@ Cell = tuple[int, int]
 
 
 class SeekerAgent:
-    def __init__(self, cfg: RunConfig) -> None:
+    """Seeker ``index`` of the run (0 in a pair): it plans alone toward its own goal and knows
+    nothing of the other Seekers (docs/protocol.md, "Teams")."""
+
+    def __init__(self, cfg: RunConfig, index: int = 0) -> None:
         incremental.load()  # the compiled planner, before the run rather than in its first tick
         self.cfg = cfg
-        self.model = SeekerModel(cfg)
+        self.index = index
+        me = cfg.seekers[index]
+        self.goal: Cell = me.goal
+        self.model = SeekerModel(cfg, index)
         self.decoder = Decoder()
-        self.position: Cell = cfg.seeker_start
+        self.position: Cell = me.start
         self.tick = -1
         self.estimate = np.full(cfg.shape[0] * cfg.shape[1], 0.5)
         self.plan: Plan | None = None
@@ -55,7 +61,7 @@ class SeekerAgent:
             cost = planning_cost(
                 self.estimate, k.fixed, self.cfg.a, self.cfg.epsilon, self.cfg.walls
             )
-            self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.cfg.goal)
+            self._planner = IncrementalPlanner(cost.reshape(self.cfg.shape), self.goal)
             self._fixed = k.fixed.copy()
         else:
             t = k.touched
@@ -83,11 +89,17 @@ class SeekerAgent:
         return encode_path(Path(position, moves), self.cfg.shape)[0]
 
     def on_abstraction(self, payload: bytes) -> None:
-        """The Supporter's (θ, o) for this tick: add its rows, decode, replan.
+        """The Supporter's (θ, o) for this tick: add its rows, decode, replan."""
+        self.on_abstractions([(0, payload)])
 
-        Under the scout route the Supporter's cell of the next tick follows from the path sent
-        this tick and the knowledge now (``protocol.scout``), as the Supporter computes it."""
-        self.model.abstraction(self.tick, payload)
+    def on_abstractions(self, got: list[tuple[int, bytes]]) -> None:
+        """This tick's (θ, o) of every Supporter, ``(index, payload)`` in index order: add
+        their rows (``SeekerModel.abstractions``), decode once, replan.
+
+        Under the scout route (a pair) the Supporter's cell of the next tick follows from the
+        path sent this tick and the knowledge now (``protocol.scout``), as the Supporter
+        computes it: nothing about its position is sent."""
+        self.model.abstractions(self.tick, got)
         if self.scout is not None and self.tick + 1 < self.cfg.t_max:
             self.model.supporter_moved(self.scout.advance(self._sent, self.model.knowledge.known))
         self._replan()

@@ -38,7 +38,16 @@ from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
-from .episode import Ahead, Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from .episode import (
+    Ahead,
+    Episode,
+    Exchange,
+    PairRobots,
+    Window,
+    fi_equivalent_bits,
+    lockstep,
+    run_config,
+)
 from .errors import JoinTimeout, PeerLost, RecordingFailed
 from .flight import expects_fly
 from .mapsource import build_map
@@ -72,7 +81,7 @@ def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
     return put
 
 
-class ZenohRobots:
+class ZenohRobots(PairRobots):
     """The :class:`world.episode.Robots` of a distributed run."""
 
     def __init__(
@@ -314,7 +323,7 @@ class ZenohRobots:
         self._publish(keys.sense(self.run, "supporter"), sense)
         self.sensed_ahead, self.ahead = nxt, sense
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Ahead | None = None
     ) -> Exchange:
         t0 = time.monotonic()
@@ -348,7 +357,7 @@ class ZenohRobots:
             )
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange(
+        return Exchange.of_pair(
             got.get(keys.path(self.run)),
             got.get(keys.abstraction(self.run)),
             mv.move,
