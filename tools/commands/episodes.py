@@ -151,10 +151,10 @@ def format_table(tb: dict[str, Any]) -> str:
     ]
     for label, key, fmt in rows:
         row(label, key, fmt, cols)
-    variants = [f for f in fw if f.startswith("AS")]
+    variants = [f for f in fw if f.startswith("AS") or f.startswith("FI@")]
     if len(variants) > 1:
         lines.append("")
-        lines.append("AS variants, each counted in its own triple (FI, variant, U):")
+        lines.append("variants, each counted in its own triple (FI, variant, U):")
         lines.append(f"{'':>14}" + "".join(f"{n:>14}" for n in variants))
         for label, key, fmt in rows:
             if key not in ("ties", "neutral"):
@@ -373,7 +373,8 @@ def frameworks_arg(spec: str) -> tuple[str, ...]:
 FRAMEWORKS_HELP = (
     "comma-separated frameworks run on the same simulations: FI (Fully-Informed), U "
     "(Uninformed) and AS variants (Abstraction Selection; AS = the scenario's encoder method, "
-    "AS:<method> another, e.g. FI,AS,AS:paper,U)"
+    "AS:<method> another); FI and AS may end in @scout (the Supporter's path chosen online) or "
+    "@fixed (the scenario's route), e.g. FI,AS,AS@scout,FI@scout,U"
 )
 
 
