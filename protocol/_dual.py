@@ -215,7 +215,7 @@ def least_distance(
     scratch = np.zeros(n)
     x = np.zeros(n)
     ux = np.zeros(m)
-    k = 0
+    k = np.int64(0)  # not a literal 0 (seeker._kernels' docstring: one compile per callee)
     for i in range(ws0.size):
         for j in range(i + 1):
             fac[i, j] = l0[i, j]
@@ -246,7 +246,7 @@ def least_distance(
                 wrong = True
                 break
         if wrong:  # step towards μ*, dropping the first constraint whose multiplier hits 0
-            alpha, q = 1.0, -1
+            alpha, q = 1.0, np.int64(-1)
             for i in range(k):
                 step = star[i] - mu[i]
                 if side[i] * step > 0.0 and side[i] * star[i] > dual_tol:
@@ -278,7 +278,8 @@ def least_distance(
             for p in range(ptr[i], ptr[i + 1]):
                 s += val[p] * x[idx[p]]
             ux[i] = s
-        worst, add, add_side = primal_tol, -1, 0  # the most violated constraint outside W
+        # the most violated constraint outside W
+        worst, add, add_side = primal_tol, np.int64(-1), 0
         for c in range(nc):
             if inw[c]:
                 continue
@@ -301,7 +302,7 @@ def least_distance(
             # not move) until one of W's reaches 0; that one leaves
             rho = np.empty(k)
             _solve(fac, k, b, rho)
-            tau, q = np.inf, -1
+            tau, q = np.inf, np.int64(-1)
             for i in range(k):
                 if add_side * rho[i] * side[i] > 1e-14:
                     ti = -mu[i] / (add_side * rho[i])

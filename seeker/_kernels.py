@@ -17,6 +17,15 @@ scalar in a register, not an array element, is what makes the loops fast).
 It holds each cell at most once; its pop order is a function of the queued set alone (the least
 ``(key, cell)``), which is the order ``heapq`` gave the lazy list of ``(key, cell)`` tuples it
 replaces once its stale entries are skipped, so LPA* expands the same cells in the same order.
+
+Compile time is part of a first run (every kernel here and in :mod:`protocol._dual` and
+:mod:`protocol.grouping` is compiled once per install, then read from numba's cache), so two
+habits keep it short. A kernel never passes a literal constant to another kernel (``0``, ``-1``):
+numba types it as ``Literal[int]`` on its first pass and compiles the callee once for that type
+and again for ``int64``; ``np.int64(0)`` is an ``int64`` from the start. And no array slice is
+assigned from an array (``a[:k] = b``): its shape check compiles numba's string formatting for
+the error message, seconds on its own. Both measured on the planner, the decoder's bookkeeping
+and its dual solver together: 19.4 s of CPU to compile before, 12.9 s after.
 """
 
 from __future__ import annotations
@@ -156,7 +165,7 @@ def update(cells, costs, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
     once all costs are set (their final ``rhs`` is the same as updating after each change)."""
     last = rows * cols - cols
     todo = np.empty(4 * cells.size + 1, np.int64)
-    nt = 0
+    nt = np.int64(0)
     for k in range(cells.size):
         d = cells[k]
         if cost[d] != costs[k]:
@@ -185,9 +194,9 @@ def repair(start, margin, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
         pos[i] = -1
         hn -= 1
         if hn > 0:
-            _place(hkey, hid, pos, hn, 0, hkey[hn], hid[hn])
+            _place(hkey, hid, pos, hn, np.int64(0), hkey[hn], hid[hn])
         expanded += 1
-        nt = 0
+        nt = np.int64(0)
         if g[i] > rhs[i]:
             g[i] = rhs[i]  # consistent now: only its neighbours need UpdateVertex
         else:
@@ -340,7 +349,8 @@ def walk(start, goal, rows, cols, tie_tol, g, cost):
             return path[:0], total
         if k == path.size:
             grown = np.empty(min(size, 2 * k) + 1, np.int64)
-            grown[:k] = path
+            for j in range(k):  # not grown[:k] = path: its shape check compiles numba's
+                grown[j] = path[j]  # string formatting (seconds on a first run)
             path = grown
         path[k] = i
         k += 1
