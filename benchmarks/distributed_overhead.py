@@ -26,6 +26,7 @@ import argparse
 import os
 import shutil
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -61,9 +62,15 @@ def main(argv: list[str] | None = None) -> None:
 
     def distributed(pin: bool = False, speculate: bool = True) -> list[float]:
         t0 = time.perf_counter()
-        code, text, summary = run_demo(
-            args.scenario, args.mode, 600, prefix=PINNED if pin else None, speculate=speculate
-        )
+        with tempfile.TemporaryDirectory() as runs:  # the recordings are not this one's point
+            code, text, summary = run_demo(
+                args.scenario,
+                args.mode,
+                600,
+                prefix=PINNED if pin else None,
+                speculate=speculate,
+                record_dir=runs,
+            )
         demo_s.append(time.perf_counter() - t0)
         if code:
             raise SystemExit(f"demo failed:\n{text}")

@@ -200,7 +200,9 @@ def main() -> None:
         tree = before_tree(args.before, tmp)
 
         def mine(credentials: str | None) -> list[float]:
-            code, text, summary = run_demo(scenario, "as", 900, credentials=credentials)
+            code, text, summary = run_demo(
+                scenario, "as", 900, credentials=credentials, record_dir=str(tmp / "runs")
+            )
             if code:
                 raise SystemExit(f"demo failed:\n{text}")
             if summary["payloads"] != want:

@@ -4,6 +4,7 @@
 key                                    from → to       encoding             payload
 =====================================  ==============  ===================  ========================
 commap/<run>/hello/<role>              queryable       msgpack              Hello (reply to world)
+commap/<run>/joined/<role>             liveliness      —                    token from the hello on
 commap/<run>/alive/<role>              liveliness      —                    token while running
 commap/<run>/alive/world               liveliness      —                    token while running
 commap/<run>/sense/<role>              world → robot   msgpack              Sense
@@ -45,6 +46,12 @@ def check_run_id(run_id: str) -> str:
 
 def hello(run: str, role: str) -> str:
     return f"{ROOT}/{run}/hello/{role}"
+
+
+def joined(run: str, role: str) -> str:
+    """A robot's token from the moment it answers the hello: it is setting up (loading its
+    kernels, making its node), before its ``alive`` token says its subscribers are in place."""
+    return f"{ROOT}/{run}/joined/{role}"
 
 
 def alive(run: str, role: str) -> str:

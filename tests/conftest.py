@@ -30,6 +30,26 @@ def pytest_configure(config: pytest.Config) -> None:
 SHARED = REPO.parent / "shared"
 
 
+def _listing(d: Path) -> dict[str, tuple[int, int]]:
+    if not d.is_dir():
+        return {}
+    return {str(p.relative_to(d)): (p.stat().st_size, p.stat().st_mtime_ns) for p in d.rglob("*")}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def runs_untouched() -> Iterator[None]:
+    """Tests write only into temporary directories: the user's ``runs/`` (where a world records
+    by default, under the working directory) is the same after the tests as before them."""
+    dirs = sorted({REPO / "runs", Path.cwd() / "runs"})
+    before = {d: _listing(d) for d in dirs}
+    yield
+    for d in dirs:
+        after = _listing(d)
+        new = sorted(set(after) - set(before[d]))
+        changed = sorted(k for k in before[d] if after.get(k) != before[d][k])
+        assert not new and not changed, f"tests wrote into {d}: new {new}, changed {changed}"
+
+
 @pytest.fixture
 def shared() -> Path:
     if not (SHARED / "data").is_dir():

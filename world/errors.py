@@ -25,3 +25,12 @@ class JoinTimeout(WorldError):
 
 class RecordingFailed(WorldError):
     """The recording cannot be created or written (a directory, no permission, a full disk)."""
+
+
+class JoinFailed(JoinTimeout):
+    """A robot cannot join, known before the join timeout: it went away after answering the
+    hello, or two robots of one role answered (robots without ``--run-id`` on a shared router)."""
+
+
+class RunAborted(PeerLost):
+    """A robot aborted the run: every process has its Abort already (the world adds none)."""

@@ -39,7 +39,8 @@ from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
 from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
-from .errors import JoinTimeout, PeerLost, RecordingFailed
+from .errors import PeerLost, RecordingFailed, RunAborted
+from .joining import Joining
 from .mapsource import build_map
 from .recorder import Recorder
 from .scenario import Scenario
@@ -47,8 +48,10 @@ from .scenario import Scenario
 log = logging.getLogger(__name__)
 PEER_TIMEOUT_S = 60.0  # a robot gone or silent this long in the middle of a tick is lost
 ROUTE_POLL_S = 1.0
+ROUTE_MAX_S = 600.0  # the longest a finished world keeps routing other runs (it says so)
 RESEND_S = 2.0  # a tick's Senses go again after this long without an answer (module docstring)
 REPORT_TIMEOUT_S = 3.0
+TELL_S = 2.0  # a failing world tells robots still waiting for its hello for this long
 STATUS_PERIOD_S = 5.0  # the world logs the tick this often (INFO: what `commap world` prints)
 
 
@@ -120,11 +123,15 @@ class ZenohRobots:
         self._live = session.liveliness().declare_subscriber(
             f"{keys.ROOT}/{run_id}/alive/*", self._on_liveliness, history=True
         )
+        self._joined = session.liveliness().declare_subscriber(
+            f"{keys.ROOT}/{run_id}/joined/*", self._on_liveliness, history=True
+        )
+        self.joining = Joining(run_id, self.roles, peer_timeout_s)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        role = str(sample.key_expr).rsplit("/", 1)[-1]
+        what, role = str(sample.key_expr).rsplit("/", 2)[-2:]
         kind = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
-        self.inbox.put(f"liveliness{kind}", role.encode())
+        self.inbox.put(f"{'liveliness' if what == 'alive' else what}{kind}", role.encode())
 
     def _record(self, key: str, payload: bytes, t: int | None = None) -> None:
         if self.rec:
@@ -143,52 +150,43 @@ class ZenohRobots:
     # ---- start-up ------------------------------------------------------------------------
 
     def handshake(self, join_timeout_s: float) -> None:
-        """Hello every robot until it answers, then wait for its token (both bounded)."""
-        deadline = time.monotonic() + join_timeout_s
-        answered: set[str] = set()
+        """Hello every robot until it is alive, naming what went wrong (:mod:`world.joining`)."""
         log.info(
             "run %s: waiting for the %s (at most %.0f s)",
             self.run,
             " and the ".join(self.roles),
             join_timeout_s,
         )
-        while set(self.roles) - self.alive:
-            for role in self.roles:
-                if role in answered:
-                    continue
-                hello = control.encode(control.Hello(self.run, role, self.cfg))
-                for reply in self.session.get(
-                    keys.hello(self.run, role), payload=hello, timeout=0.5
-                ):
-                    if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok":
-                        answered.add(role)
-                        log.info("run %s: the %s joined", self.run, role)
-                        self._record(keys.hello(self.run, role), hello)
+        hellos = {r: control.encode(control.Hello(self.run, r, self.cfg)) for r in self.roles}
+        while not self.joining.done():
+            for role in self.joining.greet(self.session, hellos.__getitem__):
+                log.info("run %s: the %s joined", self.run, role)
+                self._record(keys.hello(self.run, role), hellos[role])
             self._drain_liveliness(0.05)
-            if time.monotonic() > deadline:
-                missing = sorted(set(self.roles) - self.alive)
-                raise JoinTimeout(
-                    f"{', '.join(missing)} did not join run {self.run!r} within {join_timeout_s:.0f} s; start "
-                    + " and ".join(
-                        f"`commap {m} --connect <this world's endpoint>`" for m in missing
-                    )
-                )
+            self.joining.check(join_timeout_s)
 
     def _drain_liveliness(self, wait_s: float) -> None:
+        """Handle what came (liveliness, aborts), waiting ``wait_s`` for the first."""
         try:
             key, payload, _, _ = self.inbox.q.get(timeout=wait_s)
+            while True:
+                self._handle_control(key, payload)
+                key, payload, _, _ = self.inbox.q.get_nowait()
         except queue.Empty:
             return
-        self._handle_control(key, payload)
 
     def _handle_control(self, key: str, payload: bytes) -> bool:
         """Liveliness and abort; True if the message was one of those.
 
         A token that disappears means the robot is away (frozen, or its link is down), not dead:
         the run waits for it up to the peer timeout (:meth:`_check_peers`)."""
+        if key in ("joined+", "joined-"):
+            self.joining.on_joined(payload.decode(), key == "joined+")
+            return True
         if key == "liveliness+":
             role = payload.decode()
             self.alive.add(role)
+            self.joining.on_alive(role)
             if self.gone.pop(role, None) is not None:
                 log.info("the %s is back at tick %d", role, self.tick)
                 self.back = True
@@ -207,7 +205,7 @@ class ZenohRobots:
                 reason = msg.reason if isinstance(msg, control.Abort) else str(msg)
             except DecodeError:
                 reason = repr(payload[:80])
-            raise PeerLost(f"run {self.run!r} aborted by a robot at tick {self.tick}: {reason}")
+            raise RunAborted(f"run {self.run!r} aborted by a robot at tick {self.tick}: {reason}")
         return False
 
     def _check_peers(self, needed: set[str], silent_s: float) -> None:
@@ -378,9 +376,8 @@ class ZenohRobots:
                 self.reports[msg.role] = msg.tcp
         return self.reports
 
-    def abort(self, reason: str) -> None:
-        """Tell the robots the run is over (recorded if the recording still works)."""
-        payload = control.encode(control.Abort(reason))
+    def abort(self, payload: bytes) -> None:
+        """Publish the world's Abort (and record it if the recording still works)."""
         try:
             self._pub[keys.abort(self.run)].put(payload)
         except Exception:  # the session may already be closing; the abort is best effort
@@ -442,19 +439,23 @@ def serve_world(
         "eclipse-zenoh": _version("eclipse-zenoh"),
         "mcap": _version("mcap"),
     }
-    rec = _recorder(record, meta, truth, overwrite) if record else None
+    rec: Recorder | None = None
     try:
         with open_session() as session:
+            # the recording is made once the router is up, so a world that cannot write it
+            # can tell the robots waiting for it (a full disk at the start)
             token = session.liveliness().declare_token(keys.alive(run_id, "world"))
-            robots = ZenohRobots(session, run_id, cfg, rec, pace_s, peer_timeout_s)
+            robots: ZenohRobots | None = None
             try:
+                rec = _recorder(record, meta, truth, overwrite) if record else None
+                robots = ZenohRobots(session, run_id, cfg, rec, pace_s, peer_timeout_s)
                 robots.handshake(join_timeout_s)
                 ep = lockstep(scen, cfg, robots)
                 reports = robots.finish(ep)
             except BaseException as exn:
                 why = "stopped by a signal" if isinstance(exn, KeyboardInterrupt) else str(exn)
-                robots.abort(f"world: {why}")
-                time.sleep(0.05)
+                if not isinstance(exn, RunAborted):  # a robot's abort is the run's one Abort
+                    tell_robots(session, run_id, cfg, robots, f"world: {why}")
                 raise
             finally:
                 token.undeclare()
@@ -482,22 +483,71 @@ def serve_world(
             rec.finish()
 
 
+def tell_robots(
+    session: zenoh.Session,
+    run_id: str,
+    cfg: RunConfig,
+    robots: ZenohRobots | None,
+    reason: str,
+    within_s: float = TELL_S,
+) -> None:
+    """A failing world's last word: the Abort on the run's abort key (robots that answered its
+    hello hear it, and the recording keeps it), and, for up to ``within_s``, in place of the
+    hello to each role that has not answered yet (a robot still waiting for a hello then
+    stops at once instead of waiting out its join timeout). Best effort: the session may be
+    closing."""
+    payload = control.encode(control.Abort(reason[: control.MAX_TEXT]))
+    try:
+        if robots is not None:
+            robots.abort(payload)
+        else:
+            session.put(keys.abort(run_id), payload)
+        roles = ["seeker"] if cfg.mode == "u" else ["seeker", "supporter"]
+        answered = robots.joining.answered() if robots is not None else set()
+        todo = [r for r in roles if r not in answered]
+        give_up = time.monotonic() + within_s
+        while todo and time.monotonic() < give_up:
+            for role in list(todo):
+                for reply in session.get(keys.hello(run_id, role), payload=payload, timeout=0.25):
+                    if reply.ok is not None:
+                        todo.remove(role)
+                        break
+            time.sleep(0.1)
+        time.sleep(0.05)  # let the abort leave before the session closes
+    except Exception:  # the session may already be closing; the abort is best effort
+        log.debug("could not tell the robots", exc_info=True)
+
+
 def other_runs(session: zenoh.Session, run_id: str) -> set[str]:
-    """The runs other than ``run_id`` whose world is on this network (their liveliness tokens)."""
+    """The runs other than ``run_id`` with a robot on this network (their robots' liveliness
+    tokens; a world's token alone is not a run this router serves)."""
     runs = set()
-    for reply in session.liveliness().get(keys.alive("*", "world"), timeout=1.0):
+    for reply in session.liveliness().get(f"{keys.ROOT}/*/alive/*", timeout=1.0):
         if reply.ok is not None:
-            runs.add(str(reply.ok.key_expr).split("/")[1])
+            _, run, _, role = str(reply.ok.key_expr).split("/", 3)
+            if role in control.ROLES:
+                runs.add(run)
     return runs - {run_id}
 
 
-def route_others(session: zenoh.Session, run_id: str, say: Callable[[str], None]) -> None:
-    """Keep routing while other runs go through this world's router (their robots may use it):
-    a shared router must outlive the runs it serves. Only a world that listens routes others."""
+def route_others(
+    session: zenoh.Session, run_id: str, say: Callable[[str], None], bound_s: float = ROUTE_MAX_S
+) -> None:
+    """Keep routing while robots of other runs go through this world's router (a shared router
+    must outlive the runs it serves), at most ``bound_s``: a stranger's token could otherwise
+    keep it up for ever. Only a world that listens routes others."""
     others = other_runs(session, run_id)
-    if others:
-        say(f"run {run_id} done; still routing run(s) {', '.join(sorted(others))} until they end")
+    if not others:
+        return
+    say(
+        f"run {run_id} done; still routing run(s) {', '.join(sorted(others))} (their robots use "
+        f"this router) until they end, at most {bound_s:.0f} s"
+    )
+    give_up = time.monotonic() + bound_s
     while others:
+        if time.monotonic() >= give_up:
+            say(f"stopped routing run(s) {', '.join(sorted(others))} after {bound_s:.0f} s")
+            return
         time.sleep(ROUTE_POLL_S)
         others = other_runs(session, run_id)
 

@@ -38,8 +38,18 @@ if TYPE_CHECKING:
     from ..runtime.robot import Node
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
+def _on_signal(signum: int, frame: object) -> None:
+    """SIGTERM and SIGINT stop a process as Ctrl-C does, once: a second signal (a terminal's
+    Ctrl-C reaches every process of its group, and the demo forwards its own) must not land in
+    the middle of the shutdown that closes the recording."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+def _stop_on_signals() -> None:
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
 
 
 def format_summary(res: WorldResult) -> list[str]:
@@ -87,7 +97,7 @@ def cmd_world(args: argparse.Namespace) -> int:
 
     scen = load_scenario(args.scenario)
     conf = zenoh_config(args, router=True)
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_signals()
 
     def listen() -> Any:  # the status line once the port is really ours
         session = open_router(conf, args.listen, args.connect)
@@ -137,6 +147,9 @@ def cmd_world(args: argparse.Namespace) -> int:
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
+    from ..runtime import kernels
+
+    warm = kernels.start(args.command)  # while it imports, connects and waits for the hello
     from protocol.keys import RunIdError, check_run_id
     from seeker.node import SeekerNode
     from supporter.node import SupporterNode
@@ -152,7 +165,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (ValueError, RunIdError) as exn:
         raise UsageError(f"--run-id: {exn}") from None
     conf = zenoh_config(args, router=False)
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_signals()
     if not args.quiet:
         print(
             f"commap {args.command}: waiting for a world's hello at {args.connect}",
@@ -161,7 +174,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
         )
     try:
         return run_robot(
-            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
+            args.command,
+            make,
+            conf,
+            args.connect,
+            run_id,
+            args.join_timeout,
+            args.peer_timeout,
+            warm,
         )
     except KeyboardInterrupt:
         print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
@@ -172,17 +192,24 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
     t0 = time.perf_counter()
+    echo = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     code, text, _ = run_demo(
         args.scenario,
         args.mode,
         args.timeout,
         speculate=not args.no_speculate,
         credentials=args.credentials,
+        echo=echo,
     )
+    if code:  # what went wrong was said as it happened (or is in ``text`` under --quiet)
+        print(text, file=sys.stderr)
+        return code
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
+    procs = "two processes (no Supporter)" if args.mode == "u" else "three processes"
     print(
-        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+        f"demo: {procs} over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all",
+        flush=True,
     )
     return code
 

@@ -107,7 +107,13 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     d = diagnose(args.recording)
     for line in d.problems:
         print(f"{args.recording}: {line}" if not line.startswith(str(args.recording)) else line)
-    if d.ok and not args.quiet:
+    if d.ok and not args.quiet and d.aborted is not None:
+        print(
+            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
+            f"{d.crcs_checked} CRCs match, every tick whole up to the Abort; the run was "
+            f"aborted at {d.aborted}"
+        )
+    elif d.ok and not args.quiet:
         print(
             f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
             f"{d.crcs_checked} CRCs match, every tick whole, the summary agrees"
@@ -134,6 +140,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )
+        from .grouping import ticks
+
+        run = ticks(rec)
+        if run.abort is not None and run.end is None:
+            note = f" up to the Abort (the run was aborted: {run.abort.reason})"
         print(
             f"{rec.path}: verified {v.ticks} ticks: {v.messages} messages byte for byte and "
             f"{v.estimates} estimates exactly{note}"

@@ -31,6 +31,7 @@ class Diagnosis:
     messages: int = 0
     chunks: int = 0
     crcs_checked: int = 0
+    aborted: str | None = None  # "tick N: reason" of a run an Abort ended (a whole file)
 
     @property
     def ok(self) -> bool:
@@ -54,12 +55,17 @@ def diagnose(path: str | Path) -> Diagnosis:
     if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
         d.problems.append("the commap-level checks were skipped: the file is damaged")
     else:
-        d.problems += commap_problems(sc.path)
+        d.problems += commap_problems(sc.path, d)
     return d
 
 
-def commap_problems(path: Path) -> list[str]:
-    """The commap-level checks; the lines name the record (see :class:`RecordingError`)."""
+def commap_problems(path: Path, into: Diagnosis | None = None) -> list[str]:
+    """The commap-level checks; the lines name the record (see :class:`RecordingError`).
+
+    A run an Abort ended (a robot or the world stopped by a signal, a peer lost) is a whole
+    recording when the writer finished the file: its last tick may lack its Move (the abort
+    came in the middle of it) and it has no summary metadata (it has no result); ``into``
+    gets the tick and the reason (:attr:`Diagnosis.aborted`)."""
     from .info import info  # the agents' decoding: only once the file itself is sound
 
     try:
@@ -67,17 +73,21 @@ def commap_problems(path: Path) -> list[str]:
         run = ticks(rec)
         out = []
         last = run.ticks[-1] if run.ticks else None
-        if last is not None and last.move is None:
-            out.append(
-                f"{rec.where(last.seeker_msg, last.tick)}: tick {last.tick} is not whole (no Move)"
-            )
+        aborted = run.abort is not None and run.end is None
+        if aborted and into is not None and run.abort is not None:
+            into.aborted = f"tick {last.tick if last else 0}: {run.abort.reason}"
+        whole = [t for t in run.ticks[:-1] if t.move is None] + (
+            [last] if last is not None and last.move is None and not aborted else []
+        )
+        for t in whole[:1]:
+            out.append(f"{rec.where(t.seeker_msg, t.tick)}: tick {t.tick} is not whole (no Move)")
         out += [f"{path}: {f}" for f in rec.problems()]  # left out, or lacking
         if run.end is None and run.abort is None:
             out.append(f"{path}: no End or Abort recorded: the run did not finish")
         i = info(rec)
         if i.summary_agrees is False:
             out.append(f"{path}: the writer's summary metadata differs from the recorded bytes")
-        elif i.summary_agrees is None:
+        elif i.summary_agrees is None and not aborted:
             out.append(f"{path}: no summary metadata (the writer did not finish the run)")
         return out
     except (RecordingError, ProtocolError) as exn:

@@ -290,8 +290,10 @@ def _file_facts(rec: Recording, run: Run, out: Info) -> None:
     out.warnings = list(sc.notes) + summary_problems(sc)
     if not sc.complete:
         out.warnings.append(f"not finished: {sc.stop}")
-    if any(t.move is None for t in run.ticks):
-        out.warnings.append(f"tick {run.ticks[-1].tick} is not whole (no Move recorded)")
+    # the last tick of a run an Abort ended may lack its Move: the abort came in its middle
+    interrupted = run.abort is not None and run.end is None
+    for t in [t for t in run.ticks[: -1 if interrupted else None] if t.move is None][:1]:
+        out.warnings.append(f"tick {t.tick} is not whole (no Move recorded)")
     if out.summary_agrees is False:
         out.warnings.append("the writer's summary metadata differs from the recorded bytes")
 

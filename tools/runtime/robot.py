@@ -28,7 +28,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 import zenoh
 
@@ -37,12 +37,13 @@ from protocol.config import RunConfig
 from protocol.errors import DecodeError, ProtocolError
 
 from ..threads import bit_identity_warning
+from . import kernels
+from .greeting import Greeter, WorldProbe
 from .net import DEFAULT_PEER_TIMEOUT_S, connect_client
 from .tcpstats import tcp_counters
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_ERROR, EXIT_PEER_LOST = 0, 1, 2
-IDLE_TIMEOUT_S = 300.0
 SPIN_S = 0.05  # after each message, poll (yielding the CPU) without sleeping this long
 POLL_S = 0.001  # then sleep this long between polls
 CHANNEL_CAPACITY = 64  # lockstep keeps a few messages in flight; the node refuses more
@@ -112,103 +113,122 @@ def run_robot(
     run_id: str | None,
     join_timeout_s: float,
     peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
+    warm: kernels.Warmup | None = None,
 ) -> int:
-    """Serve one run as ``role``; returns the process exit code (raises NetError at start-up)."""
+    """Serve one run as ``role``; returns the process exit code (raises NetError at start-up).
+
+    ``warm`` is the role's kernels loading since the process started (:mod:`.kernels`); the
+    robot waits for it after it has answered the hello, before it makes its node."""
+    warm = warm or kernels.start(role)
     events: queue.Queue[tuple[str, object]] = queue.Queue()
     inbox = Inbox(events)
-    taken = threading.Event()  # a world's hello was accepted: any other world is refused
-
-    def on_hello(query: zenoh.Query) -> None:
-        try:
-            hello = control.decode(query.payload.to_bytes() if query.payload is not None else b"")
-            if not isinstance(hello, control.Hello) or hello.role != role:
-                raise DecodeError(f"expected a Hello for the {role}, got {hello}")
-        except DecodeError as exn:
-            query.reply_err(str(exn).encode())
-            log.warning("refused a hello: %s", exn)
-            return
-        if taken.is_set():
-            query.reply_err(f"the {role} already serves another run".encode())
-            return
-        taken.set()
-        query.reply(str(query.key_expr), b"ok")
-        events.put(("hello", hello))
-
+    greeter = Greeter(role, run_id, events, _say)
     deadline = time.monotonic() + join_timeout_s
     with connect_client(conf, role, endpoint, join_timeout_s) as session:
-        selector = keys.hello(run_id or "*", role)
-        queryable = session.declare_queryable(selector, on_hello)
+        queryable = session.declare_queryable(greeter.selector, greeter.on_query)
+        aborts = session.declare_subscriber(keys.abort(run_id or "*"), greeter.on_abort)
+        undeclare: list[Any] = [aborts, queryable]
         try:
-            _, hello = events.get(timeout=max(0.1, deadline - time.monotonic()))
-        except queue.Empty:
-            _say(
-                f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
-                f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
-            )
-            return EXIT_ERROR
-        finally:
-            queryable.undeclare()
-        assert isinstance(hello, control.Hello)
-        run = hello.run_id
-        log.info("joined run %s (mode %s)", run, hello.config.mode.upper())
-        if (why := bit_identity_warning()) is not None:
-            log.warning("%s", why)
-        node = make_node(hello.config)
-        pubs: dict[str, zenoh.Publisher] = {}
-
-        def publish(suffix: str, payload: bytes, tick: int | None = None) -> None:
-            key = f"{keys.ROOT}/{run}/{suffix}"
-            if key not in pubs:
-                pubs[key] = session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK
+            try:
+                kind, first = events.get(timeout=max(0.1, deadline - time.monotonic()))
+            except queue.Empty:
+                _say(
+                    f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
+                    f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
                 )
-            if tick is None:
-                pubs[key].put(payload)
-            else:
-                pubs[key].put(payload, attachment=keys.tick_tag(tick))
+                return EXIT_ERROR
+            run = str(greeter.run)
+            if kind == "abort" and isinstance(first, bytes):
+                _say(f"commap {role}: run {run} aborted before it started: {_reason(first)}")
+                return EXIT_PEER_LOST
+            assert isinstance(first, control.Hello)
+            undeclare.append(session.liveliness().declare_token(keys.joined(run, role)))
+            log.info("joined run %s (mode %s)", run, first.config.mode.upper())
+            if (why := bit_identity_warning()) is not None:
+                log.warning("%s", why)
+            if (code := _set_up(role, warm, events, greeter, peer_timeout_s)) is not None:
+                return code
+            node = make_node(first.config)
+            return _run(role, run, node, session, inbox, greeter, peer_timeout_s, undeclare)
+        finally:
+            for thing in reversed(undeclare):
+                thing.undeclare()
 
-        for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
-            key = f"{keys.ROOT}/{run}/{suffix}"
+
+def _set_up(
+    role: str,
+    warm: kernels.Warmup,
+    events: queue.Queue[tuple[str, object]],
+    greeter: Greeter,
+    peer_timeout_s: float,
+) -> int | None:
+    """Wait for the kernels (None), ending at once on the world's abort, or when the world has
+    been silent (no repeated hello) longer than the peer timeout (2)."""
+    while not warm.wait(0.25):
+        try:
+            kind, payload = events.get_nowait()
+        except queue.Empty:
+            kind, payload = "", b""
+        if kind == "abort" and isinstance(payload, bytes):
+            _say(f"commap {role}: run {greeter.run} aborted before it started: {_reason(payload)}")
+            return EXIT_PEER_LOST
+        if (quiet := time.monotonic() - greeter.heard) > peer_timeout_s:
+            _say(_silent(role, quiet, peer_timeout_s))
+            return EXIT_PEER_LOST
+    return None
+
+
+def _run(
+    role: str,
+    run: str,
+    node: Node,
+    session: zenoh.Session,
+    inbox: Inbox,
+    greeter: Greeter,
+    peer_timeout_s: float,
+    undeclare: list[Any],
+) -> int:
+    """Declare the run's publishers, subscribers and the alive token, then serve the node."""
+    pubs: dict[str, zenoh.Publisher] = {}
+
+    def publish(suffix: str, payload: bytes, tick: int | None = None) -> None:
+        key = f"{keys.ROOT}/{run}/{suffix}"
+        if key not in pubs:
             pubs[key] = session.declare_publisher(
                 key, congestion_control=zenoh.CongestionControl.BLOCK
             )
+        if tick is None:
+            pubs[key].put(payload)
+        else:
+            pubs[key].put(payload, attachment=keys.tick_tag(tick))
 
-        def forward(suffix: str) -> Callable[[zenoh.Sample], None]:
-            return lambda sample: events.put((suffix, sample.payload.to_bytes()))
-
-        inbox.channels = [
-            (
-                suffix,
-                session.declare_subscriber(
-                    f"{keys.ROOT}/{run}/{suffix}", zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
-                ),
-            )
-            for suffix in node.inputs
-        ]
-        subs = [sub for _, sub in inbox.channels] + [
-            session.declare_subscriber(f"{keys.ROOT}/{run}/{suffix}", forward(suffix))
-            for suffix in ("end", "abort")
-        ]
-        world = session.liveliness().declare_subscriber(
-            keys.alive(run, "world"),
-            lambda s: events.put(
-                ("world-" + ("up" if s.kind == zenoh.SampleKind.PUT else "down"), b"")
+    for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
+        key = f"{keys.ROOT}/{run}/{suffix}"
+        pubs[key] = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    events = inbox.events
+    inbox.channels = [
+        (
+            suffix,
+            session.declare_subscriber(
+                f"{keys.ROOT}/{run}/{suffix}", zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
             ),
-            history=True,
         )
-        token = session.liveliness().declare_token(keys.alive(run, role))
-        try:
-            return _serve(role, node, inbox, publish, peer_timeout_s)
-        except KeyboardInterrupt:
-            _say(f"commap {role}: stopped by a signal; the run is aborted")
-            _exit_within(SIGNAL_EXIT_S, EXIT_PEER_LOST)
-            _abort(publish, f"{role}: stopped by a signal")
-            return EXIT_PEER_LOST
-        finally:
-            token.undeclare()
-            world.undeclare()
-            for s in subs:
-                s.undeclare()
+        for suffix in node.inputs
+    ]
+    undeclare += [sub for _, sub in inbox.channels]
+    undeclare.append(
+        session.declare_subscriber(
+            keys.end(run), lambda sample: events.put(("end", sample.payload.to_bytes()))
+        )
+    )
+    undeclare.append(session.liveliness().declare_token(keys.alive(run, role)))
+    try:
+        return _serve(role, node, inbox, publish, peer_timeout_s, greeter, WorldProbe(session, run))
+    except KeyboardInterrupt:
+        _say(f"commap {role}: stopped by a signal; the run is aborted")
+        _exit_within(SIGNAL_EXIT_S, EXIT_PEER_LOST)
+        _abort(publish, f"{role}: stopped by a signal")
+        return EXIT_PEER_LOST
 
 
 # a signal's exception can land inside a Zenoh call and leave the session unable to publish or
@@ -234,22 +254,31 @@ def _say(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _silent(role: str, quiet_s: float, peer_timeout_s: float) -> str:
+    return (
+        f"commap {role}: nothing from the world for {quiet_s:.0f} s (over --peer-timeout "
+        f"{peer_timeout_s:.0f} s): it ended, or it is frozen or cut off; stopping"
+    )
+
+
 def _serve(
     role: str,
     node: Node,
     inbox: Inbox,
     publish: Publish,
-    peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
+    peer_timeout_s: float,
+    greeter: Greeter,
+    probe: WorldProbe,
 ) -> int:
-    """Serve the node until the End (0), an abort or a world gone too long (2), an error (1).
+    """Serve the node until the End (0), an abort or a world silent too long (2), an error (1).
 
-    The world's token disappearing means it is away (frozen, or its link is down): the robot goes
-    on waiting, and gives up when it has been away ``peer_timeout_s``. Silence with the world's
-    token present is bounded by ``silence_s``: the world itself gives up on a silent peer after
-    its own peer timeout, so this is only reached if the world is wedged."""
-    last = time.monotonic()
-    silence_s = max(IDLE_TIMEOUT_S, 2 * peer_timeout_s + 10)
-    gone_since: float | None = None
+    Silence is counted from the world's last sign of life (:mod:`.greeting`): its messages, its
+    repeated hellos, its router's answer to the probe. A world silent longer than
+    ``peer_timeout_s`` is lost, whatever its token says: a frozen world keeps its token until
+    its link's lease (the peer timeout) runs out, so waiting for the token to go and then for
+    the timeout again would give it twice the time. A robot that wakes from a freeze longer than
+    the timeout stops at once."""
+    heard = greeter.heard
     while True:
         try:
             got = inbox.next(node.idle, 1.0)
@@ -257,29 +286,15 @@ def _serve(
             log.exception("the node's idle work failed")
             return _abort(publish, f"{role}: idle work: {exn}")
         now = time.monotonic()
-        if gone_since is not None and now - gone_since > peer_timeout_s:
-            _say(
-                f"commap {role}: the world was gone for {now - gone_since:.0f} s "
-                f"(over --peer-timeout {peer_timeout_s:.0f} s); stopping"
-            )
+        heard = max(now if got is not None else heard, greeter.heard, probe.answered)
+        if now - heard > peer_timeout_s:
+            _say(_silent(role, now - heard, peer_timeout_s))
             return EXIT_PEER_LOST
         if got is None:
-            if now - last > silence_s:
-                _say(f"commap {role}: nothing from the world for {silence_s:.0f} s; giving up")
-                return EXIT_PEER_LOST
+            probe.maybe_send(heard)
             continue
         topic, payload, tick = got
-        last = now
-        if topic in ("hello", "world-up"):
-            if topic == "world-up" and gone_since is not None:
-                log.info("the world is back after %.1f s", now - gone_since)
-            gone_since = None if topic == "world-up" else gone_since
-            continue
-        if topic == "world-down":
-            gone_since = gone_since or now
-            log.info("the world's token disappeared: waiting up to %.0f s", peer_timeout_s)
-            continue
-        if not isinstance(payload, bytes):
+        if not isinstance(payload, bytes) or topic == "hello":
             continue
         if topic == "abort":
             _say(f"commap {role}: run aborted: {_reason(payload)}")
