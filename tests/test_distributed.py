@@ -244,7 +244,10 @@ def test_two_runs_share_one_network(procs: Procs, scenario: Path, tmp_path: Path
     for name in list(procs.procs):
         code, outs[name] = procs.wait(name)
         assert code == 0, f"{name}: {outs[name]}"
-    assert "run ra done; still routing run(s) rb until they end" in outs["world-ra"]
+    assert (
+        "run ra done; still routing run(s) rb (their robots use this router) until they end, "
+        "at most 600 s" in outs["world-ra"]
+    )
     ra, rb = (json.loads((tmp_path / f"{r}.json").read_text()) for r in ("ra", "rb"))
     assert ra["payloads"] == rb["payloads"] and ra["run_id"] != rb["run_id"]
     assert {c.topic.split("/")[1] for c in _channels(tmp_path / "rb.mcap")} == {"rb"}

@@ -107,13 +107,15 @@ def run_demo(
     credentials: str | None = None,
     record_dir: str = "runs",
     echo: Echo | None = None,
+    pace_s: float = 0.0,
 ) -> tuple[int, str, dict]:
     """Start the three processes, wait for them (bounded), return (exit code, output, summary).
 
     ``echo`` gets every line the children say, as they say it (the command line prints them;
     then the children are not quiet). ``prefix`` may put a command before a role's (e.g.
     ``taskset -c 1`` for the benchmark); ``speculate=False`` runs the Supporter with
-    ``--no-speculate``; ``credentials`` runs all three in the secure mode (docs/security.md).
+    ``--no-speculate``; ``credentials`` runs all three in the secure mode (docs/security.md);
+    ``pace_s`` is the world's ``--pace``.
     SIGINT or SIGTERM stop the children as Ctrl-C does (exit 2) when this runs in the main
     thread."""
     pre = prefix or {}
@@ -146,6 +148,7 @@ def run_demo(
                     record,
                     "--summary",
                     str(summary),
+                    *(("--pace", str(pace_s)) if pace_s > 0 else ()),
                     *secure,
                 ),
                 "seeker": ("--connect", endpoint, "--run-id", run_id, *secure),

@@ -200,6 +200,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         speculate=not args.no_speculate,
         credentials=args.credentials,
         echo=echo,
+        pace_s=args.pace,
     )
     if code:  # what went wrong was said as it happened (or is in ``text`` under --quiet)
         print(text, file=sys.stderr)
@@ -250,6 +251,9 @@ def register(sub: Any) -> None:
     add_scenario_arg(d)
     add_mode_arg(d)
     d.add_argument("--timeout", type=float, default=600.0, help="seconds before the demo gives up")
+    d.add_argument(
+        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
+    )
     d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
     add_latency_arg(d)
