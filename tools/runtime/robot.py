@@ -124,35 +124,53 @@ def run_robot(
     inbox = Inbox(events)
     greeter = Greeter(role, run_id, events, _say)
     deadline = time.monotonic() + join_timeout_s
-    with connect_client(conf, role, endpoint, join_timeout_s) as session:
+    session = connect_client(conf, role, endpoint, join_timeout_s)
+    undeclare: list[Any] = []
+    code = EXIT_ERROR
+    try:
         queryable = session.declare_queryable(greeter.selector, greeter.on_query)
         aborts = session.declare_subscriber(keys.abort(run_id or "*"), greeter.on_abort)
-        undeclare: list[Any] = [aborts, queryable]
+        undeclare += [aborts, queryable]
         try:
-            try:
-                kind, first = events.get(timeout=max(0.1, deadline - time.monotonic()))
-            except queue.Empty:
-                _say(
-                    f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
-                    f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
-                )
-                return EXIT_ERROR
-            run = str(greeter.run)
-            if kind == "abort" and isinstance(first, bytes):
-                _say(f"commap {role}: run {run} aborted before it started: {_reason(first)}")
-                return EXIT_PEER_LOST
-            assert isinstance(first, control.Hello)
-            undeclare.append(session.liveliness().declare_token(keys.joined(run, role)))
-            log.info("joined run %s (mode %s)", run, first.config.mode.upper())
-            if (why := bit_identity_warning()) is not None:
-                log.warning("%s", why)
-            if (code := _set_up(role, warm, events, greeter, peer_timeout_s)) is not None:
-                return code
-            node = make_node(first.config)
-            return _run(role, run, node, session, inbox, greeter, peer_timeout_s, undeclare)
-        finally:
-            for thing in reversed(undeclare):
-                thing.undeclare()
+            kind, first = events.get(timeout=max(0.1, deadline - time.monotonic()))
+        except queue.Empty:
+            _say(
+                f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
+                f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
+            )
+            return EXIT_ERROR
+        run = str(greeter.run)
+        if kind == "abort" and isinstance(first, bytes):
+            _say(f"commap {role}: run {run} aborted before it started: {_reason(first)}")
+            code = EXIT_PEER_LOST
+            return code
+        assert isinstance(first, control.Hello)
+        undeclare.append(session.liveliness().declare_token(keys.joined(run, role)))
+        log.info("joined run %s (mode %s)", run, first.config.mode.upper())
+        if (why := bit_identity_warning()) is not None:
+            log.warning("%s", why)
+        if (lost := _set_up(role, warm, events, greeter, peer_timeout_s)) is not None:
+            code = lost
+            return code
+        node = make_node(first.config)
+        code = _run(role, run, node, session, inbox, greeter, peer_timeout_s, undeclare)
+        return code
+    finally:
+        _close(session, undeclare, code)
+
+
+def _close(session: zenoh.Session, undeclare: list[Any], code: int) -> None:
+    """Undeclare and close, bounded: with a world frozen or cut off, Zenoh's close waits for it
+    and then raises ("close operation timed out"); a robot that has lost its world exits with
+    its code within :data:`SIGNAL_EXIT_S` instead (it records nothing: nothing is lost)."""
+    if code == EXIT_PEER_LOST:
+        _exit_within(SIGNAL_EXIT_S, code)
+    try:
+        for thing in reversed(undeclare):
+            thing.undeclare()
+        session.close()
+    except zenoh.ZError as exn:
+        log.debug("closing the session: %s", exn)
 
 
 def _set_up(
