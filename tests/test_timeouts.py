@@ -109,8 +109,8 @@ def test_a_robot_still_setting_up_at_the_join_timeout_is_named(
     line = out.strip().splitlines()[-1]
     assert re.fullmatch(
         r"commap world: error: the seeker answered the hello of run 't5' [0-9.]+ s after the "
-        r"start but was still setting up [0-9]+ s after it \(frozen, or compiling its kernels "
-        r"on a loaded machine: a first run compiles them once\)",
+        r"start but was still setting up [0-9]+ s later \(frozen, or compiling its kernels on "
+        r"a loaded machine: a first run compiles them once\)",
         line,
     ), line
 
@@ -289,3 +289,42 @@ def test_robots_without_run_ids_on_a_shared_router_say_so_at_once(
         assert code in (0, 1, 2), (name, out)
         if code:
             assert "--run-id" in out, (name, out)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # what a terminal gives its foreground job
+
+
+def test_ctrl_c_on_a_robot_leaves_one_abort_in_a_whole_recording(
+    procs: Procs, scenario: Path, tmp_path: Path
+) -> None:
+    """Ctrl-C (SIGINT) on a Seeker started by hand: its Abort is the recording's only one, the
+    file is finished, and every tool reads it, exits 0 and says the run was aborted."""
+    from .test_recording_tools import commap
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.1")
+    procs.start("seeker", "seeker", "--connect", endpoint, preexec_fn=_default_sigint)
+    procs.start("supporter", "supporter", "--connect", endpoint)
+    wait_for_moves(endpoint, "t5", 5)
+    os.kill(procs.procs["seeker"].pid, signal.SIGINT)
+    assert procs.wait("seeker", 30)[0] == 2
+    assert procs.wait("world", 30)[0] == 2
+    assert procs.wait("supporter", 30)[0] == 2
+    rec = tmp_path / "run.mcap"
+    from mcap.reader import make_reader
+
+    with open(rec, "rb") as fh:
+        topics = [c.topic for _, c, _ in make_reader(fh).iter_messages()]
+    assert topics.count("commap/t5/abort") == 1
+    reason = "seeker: stopped by a signal"
+    for tool in (["doctor"], ["info"], ["replay", "--verify"]):
+        r = commap(*tool, str(rec))
+        assert r.returncode == 0, (tool, r.stdout, r.stderr)
+        assert "aborted" in r.stdout and reason in r.stdout, (tool, r.stdout)
+    r = commap("cat", str(rec))
+    assert r.returncode == 0 and f'"reason": "{reason}"' in r.stdout.splitlines()[-1]
+    r = commap("export", str(rec), str(tmp_path / "views.mcap"))
+    assert r.returncode == 0, r.stderr
+    d = diagnose(tmp_path / "views.mcap")
+    assert d.ok and d.aborted is not None and d.aborted.endswith(reason), d.problems

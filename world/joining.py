@@ -12,8 +12,8 @@ its robots'. What can go wrong is named:
 - the robot answered, then its ``joined`` token went away (it was killed, or it froze or was
   cut off past its link's lease): waited for up to ``--peer-timeout``, as in the middle of a
   run, then named with the time it went away;
-- it answered and is still setting up at the join timeout (frozen, or compiling on a loaded
-  machine): named so;
+- it answered and is still setting up one join timeout after its answer (frozen, or compiling on
+  a loaded machine; each robot gets the join timeout to answer and again to set up): named so;
 - a robot refused the hello (it already serves another run: robots started without
   ``--run-id`` on a router with several runs): said at once, once, naming both runs;
 - two robots of one role answered (the same cause): the run cannot tell them apart, and fails at
@@ -64,6 +64,7 @@ class Joining:
         self.seats = {r: Seat(r) for r in roles}
         self.t0 = time.monotonic()
         self._said: set[str] = set()
+        self.refusals: dict[str, str] = {}  # role -> what a robot of that role answered
 
     def answered(self) -> set[str]:
         return {s.role for s in self.seats.values() if s.answered is not None}
@@ -82,7 +83,12 @@ class Joining:
             seat.greeted = now
             oks = 0
             for reply in session.get(
-                keys.hello(self.run, seat.role), payload=hello(seat.role), timeout=QUERY_S
+                keys.hello(self.run, seat.role),
+                payload=hello(seat.role),
+                timeout=QUERY_S,
+                # every robot answering as the role, each reply kept (not merged into one)
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
             ):
                 if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok":
                     oks += 1
@@ -101,6 +107,7 @@ class Joining:
 
     def _refused(self, role: str, why: bytes) -> None:
         text = why.decode(errors="replace")[:200]
+        self.refusals[role] = text
         if text in self._said:
             return
         self._said.add(text)
@@ -129,16 +136,24 @@ class Joining:
             self.seats[role].alive = True
 
     def check(self, join_timeout_s: float) -> None:
-        """JoinFailed for a robot away longer than the peer timeout; JoinTimeout at the join
-        timeout, naming what each missing robot did."""
+        """JoinFailed for a robot away longer than the peer timeout; JoinTimeout for a robot
+        that has not answered within the join timeout of the world's start, or not set up
+        within the join timeout of its answer (a first run on a loaded machine compiles for
+        long), naming what each did."""
         now = time.monotonic()
         for seat in self.seats.values():
             if seat.away is not None and not seat.alive and now - seat.away > self.peer_timeout_s:
                 raise JoinFailed(self._what(seat, now))
-        if now - self.t0 > join_timeout_s:
-            missing = [s for s in self.seats.values() if not s.alive]
-            never = [s.role for s in missing if s.answered is None]
-            lines = [self._what(s, now) for s in missing if s.answered is not None]
+        never = [s.role for s in self.seats.values() if s.answered is None]
+        slow = [
+            s
+            for s in self.seats.values()
+            if s.answered is not None and not s.alive and now - s.answered > join_timeout_s
+        ]
+        if slow or (never and now - self.t0 > join_timeout_s):
+            if now - self.t0 <= join_timeout_s:
+                never = []  # still in time to answer: only the slow ones are named
+            lines = [self._what(s, now) for s in slow]
             if never:
                 lines.insert(
                     0,
@@ -148,6 +163,12 @@ class Joining:
                         f"`commap {m} --connect <this world's endpoint>`" for m in never
                     ),
                 )
+            lines += [
+                f"a {r} on this router refused the hello ({self.refusals[r]}): start each robot "
+                f"with --run-id (here --run-id {self.run})"
+                for r in never
+                if r in self.refusals
+            ]
             raise JoinTimeout("; ".join(lines))
 
     def _what(self, seat: Seat, now: float) -> str:
@@ -161,6 +182,6 @@ class Joining:
             )
         return (
             f"the {seat.role} answered the hello of run {self.run!r} {at:.1f} s after the start "
-            f"but was still setting up {now - self.t0:.0f} s after it (frozen, or compiling its "
-            "kernels on a loaded machine: a first run compiles them once)"
+            f"but was still setting up {now - (seat.answered or now):.0f} s later (frozen, or "
+            "compiling its kernels on a loaded machine: a first run compiles them once)"
         )

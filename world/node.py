@@ -2,9 +2,12 @@
 
 Start-up (DESIGN.md §5): the world opens in router mode and, until both robots have joined or
 ``join_timeout`` has passed, queries ``commap/<run>/hello/<role>`` with the Hello (protocol
-version + the run's parameters). A robot that answers then declares its subscribers and a
-liveliness token; the world starts when it sees the token, so the robot's subscriptions are in
-place. Start order does not matter.
+version + the run's parameters). A robot that answers declares its ``joined`` token, sets up,
+then declares its subscribers and its ``alive`` token; the world starts when it sees every
+``alive`` token, so the robots' subscriptions are in place. Start order does not matter. What
+the world says when a robot does not join, and the hello it repeats to a robot setting up (its
+sign of life), are :mod:`world.joining`'s. A world that fails tells its robots
+(:func:`tell_robots`), those still waiting for its hello too.
 
 Then the same lockstep loop as in-process (:func:`world.episode.lockstep`) runs with
 :class:`ZenohRobots`, which publishes the windows and waits for the path, the abstraction and the

@@ -48,8 +48,11 @@ def _on_signal(signum: int, frame: object) -> None:
 
 
 def _stop_on_signals() -> None:
+    """SIGTERM, and SIGINT unless it was inherited ignored (a background job of a script: the
+    terminal's Ctrl-C is not for it), stop the process as Ctrl-C does (:func:`_on_signal`)."""
     signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGINT, _on_signal)
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _on_signal)
 
 
 def format_summary(res: WorldResult) -> list[str]:

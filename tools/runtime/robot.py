@@ -3,11 +3,14 @@
 It runs a sans-IO node (``seeker.node.SeekerNode`` or ``supporter.node.SupporterNode``): the
 node says which key suffixes it listens to and returns what to publish. The runtime answers the
 world's Hello on ``commap/<run>/hello/<role>`` (any run, unless ``run_id`` is given; the first
-world to greet it wins, any other is refused), then declares its subscribers and its liveliness
-token, and serves until the End (exit 0), an abort, a signal or the world gone longer than the
-peer timeout (exit 2), or an error (exit 1, after publishing an abort). A world not up yet is
-waited for (``--join-timeout``), and one that disappears mid-run is waited for too: the client
-reconnects on its own, and repeats are answered by the node (docs/protocol.md, "Outages").
+world to greet it wins, any other is refused and said: :mod:`.greeting`), declares its
+``joined`` token, waits for its kernels (loading since the process started: :mod:`.kernels`),
+makes its node, then declares its subscribers and its ``alive`` token, and serves until the End
+(exit 0), an abort, a signal or the world silent longer than the peer timeout (exit 2), or an
+error (exit 1, after publishing an abort). A world not up yet is waited for
+(``--join-timeout``); one that is away mid-run is waited for up to the peer timeout from its
+last sign of life: the client reconnects on its own, and repeats are answered by the node
+(docs/protocol.md, "Outages"; docs/running.md, "Timeouts").
 
 The lockstep inputs are read by polling (:class:`Inbox`): Zenoh's own threads put them in FIFO
 channels without taking Python's GIL, so the robot sees a message within microseconds even
@@ -149,10 +152,18 @@ def run_robot(
         log.info("joined run %s (mode %s)", run, first.config.mode.upper())
         if (why := bit_identity_warning()) is not None:
             log.warning("%s", why)
-        if (lost := _set_up(role, warm, events, greeter, peer_timeout_s)) is not None:
-            code = lost
+        try:
+            if (lost := _set_up(role, warm, events, greeter, peer_timeout_s)) is not None:
+                code = lost
+                return code
+            node = make_node(first.config)
+        except KeyboardInterrupt:  # the world is waiting for this robot: tell it now
+            _say(f"commap {role}: stopped by a signal; the run is aborted")
+            code = EXIT_PEER_LOST
+            reason = control.Abort(f"{role}: stopped by a signal while setting up")
+            session.put(keys.abort(run), control.encode(reason))
+            time.sleep(0.05)  # let the abort leave before the session closes
             return code
-        node = make_node(first.config)
         code = _run(role, run, node, session, inbox, greeter, peer_timeout_s, undeclare)
         return code
     finally:
