@@ -5,10 +5,11 @@ solver); later runs read them from numba's cache. The first run is simulated by 
 ``NUMBA_CACHE_DIR`` at an empty temporary directory (numba then neither reads nor writes the
 install's own cache), the warm run by running again with the same directory. Each demo runs as
 a user would start it (``python -m tools.cli demo``), in a temporary working directory (its
-recording goes there), and the script prints, per run, the wall time to the demo's first line
-and to its end, and the first run's time as a multiple of the warm run's (both measured here,
-one after the other, on the same machine). It also prints where numba caches the kernels of
-this install when ``NUMBA_CACHE_DIR`` is not set.
+recording goes there). Per run it prints the wall time to the demo's first line and to its end,
+and the CPU time of the demo and its children; then the first run's times as multiples of the
+warm run's, both measured here, one after the other, on the same machine (the CPU time is what
+the compile costs whatever else runs, the wall time what a user waits). It also prints where
+numba caches the kernels of this install when ``NUMBA_CACHE_DIR`` is not set.
 
     python benchmarks/first_run.py            # the default demo (the realistic scenario)
     python benchmarks/first_run.py --quick    # a small maze (the compile is the same)
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -46,9 +48,14 @@ lambda0 = 0.001
 """
 
 
-def demo(scenario: str, cwd: Path, cache: Path, timeout_s: float) -> tuple[float, float, int]:
-    """(seconds to the first line, seconds in all, exit code) of one `commap demo`."""
+def demo(
+    scenario: str, cwd: Path, cache: Path, timeout_s: float
+) -> tuple[float, float, float, int]:
+    """(seconds to the first line, seconds in all, CPU seconds of the demo and its children,
+    exit code) of one `commap demo`. The CPU time does not depend on what else the machine
+    runs, the wall time does: both are printed."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     p = subprocess.Popen(
         [sys.executable, "-m", "tools.cli", "demo", "--scenario", scenario],
@@ -63,7 +70,10 @@ def demo(scenario: str, cwd: Path, cache: Path, timeout_s: float) -> tuple[float
     for _ in p.stdout:  # bounded by the demo's own --timeout (600 s by default)
         first = first or time.perf_counter() - t0
     code = p.wait(timeout_s)
-    return first or float("nan"), time.perf_counter() - t0, code
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return first or float("nan"), wall, cpu, code
 
 
 def cache_of_this_install() -> str:
@@ -96,18 +106,23 @@ def main() -> int:
         for k in range(args.runs):
             cache = work / f"numba-{k}"
             cache.mkdir()
-            t = {}
+            t, c = {}, {}
             for name in ("first", "warm"):
-                first_line, total, code = demo(scenario, work, cache, 900)
+                first_line, total, cpu, code = demo(scenario, work, cache, 900)
                 if code != 0:
                     print(f"{name} run: the demo exited {code}", file=sys.stderr)
                     return 1
-                t[name] = total
+                t[name], c[name] = total, cpu
                 print(
-                    f"{name} run: first line after {first_line:.2f} s, {total:.1f} s in all",
+                    f"{name} run: first line after {first_line:.2f} s, {total:.1f} s in all, "
+                    f"{cpu:.1f} s of CPU (load average {os.getloadavg()[0]:.1f})",
                     flush=True,
                 )
-            print(f"first run / warm run: {t['first'] / t['warm']:.2f}x ({scenario})", flush=True)
+            print(
+                f"first run / warm run: {t['first'] / t['warm']:.2f}x wall, "
+                f"{c['first'] / c['warm']:.2f}x CPU ({scenario})",
+                flush=True,
+            )
     return 0
 
 

@@ -27,7 +27,11 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
     ),
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
-    ("first_run.py", (), r"(?s)first run: first line after [0-9.]+ s.*first run / warm run: [0-9.]+x"),
+    (
+        "first_run.py",
+        (),
+        r"(?s)first run: first line after [0-9.]+ s.*first run / warm run: [0-9.]+x wall, [0-9.]+x CPU",
+    ),
     ("supporter_view.py", (), r"(?s)realistic\s+3\s+[0-3]\s+[0-9.]+ \(lowest.*maze\s+3\s+[0-3]\s+"),
 ]
 

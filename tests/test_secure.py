@@ -157,6 +157,8 @@ def test_an_open_world_on_its_network_warns(tmp_path: Path) -> None:
         f"tcp/0.0.0.0:{port}",
         "--join-timeout",
         "1",
+        "--record",
+        str(tmp_path / "run.mcap"),  # not the user's runs/
     )
     assert code == 1
     assert out.splitlines()[0] == (
