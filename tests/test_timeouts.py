@@ -40,6 +40,8 @@ def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) 
         "t5",
         "--record",
         str(tmp / "run.mcap"),
+        "--summary",
+        str(tmp / "summary.json"),
         *extra,
     )
 
@@ -194,6 +196,29 @@ def test_a_frozen_world_is_given_the_peer_timeout_and_no_more(
     assert code == 2, out
     d = diagnose(tmp_path / "run.mcap")
     assert d.ok and d.aborted is not None, d.problems
+
+
+def test_a_world_frozen_below_the_peer_timeout_ends_as_an_unbroken_run(
+    procs: Procs, scenario: Path, tmp_path: Path
+) -> None:
+    """SIGSTOP on the world for 6 s of a 12 s peer timeout: the robots' probes go unanswered
+    that long, which is not past the timeout; the run then ends 0 0 0 with the bytes of an
+    unbroken run (the in-process one)."""
+    from .test_faults import _same_as_in_process
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(procs, scenario, endpoint, tmp_path, "--pace", "0.05", "--peer-timeout", "12")
+    for role in ("seeker", "supporter"):
+        procs.start(role, role, "--connect", endpoint, "--peer-timeout", "12")
+    wait_for_moves(endpoint, "t5", 5)
+    world = procs.procs["world"].pid
+    os.kill(world, signal.SIGSTOP)
+    time.sleep(6)
+    os.kill(world, signal.SIGCONT)
+    for name in ("world", "seeker", "supporter"):
+        code, out = procs.wait(name, 120)
+        assert code == 0, f"{name}: {out}"
+    _same_as_in_process(tmp_path / "summary.json", scenario)
 
 
 def test_a_world_that_cannot_record_tells_its_robots(procs: Procs, scenario: Path) -> None:

@@ -89,7 +89,8 @@ class Greeter:
         how = self._take(run)
         if how is None:
             query.reply_err(f"the {self.role} already serves run {self.run}".encode())
-            self._refused(run)
+            if isinstance(msg, control.Hello):  # another run's failure is not this one's news
+                self._refused(run)
             return
         query.reply(str(query.key_expr), b"ok")
         if isinstance(msg, control.Abort):
