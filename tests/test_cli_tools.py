@@ -362,3 +362,24 @@ def test_tables_count_the_unfinished_runs_and_the_table_blanks_them() -> None:
     assert tb["frameworks"]["U"]["r_oracle"] < 1  # the partial cost: below the optimum
     row = next(x for x in format_table(tb).splitlines() if x.strip().startswith("r_oracle"))
     assert row.split()[1:] == ["1.000", "1.175", "-"]
+
+
+def test_a_copy_without_hellos_is_named_as_such(recorded, tmp_path, capsys) -> None:
+    """A copy an older `commap filter --topics` made (no Hellos) is not 'a run that never
+    started': the line says what the file is and how to read it."""
+    from mcap.records import Message
+
+    from tools.recording.mcapio import RecordWriter
+
+    rec = open_recording(recorded[0])
+    hellos = {c.id for c in rec.channels.values() if "/hello/" in c.topic}
+    old = tmp_path / "old.mcap"
+    w = RecordWriter(old, rec.scan.header)
+    for loc in rec.scan.records[1:]:
+        if not (isinstance(loc.record, Message) and loc.record.channel_id in hellos):
+            w.copy(loc.record)
+    w.finish()
+    code, _, err = run(capsys, "info", old)
+    assert code == 1 and "never started" not in err and "a copy that dropped them" in err
+    assert f"commap cat {old} --raw" in err and err.count("\n") == 1
+    assert run(capsys, "cat", old, "--raw", "--limit", "1")[0] == 0

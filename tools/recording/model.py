@@ -228,6 +228,13 @@ def _config(msgs: list[Msg], path: Path, where: Any) -> tuple[RunConfig, dict[in
     if not configs and bad:
         m, what = next(iter(bad.values()))
         raise RecordingError(f"{where(m)}: {what}; {RE_RECORD}")
+    if not configs and any(m.suffix for m in msgs):  # run messages, but no Hello among them
+        raise RecordingError(
+            f"{path}: no Hello recorded on commap/<run>/hello/<role>, though the file holds "
+            f"{sum(1 for m in msgs if m.suffix)} messages of the run: a copy that dropped them (as "
+            "`commap filter --topics` did before it kept the Hellos); filter the source again, "
+            f"or read the bytes with `commap cat {path} --raw`"
+        )
     if not configs:
         raise RecordingError(
             f"{path}: no Hello recorded on commap/<run>/hello/<role>: the run never started "
