@@ -158,6 +158,11 @@ def format_table(tb: dict[str, Any]) -> str:
             + " did not reach the goal (the step cap), and a cost that stops short of the goal "
             "is no path's cost: no ratio or comparison is made over such a run"
         )
+    if "oracle" in tb:
+        lines.append(
+            f"oracle mean cost {tb['oracle']['mean_cost']:.3f} (the optimal path on the true map: "
+            "r_oracle's denominator)"
+        )
     lines += ["", TABLE_LEGEND]
     return "\n".join(lines)
 
@@ -213,7 +218,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         f"{dt:.1f} s ({args.sims / dt:.2f} sims/s); AS = encoder method {scen.method!r}"
     )
     print(format_table(tb))
-    print(f"oracle mean cost {tb['oracle']['mean_cost']:.3f}")
     if args.json:
         _write_json(args.json, tb, args.force)
     if args.plot:
