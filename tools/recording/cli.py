@@ -127,7 +127,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
             else "every tick whole, the summary agrees"
         )
         print(
-            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
+            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunk{'' if d.chunks == 1 else 's'}, "
             f"{d.crcs_checked} CRCs match, {what}"
         )
     return EXIT_OK if d.ok else EXIT_NOT_AS_HOPED

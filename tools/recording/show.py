@@ -97,7 +97,7 @@ def format_info(i: Info) -> list[str]:
         f"run {i.run_id} · scenario {i.scenario} · mode {i.mode.upper()} · protocol "
         f"{i.protocol_version} · {versions}",
         f"file {i.file}: {i.file_bytes} B, {state}",
-        f"  {c['count']} chunks ({', '.join(c['compression']) or 'none'}): "
+        f"  {c['count']} chunk{'' if c['count'] == 1 else 's'} ({', '.join(c['compression']) or 'none'}): "
         f"{c['uncompressed_bytes']} B of records in {c['compressed_bytes']} B ({ratio:.1f}×); "
         f"{i.crcs_checked} CRCs checked, all match",
         f"  attachments: {atts or 'none'}",
