@@ -165,7 +165,7 @@ def update(cells, costs, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize):
     once all costs are set (their final ``rhs`` is the same as updating after each change)."""
     last = rows * cols - cols
     todo = np.empty(4 * cells.size + 1, np.int64)
-    nt = np.int64(0)
+    nt: int | np.int64 = np.int64(0)
     for k in range(cells.size):
         d = cells[k]
         if cost[d] != costs[k]:
@@ -196,7 +196,7 @@ def repair(start, margin, goal, rows, cols, g, rhs, cost, hkey, hid, pos, hsize)
         if hn > 0:
             _place(hkey, hid, pos, hn, np.int64(0), hkey[hn], hid[hn])
         expanded += 1
-        nt = np.int64(0)
+        nt: int | np.int64 = np.int64(0)
         if g[i] > rhs[i]:
             g[i] = rhs[i]  # consistent now: only its neighbours need UpdateVertex
         else:

@@ -199,14 +199,15 @@ def _supervise(procs: Mapping[str, subprocess.Popen[str]], timeout_s: float) -> 
     first: str | None = None
     while time.monotonic() < give_up:
         codes = {r: p.poll() for r, p in procs.items()}
-        if codes["world"]:
+        world = codes["world"]
+        if world:
             stop(procs)
-            return int(codes["world"])
+            return world
         if first is None:
             first = next((r for r, c in codes.items() if c), None)
             failed_at = time.monotonic() if first is not None else None
         if all(c is not None for c in codes.values()):
-            return int(codes[first]) if first is not None else 0
+            return (codes[first] or 0) if first is not None else 0
         if failed_at is not None and time.monotonic() - failed_at > GRACE_S:
             stop(procs)
             return int(procs[first].returncode) if first is not None else 1

@@ -41,7 +41,15 @@ from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
-from .episode import Episode, Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from .episode import (
+    Episode,
+    Exchange,
+    PairRobots,
+    Window,
+    fi_equivalent_bits,
+    lockstep,
+    run_config,
+)
 from .errors import PeerLost, RecordingFailed, RunAborted
 from .joining import Joining
 from .mapsource import build_map
@@ -77,7 +85,7 @@ def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
     return put
 
 
-class ZenohRobots:
+class ZenohRobots(PairRobots):
     """The :class:`world.episode.Robots` of a distributed run."""
 
     def __init__(
@@ -130,6 +138,7 @@ class ZenohRobots:
             f"{keys.ROOT}/{run_id}/joined/*", self._on_liveliness, history=True
         )
         self.joining = Joining(run_id, self.roles, peer_timeout_s)
+        self.heard_from: dict[str, float] = {}  # role -> its last message (or the start)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         what, role = str(sample.key_expr).rsplit("/", 2)[-2:]
@@ -167,6 +176,7 @@ class ZenohRobots:
                 self._record(keys.hello(self.run, role), hellos[role])
             self._drain_liveliness(0.05)
             self.joining.check(join_timeout_s)
+        self.heard_from = dict.fromkeys(self.roles, time.monotonic())  # all alive: the start
 
     def _drain_liveliness(self, wait_s: float) -> None:
         """Handle what came (liveliness, aborts), waiting ``wait_s`` for the first."""
@@ -190,6 +200,8 @@ class ZenohRobots:
             role = payload.decode()
             self.alive.add(role)
             self.joining.on_alive(role)
+            if role in self.heard_from:  # back: its link is up again
+                self.heard_from[role] = time.monotonic()
             if self.gone.pop(role, None) is not None:
                 log.info("the %s is back at tick %d", role, self.tick)
                 self.back = True
@@ -211,9 +223,21 @@ class ZenohRobots:
             raise RunAborted(f"run {self.run!r} aborted by a robot at tick {self.tick}: {reason}")
         return False
 
-    def _check_peers(self, needed: set[str], silent_s: float) -> None:
-        """PeerLost when a robot this tick needs was gone, or silent, longer than the timeout."""
-        now = time.monotonic()
+    def _heard(self, key: str) -> None:
+        """A message on ``key`` is its sender's sign of life (repeats too)."""
+        suffix = key.split("/", 2)[-1]
+        role = self._NEEDS.get(suffix) or suffix.removeprefix("report/")
+        if role in self.roles:
+            self.heard_from[role] = time.monotonic()
+
+    def _check_peers(self, needed: set[str], now: float) -> None:
+        """PeerLost when a robot this tick needs was gone, or silent, longer than the timeout.
+
+        Silence is counted from the robot's own last message, not from the tick's start: a
+        world that wakes from a freeze longer than the timeout finds its robots silent past it
+        (they have stopped meanwhile), rather than giving them a timeout more. Before its first
+        message a robot's sign of life is the moment every robot was alive (the lockstep's
+        start)."""
         for role in sorted(needed):
             if role in self.gone:
                 since, tick = self.gone[role]
@@ -222,6 +246,7 @@ class ZenohRobots:
                         f"the {role} was gone for {now - since:.0f} s (its liveliness token "
                         f"disappeared at tick {tick}; --peer-timeout {self.peer_timeout_s:.0f} s)"
                     )
+        silent_s = now - max(self.heard_from.get(r, now) for r in needed)
         if silent_s > self.peer_timeout_s:
             raise PeerLost(
                 f"tick {self.tick}: the {' and the '.join(sorted(needed))} sent nothing for "
@@ -264,14 +289,13 @@ class ZenohRobots:
 
     def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
-        heard = time.monotonic()  # the last wanted message (or the tick's start)
-        resent = heard
+        resent = time.monotonic()
         while want - set(got):
             # who owes the next message of the chain path -> abstraction -> move
             missing = [k for k in self._ORDER if f"{keys.ROOT}/{self.run}/{k}" in want - set(got)]
             needed = {self._NEEDS[missing[0]]}
             now = time.monotonic()
-            self._check_peers(needed, now - heard)
+            self._check_peers(needed, now)
             if self.back or now - resent > RESEND_S:
                 self.back, resent = False, now
                 self._resend()
@@ -281,6 +305,7 @@ class ZenohRobots:
                 continue
             if self._handle_control(key, payload):
                 continue
+            self._heard(key)
             if self._repeat(key, payload, tag, got):
                 self.repeats += 1
                 continue
@@ -290,7 +315,6 @@ class ZenohRobots:
                     f"tick {self.tick}: unexpected message on {key} ({len(payload)} bytes)"
                 )
             got[key] = payload
-            heard = time.monotonic()
             if key == keys.abstraction(self.run) and ahead is not None:
                 self._sense_ahead(ahead)
         return got
@@ -308,7 +332,7 @@ class ZenohRobots:
         self._publish(keys.sense(self.run, "supporter"), sense)
         self.sensed_ahead, self.ahead = nxt, sense
 
-    def step(
+    def pair_step(
         self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
     ) -> Exchange:
         t0 = time.monotonic()
@@ -340,7 +364,9 @@ class ZenohRobots:
             )
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange(got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move)
+        return Exchange.of_pair(
+            got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move
+        )
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
         """Tell the robots the episode ended and collect their TCP reports (bounded).

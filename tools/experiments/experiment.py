@@ -260,6 +260,9 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
             "r_time": own["r_time"][col],
             "r_oracle": float(np.mean(c / oracle)),
             "reached": int(sum(r.runs[f]["reached"] for r in results)),
+            # runs stopped short of the goal: their cost (and so every ratio over them) is
+            # partial; the printed tables show none of those ratios (ratio_or_dash)
+            "unfinished": int(sum(not r.runs[f]["reached"] for r in results)),
             "mean_steps": float(np.mean([r.runs[f]["steps"] for r in results])),
             "paper_bits": int(sum(r.runs[f]["paper_bits"] for r in results)),
             "payload_bytes": int(sum(r.runs[f]["payload_bytes"] for r in results)),
@@ -274,6 +277,27 @@ def tables(results: list[SimResult], frameworks: tuple[str, ...] = FRAMEWORKS) -
     out["oracle"] = {"mean_cost": float(oracle.mean())}
     out["rows"] = [dataclasses.asdict(r) for r in results]
     return out
+
+
+COST_ROWS = ("failures", "ties", "neutral", "r_time")  # compare the costs of a whole triple
+
+
+def unfinished(fw: dict[str, Any], sims: int) -> int:
+    """Runs of a framework that did not reach the goal (the step cap): their cost stops short."""
+    return sims - int(fw.get("reached", sims))
+
+
+def ratio_or_dash(
+    fw: dict[str, dict[str, Any]], key: str, f: str, sims: int, triple: tuple[str, ...]
+) -> Any:
+    """``fw[f][key]``, or None when it is a ratio or comparison over a run that did not reach
+    the goal (a cost that stops short is no cost of the path: never printed as if it were)."""
+    over = (f,) if key == "r_oracle" else (f, "FI") if key == "r_bits" else triple
+    if key in (*COST_ROWS, "r_bits", "r_oracle") and any(
+        unfinished(fw[g], sims) for g in over if g in fw
+    ):
+        return None
+    return fw[f].get(key)
 
 
 def default_jobs() -> int:

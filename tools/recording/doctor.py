@@ -15,13 +15,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.records import Message
+from mcap.records import Message, Metadata
 
 from protocol.errors import ProtocolError
 
 from .grouping import ticks
 from .mcapio import McapFileError, scan, summary_problems
 from .model import RecordingError, open_recording
+from .selection import FILTER_METADATA
 
 
 @dataclass
@@ -32,6 +33,7 @@ class Diagnosis:
     chunks: int = 0
     crcs_checked: int = 0
     aborted: str | None = None  # "tick N: reason" of a run an Abort ended (a whole file)
+    partial: bool = False  # a filtered selection (not a whole run): its ticks are not checked
 
     @property
     def ok(self) -> bool:
@@ -55,6 +57,8 @@ def diagnose(path: str | Path) -> Diagnosis:
     if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
         d.problems.append("the commap-level checks were skipped: the file is damaged")
     else:
+        sel = {m.name: m.metadata for m in sc.of(Metadata)}.get(FILTER_METADATA)
+        d.partial = sel is not None and sel.get("whole") != "true"
         d.problems += commap_problems(sc.path, d)
     return d
 
@@ -70,6 +74,8 @@ def commap_problems(path: Path, into: Diagnosis | None = None) -> list[str]:
 
     try:
         rec = open_recording(path, allow_damaged=True)
+        if rec.partial:  # a filtered selection: its ticks are not a run's, nothing to check
+            return []
         run = ticks(rec)
         out = []
         last = run.ticks[-1] if run.ticks else None
