@@ -124,10 +124,12 @@ def cmd_doctor(args: argparse.Namespace) -> int:
         what = (
             "a selection made by `commap filter` (not a whole run: its ticks are not checked)"
             if d.partial
+            else f"every tick whole up to the Abort; the run was aborted at {d.aborted}"
+            if d.aborted is not None
             else "every tick whole, the summary agrees"
         )
         print(
-            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
+            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunk{'' if d.chunks == 1 else 's'}, "
             f"{d.crcs_checked} CRCs match, {what}"
         )
     return EXIT_OK if d.ok else EXIT_NOT_AS_HOPED
@@ -153,6 +155,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )
+        from .grouping import ticks
+
+        run = ticks(rec)
+        if run.abort is not None and run.end is None:
+            note = f" up to the Abort (the run was aborted: {run.abort.reason})"
         print(
             f"{rec.path}: verified {v.ticks} ticks: {v.messages} messages byte for byte and "
             f"{v.estimates} estimates exactly{note}"
