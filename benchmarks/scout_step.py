@@ -41,9 +41,9 @@ def _steps(route: str, ticks: int) -> tuple[list[float], list[float]]:
     choices: list[float] = []
     on_path = sup.on_path
 
-    def timed(payload: bytes) -> Any:
+    def timed(payload: bytes, seeker: int = 0) -> Any:
         t0 = time.perf_counter()
-        out = on_path(payload)
+        out = on_path(payload, seeker)
         steps.append(time.perf_counter() - t0)
         return out
 
