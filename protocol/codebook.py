@@ -34,6 +34,7 @@ from .errors import CodebookError
 CODEBOOK_FORMAT = "commap-codebook/1"
 MAX_TEMPLATES = 256
 MAX_WINDOW = 31
+MAX_CODEBOOK_BYTES = 1 << 20  # a codebook file is read only up to this size (the default: 3 kB)
 DEFAULT_CODEBOOK = "default"
 
 IndexArray = npt.NDArray[np.int64]
@@ -256,6 +257,7 @@ def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
     """Build a validated codebook from its JSON document."""
     if not isinstance(doc, dict) or doc.get("format") != CODEBOOK_FORMAT:
         raise CodebookError(f'{source}: not a codebook, expected "format": "{CODEBOOK_FORMAT}"')
+    _check_shape(doc, source)
     try:
         window = int(doc["window"])
         templates = tuple(
@@ -274,6 +276,41 @@ def codebook_from_dict(doc: Any, source: str = "<dict>") -> Codebook:
         return Codebook(window=window, templates=templates)
     except CodebookError as exn:
         raise CodebookError(f"{source}: {exn}") from None
+
+
+def _check_shape(doc: dict[str, Any], source: str) -> None:
+    """The document's types and counts, before any array is built from it: ``window`` an
+    integer in range, at most ``MAX_TEMPLATES`` templates, each a map with a text ``name`` and
+    at most ``window²`` blocks of at most ``window²`` ``[row, column]`` integer pairs."""
+
+    def bad(what: str) -> CodebookError:
+        return CodebookError(f"{source}: malformed codebook: {what}; see {CODEBOOK_FORMAT}")
+
+    window = doc.get("window")
+    if isinstance(window, bool) or not isinstance(window, int) or not 1 <= window <= MAX_WINDOW:
+        raise bad(f"window must be an odd integer in [1, {MAX_WINDOW}], got {str(window)[:20]!r}")
+    templates = doc.get("templates")
+    if not isinstance(templates, list) or not 1 <= len(templates) <= MAX_TEMPLATES:
+        raise bad(f"templates must be a list of 1 to {MAX_TEMPLATES} templates")
+    cells = window * window
+    for i, t in enumerate(templates):
+        if not isinstance(t, dict) or not isinstance(t.get("name"), str):
+            raise bad(f"templates[{i}] must be a map with a text name")
+        blocks = t.get("blocks")
+        if not isinstance(blocks, list) or len(blocks) > cells:
+            raise bad(f"templates[{i}].blocks must be a list of at most {cells} blocks")
+        for j, b in enumerate(blocks):
+            if not isinstance(b, list) or not 1 <= len(b) <= cells:
+                raise bad(f"templates[{i}].blocks[{j}] must be a list of 1 to {cells} cells")
+            for p in b:
+                if not (
+                    isinstance(p, list)
+                    and len(p) == 2
+                    and all(isinstance(v, int) and not isinstance(v, bool) for v in p)
+                ):
+                    raise bad(
+                        f"templates[{i}].blocks[{j}] holds {str(p)[:20]!r}, not [row, column]"
+                    )
 
 
 def codebook_to_dict(cb: Codebook) -> dict[str, Any]:
@@ -295,13 +332,25 @@ def load_codebook(source: str | Path = DEFAULT_CODEBOOK) -> Codebook:
         return codebook_from_dict(json.loads(text), "default codebook")
     path = Path(source)
     try:
-        text = path.read_text()
+        with open(path, "rb") as fh:  # bounded: a path such as /dev/zero is never read whole
+            data = fh.read(MAX_CODEBOOK_BYTES + 1)
     except OSError as exn:
         raise CodebookError(f"cannot read codebook {path}: {exn.strerror}; check the path") from exn
+    if len(data) > MAX_CODEBOOK_BYTES:
+        raise CodebookError(
+            f"{path}: over {MAX_CODEBOOK_BYTES} bytes, not a codebook (the default is 3 kB); "
+            "check the path"
+        )
     try:
-        doc = json.loads(text)
+        doc = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exn:
+        raise CodebookError(f"{path}: not UTF-8 text (at byte {exn.start}); fix the file") from None
     except json.JSONDecodeError as exn:
-        raise CodebookError(f"{path}: not JSON ({exn}); fix the file") from exn
+        raise CodebookError(f"{path}: not JSON ({exn}); fix the file") from None
+    except RecursionError:
+        raise CodebookError(
+            f"{path}: not a codebook (JSON nested too deeply); fix the file"
+        ) from None
     return codebook_from_dict(doc, str(path))
 
 

@@ -15,6 +15,9 @@ FloatArray = npt.NDArray[np.float64]
 # (d_row, d_col) of UP, DOWN, LEFT, RIGHT: also the 2-bit move codes 0..3 on the wire
 MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 MOVE_NAMES = ("UP", "DOWN", "LEFT", "RIGHT")
+# the planner's tie tolerance (relative above 1): here because the world bounds ``planner.a``
+# by it (world/bounds.py: min_a) and may import only ``protocol``
+TIE_TOL = 1e-9
 
 
 def cell_cost(x: FloatArray, a: float, eps: float, n: int | None = None) -> FloatArray:

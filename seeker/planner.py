@@ -20,7 +20,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from protocol.grid import MOVES, cell_cost
+from protocol.grid import MOVES, TIE_TOL, cell_cost
 
 __all__ = [
     "MOVES",
@@ -36,8 +36,6 @@ __all__ = [
 
 Cell = tuple[int, int]
 FloatArray = npt.NDArray[np.float64]
-
-TIE_TOL = 1e-9
 
 
 def planning_cost(

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import maps
+from . import bounds, maps
 from .errors import MapError, ScenarioError
 from .reach import components
 from .realistic import realistic
@@ -143,9 +143,14 @@ def _build(spec: object) -> LoadedMap:
     notes: tuple[str, ...] = ()
     if size is not None:
         target = size if isinstance(size, int) else (int(size[0]), int(size[1]))
+        if isinstance(target, int):
+            bounds.check_run_shape(f"{path}: map.size", target, 1)
+        else:
+            bounds.check_run_shape(f"{path}: map.size", *target)
         method = str(getattr(spec, "resample", "mean"))
         grid = maps.resample(fine, target, method)
         notes = _drivable_note(path, fine, grid, method)
+    bounds.check_run_shape(f"{path} (after map.crop and map.size)", *grid.shape)
     shape = (int(raw.shape[0]), int(raw.shape[1]))
     return LoadedMap(np.asarray(grid, dtype=np.float64), box, shape, notes)
 
@@ -161,6 +166,9 @@ def _generate(generator: str, size: object, seed: int, options: dict[str, object
         shape = (size, size)
     else:
         shape = (int(size[0]), int(size[1]))  # type: ignore[index]
+    # before anything is allocated: the size, and the options' names, kinds and ranges
+    bounds.check_run_shape(f"map.size {list(shape)}", *shape)
+    bounds.check_generator_options(generator, options)
     try:
         if generator == "realistic":
             return realistic(seed, shape, **options)  # type: ignore[arg-type]

@@ -25,7 +25,9 @@ What map_server does, and so do we (ROS 1 ``map_server/image_loader.cpp`` and RO
 * ``raw``: the pixel value ``v = round(255 * shade)`` is an occupancy percent: 0..100 gives
   ``v / 100``, anything else is unknown (nav2; ``negate`` is ignored, as in nav2).
 
-Bounds: the YAML is at most :data:`MAX_YAML_BYTES`, the image file at most
+Bounds: the YAML is at most :data:`MAX_YAML_BYTES`, holds no alias (so no ``<<`` merge) and
+nests at most :data:`MAX_YAML_DEPTH` levels (checked on the parser's events, before anything is
+built: expansion stays linear in the file's size), the image file at most
 :data:`world.maps.MAX_FILE_BYTES`, and an image whose header announces more than
 :data:`world.maps.MAX_MAP_CELLS` pixels is refused before its pixels are decoded.
 """
@@ -49,15 +51,46 @@ Grid = npt.NDArray[np.float64]
 
 MAX_YAML_BYTES = 1 << 20
 """Largest map_server YAML read (a real one is a few hundred bytes)."""
+MAX_YAML_DEPTH = 8
+"""Deepest nesting of sequences and mappings accepted (map_server's deepest is 2: ``origin``)."""
 MODES = ("trinary", "scale", "raw")
 DEFAULTS: dict[str, Any] = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}
+
+
+def _excerpt(v: object, limit: int = 40) -> str:
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _number(where: str, key: str, value: object) -> float:
     """A finite number from YAML ``key`` (YAML ints and floats; not bools, strings or nan)."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise MapError(f"{where}: '{key}' must be a finite number, got {value!r}; fix the YAML")
+        raise MapError(f"{where}: '{key}' must be a finite number, got {_excerpt(value)}; fix it")
     return float(value)
+
+
+def _bounded(where: str, text: str) -> None:
+    """Refuse, from the parser's events and before anything is built, YAML whose expansion is
+    not bounded by its size: an alias (``*a``, and so a ``<<`` merge; nested aliases grow a
+    543-byte file to gigabytes) or nesting deeper than :data:`MAX_YAML_DEPTH` (which the
+    recursive composer would meet with ``RecursionError``). A map_server YAML needs neither."""
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.AliasEvent):
+            mark = event.start_mark
+            raise MapError(
+                f"{where}: line {mark.line + 1}: a YAML alias (*{str(event.anchor)[:20]}); "
+                "a map_server YAML needs none: write the value out"
+            )
+        if isinstance(event, yaml.SequenceStartEvent | yaml.MappingStartEvent):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise MapError(
+                    f"{where}: line {event.start_mark.line + 1}: nested deeper than "
+                    f"{MAX_YAML_DEPTH} levels; a map_server YAML is a flat mapping"
+                )
+        elif isinstance(event, yaml.SequenceEndEvent | yaml.MappingEndEvent):
+            depth -= 1
 
 
 def read_yaml(yaml_path: Path) -> dict[str, Any]:
@@ -67,7 +100,9 @@ def read_yaml(yaml_path: Path) -> dict[str, Any]:
     where = str(yaml_path)
     raw = read_bytes(yaml_path, MAX_YAML_BYTES)
     try:
-        doc = yaml.safe_load(raw.decode("utf-8"))
+        text = raw.decode("utf-8")
+        _bounded(where, text)
+        doc = yaml.safe_load(text)
     except UnicodeDecodeError as exn:
         raise MapError(f"{where}: not UTF-8 text ({exn}); a map_server YAML is plain text") from exn
     except yaml.YAMLError as exn:
@@ -85,13 +120,13 @@ def read_yaml(yaml_path: Path) -> dict[str, Any]:
     if "origin" in doc:
         origin = doc["origin"]
         if not (isinstance(origin, list) and len(origin) == 3):
-            raise MapError(f"{where}: 'origin' must be [x, y, yaw], got {origin!r}; fix the YAML")
+            raise MapError(f"{where}: 'origin' must be [x, y, yaw], got {_excerpt(origin)}; fix it")
         for v in origin:
             _number(where, "origin", v)
     fields = {**DEFAULTS, **{k: doc[k] for k in DEFAULTS if k in doc}}
     negate = fields["negate"]
     if negate not in (0, 1) or isinstance(negate, float):
-        raise MapError(f"{where}: 'negate' must be 0 or 1, got {negate!r}; fix the YAML")
+        raise MapError(f"{where}: 'negate' must be 0 or 1, got {_excerpt(negate)}; fix the YAML")
     occ = _number(where, "occupied_thresh", fields["occupied_thresh"])
     free = _number(where, "free_thresh", fields["free_thresh"])
     for key, val in (("occupied_thresh", occ), ("free_thresh", free)):
@@ -104,7 +139,9 @@ def read_yaml(yaml_path: Path) -> dict[str, Any]:
         )
     mode = doc.get("mode", "trinary")
     if mode not in MODES:
-        raise MapError(f"{where}: 'mode' must be one of {', '.join(MODES)}, got {mode!r}; fix it")
+        raise MapError(
+            f"{where}: 'mode' must be one of {', '.join(MODES)}, got {_excerpt(mode)}; fix it"
+        )
     path = Path(image) if Path(image).is_absolute() else yaml_path.parent / image
     return {"image": path, "negate": bool(negate), "occ": occ, "free": free, "mode": mode}
 

@@ -20,12 +20,13 @@ from typing import Any
 from protocol.codebook import DEFAULT_CODEBOOK
 from protocol.config import DEFAULT_METHOD, METHODS, WALLS
 
+from . import bounds
+from .bounds import MAX_STEPS_LIMIT
 from .errors import ScenarioError
 from .routes import family_route, route_from_moves
 
 Cell = tuple[int, int]
 BUILTIN = ("realistic", "maze")
-MAX_STEPS_LIMIT = 1_000_000
 VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints", "scen")
 # The keys of [map]; any other key is a generator option (see world/realistic.py, world/maps.maze).
 MAP_KEYS = (
@@ -109,7 +110,7 @@ class Scenario:
 def _cell(doc: dict[str, Any], key: str, where: str) -> Cell:
     v = doc.get(key)
     if not (isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v)):
-        raise ScenarioError(f"{where}.{key} must be [row, column] integers, got {v!r}")
+        raise ScenarioError(f"{where}.{key} must be [row, column] integers, got {_excerpt(v)}")
     return (v[0], v[1])
 
 
@@ -122,8 +123,21 @@ def _get(
         return default
     v = doc[key]
     if isinstance(v, bool) or not isinstance(v, kind):
-        raise ScenarioError(f"{where}.{key} must be {kind}, got {v!r}")
+        raise ScenarioError(f"{where}.{key} must be {_kind(kind)}, got {_excerpt(v)}")
+    bounds.check(f"{where}.{key}", v)  # the key's range (world/bounds.py: RANGES)
     return v
+
+
+def _kind(kind: type | tuple[type, ...]) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "an integer", float: "a number", str: "text"}
+    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in kinds))
+
+
+def _excerpt(v: Any, limit: int = 40) -> str:
+    """``repr(v)`` cut to ``limit`` characters: an error line quotes a short excerpt."""
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _near(word: str, valid: list[str]) -> str:
@@ -210,7 +224,7 @@ def _mapspec(m: dict[str, Any], base: Path | None, seed: Any) -> MapSpec:
         is_int
         or (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size))
     ):
-        raise ScenarioError(f"map.size must be an integer or [rows, columns], got {size!r}")
+        raise ScenarioError(f"map.size must be an integer or [rows, columns], got {_excerpt(size)}")
     if is_int and "file" not in m:
         size = [size, size]  # a generator's int size is a square
     paths = {}
@@ -224,17 +238,19 @@ def _mapspec(m: dict[str, Any], base: Path | None, seed: Any) -> MapSpec:
         if not (
             isinstance(crop, list) and len(crop) == 4 and all(isinstance(v, int) for v in crop)
         ):
-            raise ScenarioError(f'map.crop must be "known" or [r0, c0, r1, c1], got {crop!r}')
+            raise ScenarioError(
+                f'map.crop must be "known" or [r0, c0, r1, c1], got {_excerpt(crop)}'
+            )
         crop = tuple(crop)
     unknown = _get(m, "unknown", str, "map", "prior")
     if unknown not in UNKNOWN_CHOICES:
         raise ScenarioError(
-            f"map.unknown = {unknown!r}; choose one of {', '.join(UNKNOWN_CHOICES)}"
+            f"map.unknown = {_excerpt(unknown)}; choose one of {', '.join(UNKNOWN_CHOICES)}"
         )
     resample = _get(m, "resample", str, "map", "mean")
     if resample not in RESAMPLE_CHOICES:
         raise ScenarioError(
-            f"map.resample = {resample!r}; choose one of {', '.join(RESAMPLE_CHOICES)}"
+            f"map.resample = {_excerpt(resample)}; choose one of {', '.join(RESAMPLE_CHOICES)}"
         )
     margin = _get(m, "crop_margin", int, "map", 0)
     if margin < 0:
@@ -267,7 +283,11 @@ def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
             raise ScenarioError(f'{scen.source}: supporter.t_max is required with route = "family"')
         from .mapsource import map_shape  # the family route needs the map's size
 
-        route = family_route(start, map_shape(scen.map), t_max)
+        try:
+            shape = map_shape(scen.map)
+        except ScenarioError as exn:  # MapError too: the map is built here first
+            raise ScenarioError(f"{scen.source}: {exn}") from None
+        route = family_route(start, shape, t_max)
     else:
         route = route_from_moves(start, route_spec)
         if t_max is not None:
@@ -316,6 +336,11 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
             )
     if not scen.a > 0.0:
         raise ScenarioError(f"{src}: planner.a = {scen.a} must be > 0 (a move always costs time)")
+    if not scen.a > (least := bounds.min_a(shape[0] * shape[1], scen.epsilon)):
+        raise ScenarioError(
+            f"{src}: planner.a = {scen.a:g} must be > {least:.3g} on a {shape[0]}x{shape[1]} map: "
+            "below it the planner's tie tolerance swallows a move's cost (world/bounds.py)"
+        )
     if not 0.0 <= scen.epsilon <= 1.0:
         raise ScenarioError(f"{src}: planner.epsilon = {scen.epsilon} must be in [0, 1]")
     if not scen.sigma > 0.0:
@@ -344,6 +369,13 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
         )
     if not scen.supporter_route:
         raise ScenarioError(f"{src}: the supporter route is empty; set supporter.t_max >= 1")
+    if len(scen.supporter_route) > bounds.MAX_ROUTE:
+        raise ScenarioError(
+            f"{src}: the supporter route has {len(scen.supporter_route)} cells, over the "
+            f"{bounds.MAX_ROUTE} a Hello carries; shorten supporter.route"
+        )
+    if len(scen.name) > bounds.MAX_NAME:
+        raise ScenarioError(f"{src}: name is {len(scen.name)} characters, over {bounds.MAX_NAME}")
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -357,7 +389,29 @@ def load_scenario(source: str | Path) -> Scenario:
             f"scenario {str(source)!r} is neither a built-in ({', '.join(BUILTIN)}) nor a file"
         )
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(read_text(path, bounds.MAX_SCENARIO_BYTES, "a scenario"))
     except tomllib.TOMLDecodeError as exn:
         raise ScenarioError(f"{path}: not valid TOML ({exn}); fix the file") from exn
+    except RecursionError:  # nesting deeper than the parser's stack (tomllib recurses)
+        raise ScenarioError(f"{path}: not valid TOML (nested too deeply); fix the file") from None
     return scenario_from_dict(doc, str(path), base=path.parent)
+
+
+def read_text(path: Path, limit: int, what: str) -> str:
+    """The UTF-8 text of ``path``, read only if it is at most ``limit`` bytes (a device such as
+    /dev/zero, or a file that is far too large for ``what``, is refused before it is read)."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exn:
+        raise ScenarioError(
+            f"{path}: cannot read it ({exn.strerror or exn}); check the path"
+        ) from None
+    if len(data) > limit:
+        raise ScenarioError(f"{path}: over {limit} bytes, too large for {what}; check the path")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exn:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {exn.start} is {data[exn.start]:#04x}); save it as UTF-8"
+        ) from None
