@@ -30,9 +30,25 @@ from .procs import SMALL_SCENARIO
 
 RUN = "t1"
 SMALL = SMALL_SCENARIO
+# what tools.runtime.tcpstats reads from the kernel (every counter), above the recorded traffic
+# of the small runs (tools.recording.evidence checks both)
 REPORTS = {
-    "seeker": {"bytes_sent": 4321, "bytes_received": 9876, "connections": 1},
-    "supporter": {"bytes_sent": 1234, "bytes_received": 5678, "connections": 1},
+    "seeker": {
+        "bytes_sent": 24321,
+        "bytes_acked": 24321,
+        "bytes_received": 98765,
+        "segs_out": 310,
+        "segs_in": 330,
+        "connections": 1,
+    },
+    "supporter": {
+        "bytes_sent": 12345,
+        "bytes_acked": 12345,
+        "bytes_received": 56789,
+        "segs_out": 150,
+        "segs_in": 170,
+        "connections": 1,
+    },
 }
 
 

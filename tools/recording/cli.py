@@ -131,6 +131,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
             )
             _problems("replay", rec)
             return EXIT_NOT_AS_HOPED
+        for c in v.contradictions:
+            print(f"commap replay: {c}", file=sys.stderr)
+        if v.contradictions:
+            n = len(v.contradictions)
+            print(
+                f"commap replay: {rec.path}: the agents reproduced every byte of {v.ticks} ticks, "
+                f"but {n} recorded field{'s' if n > 1 else ''} contradict{'s' if n == 1 else ''} "
+                "the rest of the recording (above): it is not evidence of this run",
+                file=sys.stderr,
+            )
+            _problems("replay", rec)
+            return EXIT_NOT_AS_HOPED
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )

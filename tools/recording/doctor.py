@@ -7,7 +7,10 @@ cannot be checked, which is a problem too), and the summary against the data: th
 record's counts and time range, one chunk index per chunk at its offset, one attachment index
 per attachment. commap level: the file opens as a recording, every tick is whole (it has its
 Move, and while the Supporter flies its Sense, Path and Abstraction), the run has its End, and
-the writer's summary metadata agrees with the figures recomputed from the bytes.
+nothing in the recording contradicts the rest of it (:mod:`tools.recording.evidence`: every
+sensed window against the attached true map, the End against the recorded Moves, the bits
+against the payloads, the summary metadata key by key, the Reports' counters against the
+recorded traffic), each disagreement named by message, tick and field.
 """
 
 from __future__ import annotations
@@ -101,7 +104,7 @@ def diagnose(path: str | Path) -> Diagnosis:
 
 def commap_problems(path: Path) -> list[str]:
     """The commap-level checks; the lines name the record (see :class:`RecordingError`)."""
-    from .info import info  # the agents' decoding: only once the file itself is sound
+    from .evidence import contradictions  # the agents' decoding: once the file is sound
 
     try:
         rec = open_recording(path, allow_damaged=True)
@@ -115,10 +118,8 @@ def commap_problems(path: Path) -> list[str]:
         out += [f"{path}: {f}" for f in rec.problems()]  # left out, or lacking
         if run.end is None and run.abort is None:
             out.append(f"{path}: no End or Abort recorded: the run did not finish")
-        i = info(rec)
-        if i.summary_agrees is False:
-            out.append(f"{path}: the writer's summary metadata differs from the recorded bytes")
-        elif i.summary_agrees is None:
+        out += [str(c) for c in contradictions(rec, run)]
+        if rec.summary is None:
             out.append(f"{path}: no summary metadata (the writer did not finish the run)")
         return out
     except (RecordingError, ProtocolError) as exn:

@@ -13,7 +13,10 @@ from the recorded Hello's config, and checks, in the order the run produced them
 - ``mirror``: while the Supporter flies, its mirror decodes to the Seeker's estimate on every
   cell whose value it knows (the codec contract: the encoder predicts the decoder).
 
-The first difference stops the replay and is reported as a :class:`Divergence`.
+The first difference stops the replay and is reported as a :class:`Divergence`. A replay that
+reproduces every byte then checks what the agents cannot see (:mod:`tools.recording.evidence`):
+a sensed window unlike the attached true map, an End unlike the recorded Moves, bits, summary or
+counters unlike the payloads; each is a :class:`~tools.recording.evidence.Contradiction`.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from protocol.link import SeekerModel
 from seeker.agent import SeekerAgent
 from supporter.agent import SupporterAgent
 
+from .evidence import Contradiction, contradictions
 from .grouping import ticks
 from .model import Msg, Recording, RecordingError, Run, Tick
 
@@ -71,10 +75,11 @@ class Verification:
     estimates: int  # estimates checked
     divergence: Divergence | None
     ended: bool  # the run's End (or Abort) was recorded: the recording is not cut short
+    contradictions: tuple[Contradiction, ...] = ()  # checked once nothing diverged
 
     @property
     def ok(self) -> bool:
-        return self.divergence is None
+        return self.divergence is None and not self.contradictions
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,7 +220,7 @@ def verify(
         if d is not None:
             return Verification(done, n_msgs, done, d, ended)
         done += t.move_msg is not None
-    return Verification(done, n_msgs, done, None, ended)
+    return Verification(done, n_msgs, done, None, ended, tuple(contradictions(rec, run)))
 
 
 def replay_steps(rec: Recording, run: Run | None = None) -> Iterator[tuple[Tick, Step]]:

@@ -1,0 +1,171 @@
+"""A recording is evidence (issue 25): one message edited and the file re-sealed with valid CRCs
+passes every byte-level check, and `doctor` and `replay --verify` must still fail, naming the
+message, the tick and the field."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import msgpack
+import pytest
+from mcap.records import Message, Metadata
+
+from protocol import sim
+from tools.recording.doctor import diagnose
+from tools.recording.mcapio import RecordWriter, scan
+from tools.recording.model import open_recording
+from tools.recording.replay import verify
+
+from .recording_helpers import make_recording, small_scenario
+from .test_recording_tools import commap
+
+Edit = Callable[[int, str, bytes], bytes]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("evidence")
+    make_recording(tmp / "run.mcap", small_scenario(tmp))
+    return tmp / "run.mcap"
+
+
+def reseal(
+    src: Path,
+    dst: Path,
+    edit: Edit = lambda i, topic, data: data,
+    meta: Callable[[str, dict[str, str]], dict[str, str]] = lambda name, d: d,
+) -> Path:
+    """Copy ``src`` with the writer commap uses (chunked, zstd, every CRC), editing messages."""
+    sc = scan(src)
+    topics: dict[int, str] = {}
+    w = RecordWriter(dst, sc.header)
+    n = 0
+    for loc in sc.records[1:]:
+        r = loc.record
+        if hasattr(r, "topic") and hasattr(r, "message_encoding"):
+            topics[r.id] = r.topic
+        if isinstance(r, Message):
+            r = dataclasses.replace(r, data=edit(n, topics[r.channel_id], r.data))
+            n += 1
+        elif isinstance(r, Metadata):
+            r = dataclasses.replace(r, metadata=meta(r.name, dict(r.metadata)))
+        w.copy(r)
+    w.finish()
+    fresh = scan(dst)
+    assert fresh.complete and not fresh.problems and not fresh.notes  # every CRC valid
+    return dst
+
+
+def _edit_doc(kind: str, change: Callable[[dict], None], nth: int = 0) -> Edit:
+    """Change the ``nth`` msgpack message whose ``t`` is ``kind``."""
+    seen = [0]
+
+    def edit(i: int, topic: str, data: bytes) -> bytes:
+        if "/hello/" in topic or topic.endswith(("/path", "/abstraction")):
+            return data
+        doc = msgpack.unpackb(data)
+        if doc.get("t") != kind:
+            return data
+        seen[0] += 1
+        if seen[0] - 1 != nth:
+            return data
+        change(doc)
+        return msgpack.packb(doc, use_bin_type=True)
+
+    return edit
+
+
+def test_the_untouched_recording_resealed_is_whole(recorded: Path, tmp_path: Path) -> None:
+    d = diagnose(reseal(recorded, tmp_path / "same.mcap"))
+    assert d.ok, d.problems
+    v = verify(open_recording(tmp_path / "same.mcap"))
+    assert v.ok and not v.contradictions
+
+
+def test_an_end_whose_cost_was_changed_is_named(recorded: Path, tmp_path: Path) -> None:
+    end = next(sim.decode(m.data) for m in open_recording(recorded).messages if m.suffix == "end")
+    assert isinstance(end, sim.End)
+    forged = round(end.cost - 0.0624, 4)  # the probe's 3.0999 -> 3.0375
+
+    def cheaper(doc: dict) -> None:
+        doc["cost"] = forged
+
+    bad = reseal(recorded, tmp_path / "end.mcap", _edit_doc("end", cheaper))
+    d = diagnose(bad)
+    lines = [p for p in d.problems if "end.cost" in p]
+    assert len(lines) == 1, d.problems
+    assert f"tick {end.tick}" in lines[0] and "/end" in lines[0] and "message #" in lines[0]
+    assert f"end.cost: {forged!r}, but the recorded Moves on the attached true map cost" in lines[0]
+    assert repr(end.cost) in lines[0]
+    r = commap("doctor", str(bad))
+    assert r.returncode == 3 and "end.cost" in r.stdout, r.stdout + r.stderr
+    r = commap("replay", str(bad), "--verify")
+    assert r.returncode == 3 and "end.cost" in r.stderr and "not evidence" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_a_sense_window_whose_values_were_changed_is_named(recorded: Path, tmp_path: Path) -> None:
+    def brighter(doc: dict) -> None:  # tick 5's Seeker window: a wall made a little lighter
+        j = max(range(len(doc["values"])), key=lambda k: doc["values"][k])
+        doc["values"][j] = round(doc["values"][j] * 0.9, 6)
+        doc["j"] = j
+
+    hit: dict[str, int] = {}
+
+    def edit(i: int, topic: str, data: bytes) -> bytes:
+        if not topic.endswith("/sense/seeker"):
+            return data
+        doc = msgpack.unpackb(data)
+        if doc["tick"] != 5:
+            return data
+        brighter(doc)
+        hit["j"] = doc.pop("j")
+        return msgpack.packb(doc, use_bin_type=True)
+
+    bad = reseal(recorded, tmp_path / "sense.mcap", edit)
+    d = diagnose(bad)
+    lines = [p for p in d.problems if "sense.values" in p]
+    assert len(lines) == 1, d.problems
+    assert "/sense/seeker, tick 5" in lines[0] and f"sense.values[{hit['j']}]" in lines[0]
+    assert "but the attached true map's cell" in lines[0]
+    r = commap("replay", str(bad), "--verify")
+    assert r.returncode == 3 and f"sense.values[{hit['j']}]" in r.stderr, r.stderr
+
+
+def test_a_renamed_report_counter_is_named(recorded: Path, tmp_path: Path) -> None:
+    def renamed(doc: dict) -> None:
+        doc["tcp"]["bytes_sant"] = doc["tcp"].pop("bytes_sent")
+
+    bad = reseal(recorded, tmp_path / "report.mcap", _edit_doc("report", renamed))
+    d = diagnose(bad)
+    named = [p for p in d.problems if "report.tcp['bytes_sant']" in p]
+    assert len(named) == 1 and "/report/" in named[0] and "not a counter" in named[0], d.problems
+    assert any("lacks bytes_sent" in p for p in d.problems)
+    # the writer's summary still holds the true name: that line names the key too
+    assert any("metadata 'summary'" in p and "bytes_sent" in p for p in d.problems)
+    r = commap("replay", str(bad), "--verify")
+    assert r.returncode == 3 and "bytes_sant" in r.stderr
+
+
+def test_counters_below_the_recorded_traffic_are_named(recorded: Path, tmp_path: Path) -> None:
+    def tiny(doc: dict) -> None:
+        doc["tcp"]["bytes_received"] = 10
+
+    d = diagnose(reseal(recorded, tmp_path / "low.mcap", _edit_doc("report", tiny)))
+    assert any(
+        "report.tcp['bytes_received']: 10, but the" in p and "B of recorded payloads" in p
+        for p in d.problems
+    ), d.problems
+
+
+def test_a_summary_figure_that_was_changed_is_named_by_key(recorded: Path, tmp_path: Path) -> None:
+    def meta(name: str, d: dict[str, str]) -> dict[str, str]:
+        if name == "summary":
+            d["paper_bits"] = str(int(d["paper_bits"]) - 100)
+        return d
+
+    d = diagnose(reseal(recorded, tmp_path / "meta.mcap", meta=meta))
+    lines = [p for p in d.problems if "metadata 'summary': paper_bits" in p]
+    assert len(lines) == 1 and "but the recording gives" in lines[0], d.problems
