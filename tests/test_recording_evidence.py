@@ -10,7 +10,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from mcap.records import Message, Metadata
+from mcap.records import Attachment, Message, Metadata
 
 from protocol import sim
 from tools.recording.doctor import diagnose
@@ -169,3 +169,87 @@ def test_a_summary_figure_that_was_changed_is_named_by_key(recorded: Path, tmp_p
     d = diagnose(reseal(recorded, tmp_path / "meta.mcap", meta=meta))
     lines = [p for p in d.problems if "metadata 'summary': paper_bits" in p]
     assert len(lines) == 1 and "but the recording gives" in lines[0], d.problems
+
+
+# ---- recover never re-seals a damaged record ---------------------------------------------------
+
+
+def _attachment_offset(path: Path) -> int:
+    sc = scan(path)
+    return next(loc.offset for loc in sc.records if isinstance(loc.record, Attachment))
+
+
+def test_recover_leaves_a_damaged_attachment_out_and_says_so(
+    recorded: Path, tmp_path: Path
+) -> None:
+    data = bytearray(recorded.read_bytes())
+    at = _attachment_offset(recorded)
+    data[at + 300] ^= 0x01  # one value of the true map, inside the .npy payload
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    out = tmp_path / "fixed.mcap"
+    r = commap("recover", str(bad), str(out))
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert f"lost: attachment 'truth.npy' at byte {at}: CRC mismatch" in r.stdout
+    assert "it is left out" in r.stdout
+    fixed = scan(out)
+    assert fixed.complete and not fixed.problems  # a whole MCAP file ...
+    assert not fixed.of(Attachment)  # ... without the damaged record
+    note = next(m for m in fixed.of(Metadata) if m.name == "recovered")
+    assert "truth.npy" in note.metadata["damaged"]
+    r = commap("doctor", str(out))  # never called whole
+    assert r.returncode == 3, r.stdout
+    assert "recovered from a damaged file (bad.mcap)" in r.stdout
+    assert "no attachment truth.npy" in r.stdout
+    r = commap("info", str(out))
+    assert r.returncode == 1 and "no attachment truth.npy" in r.stderr
+
+
+def test_a_damaged_data_section_is_carried_into_the_recovered_file(
+    recorded: Path, tmp_path: Path
+) -> None:
+    sc = scan(recorded)
+    meta = next(loc.offset for loc in sc.records if isinstance(loc.record, Metadata))
+    data = bytearray(recorded.read_bytes())
+    # a character of the scenario JSON in the 'commap' metadata: covered only by the data CRC
+    j = data.index(b'"name"', meta)
+    data[j + 1] = ord("N")
+    bad = tmp_path / "meta.mcap"
+    bad.write_bytes(bytes(data))
+    r = commap("recover", str(bad), str(tmp_path / "fixed.mcap"))
+    assert r.returncode == 3 and "data section" in r.stdout, r.stdout
+    r = commap("doctor", str(tmp_path / "fixed.mcap"))
+    assert r.returncode == 3 and "recovered from a damaged file" in r.stdout
+    assert "data section" in r.stdout
+
+
+def test_a_corrupted_string_is_quoted_as_a_short_excerpt(recorded: Path, tmp_path: Path) -> None:
+    def meta(name: str, d: dict[str, str]) -> dict[str, str]:
+        if name == "summary":
+            d["paper_bits"] = "\x00\xff" * 2500  # 5 KB of what a flipped bit can make
+        return d
+
+    bad = reseal(recorded, tmp_path / "long.mcap", meta=meta)
+    for cmd in (("doctor", str(bad)), ("replay", str(bad), "--verify")):
+        r = commap(*cmd)
+        assert r.returncode == 3
+        lines = (r.stdout + r.stderr).splitlines()
+        assert any("paper_bits" in line for line in lines)
+        assert max(len(line) for line in lines) < 400, max(lines, key=len)
+
+
+def test_a_flipped_bit_in_a_recorded_string_gives_short_lines(
+    recorded: Path, tmp_path: Path
+) -> None:
+    sc = scan(recorded)
+    meta = next(loc.offset for loc in sc.records if isinstance(loc.record, Metadata))
+    data = bytearray(recorded.read_bytes())
+    data[data.index(b'"name"', meta) + 1] |= 0x80  # the scenario JSON is no longer UTF-8
+    bad = tmp_path / "utf.mcap"
+    bad.write_bytes(bytes(data))
+    for cmd in ("doctor", "info", "recover"):
+        args = [cmd, str(bad)] + ([str(tmp_path / "out.mcap")] if cmd == "recover" else [])
+        r = commap(*args)
+        assert r.returncode in (1, 3) and "Traceback" not in r.stderr
+        lines = (r.stdout + r.stderr).splitlines()
+        assert lines and max(len(line) for line in lines) < 400, max(lines, key=len)[:300]

@@ -26,6 +26,7 @@ from protocol.errors import ProtocolError
 from .grouping import ticks
 from .mcapio import McapFileError, Scan, scan
 from .model import RecordingError, open_recording
+from .recover import RECOVERED
 
 
 @dataclass
@@ -95,6 +96,14 @@ def diagnose(path: str | Path) -> Diagnosis:
     if not sc.complete:
         d.problems.append(f"not finished: {sc.stop}")
     d.problems += summary_problems(sc)
+    for m in sc.of(Metadata):
+        if m.name == RECOVERED:
+            damaged = dict(m.metadata).get("damaged", "?")
+            d.problems.append(
+                f"recovered from a damaged file ({dict(m.metadata).get('source', '?')[:80]}): "
+                f"what failed its check there was left out or cannot be vouched for: "
+                f"{damaged[:400]}{'...' if len(damaged) > 400 else ''}"
+            )
     if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
         d.problems.append("the commap-level checks were skipped: the file is damaged")
     else:

@@ -9,7 +9,9 @@ record sits in the data section. A mismatch is a *problem* (the file is damaged:
 it); a CRC field left at 0 by its writer is a *note* (the file cannot be checked there).
 
 Only the data section counts as content: header, schemas, channels, messages, attachments and
-metadata, in file order (messages of a chunk whose CRC fails are dropped, and it is a problem).
+metadata, in file order. A record whose own CRC fails is not content: the messages of such a
+chunk and such an attachment are dropped (and it is a problem), so nothing copies them on with a
+fresh CRC (``commap recover``).
 :class:`RecordWriter` writes what live recordings are: chunked, zstd, every CRC, indexed.
 """
 
@@ -107,6 +109,29 @@ class Scan:
         return [r.record for r in self.records if isinstance(r.record, kind)]
 
 
+MAX_QUOTED = 40  # characters of a recorded string quoted in a line
+MAX_WHY = 160  # characters of a parser's complaint quoted in a line
+
+
+def excerpt(text: object, limit: int = MAX_QUOTED) -> str:
+    """``repr`` of a recorded value cut to ``limit`` characters: a damaged name or summary
+    string is quoted, never printed whole (a flipped bit can make it kilobytes of escapes)."""
+    shown = repr(text)
+    return shown if len(shown) <= limit else shown[: limit - 3] + "..."
+
+
+def plain(text: str, limit: int = MAX_QUOTED) -> str:
+    """``text`` as it is when it is short and printable, else its :func:`excerpt`."""
+    return text if len(text) <= limit and text.isprintable() else excerpt(text, limit)
+
+
+def why(exn: BaseException) -> str:
+    """An exception as a short line: its type and message, never its ``repr`` (a
+    ``UnicodeDecodeError``'s holds every byte of the string that failed)."""
+    text = f"{type(exn).__name__}: {exn}"
+    return text if len(text) <= MAX_WHY else text[: MAX_WHY - 3] + "..."
+
+
 def _name(op: int) -> str:
     try:
         return Opcode(op).name.lower()
@@ -150,7 +175,7 @@ def _chunk(out: Scan, data: bytes, start: int, c: Chunk) -> None:
         stream, length = get_chunk_data_stream(c)
         raw = stream.read(length)
     except Exception as exn:  # zstd/lz4 raise their own types on damaged data
-        out.problems.append(f"{where}: does not decompress ({exn}); its messages are lost")
+        out.problems.append(f"{where}: does not decompress ({why(exn)}); its messages are lost")
         return
     before = len(out.problems)
     _crc(out, where, c.uncompressed_crc, zlib.crc32(raw))
@@ -160,7 +185,9 @@ def _chunk(out: Scan, data: bytes, start: int, c: Chunk) -> None:
     try:
         inner = breakup_chunk(c)
     except Exception as exn:  # records that do not parse inside a chunk whose CRC matches
-        out.problems.append(f"{where}: its records do not parse ({exn!r}); its messages are lost")
+        out.problems.append(
+            f"{where}: its records do not parse ({why(exn)}); its messages are lost"
+        )
         return
     n = 0
     for r in inner:
@@ -204,7 +231,7 @@ def scan(path: str | Path) -> Scan:
                     f"the {_name(op)} record at byte {start} declares {length} bytes but only "
                     f"{have} are in the file (cut off)"
                     if length > have
-                    else f"the {_name(op)} record at byte {start} does not parse: {exn!r}"
+                    else f"the {_name(op)} record at byte {start} does not parse: {why(exn)}"
                 )
             break
         end = bio.tell() if not isinstance(rec, Footer) else start + FOOTER_BYTES
@@ -220,7 +247,12 @@ def scan(path: str | Path) -> Scan:
         elif isinstance(rec, Attachment):
             stored = int.from_bytes(data[end - 4 : end], "little")
             actual = zlib.crc32(data[start + RECORD_HEADER_BYTES : end - 4])
-            _crc(out, f"attachment {rec.name!r} at byte {start}", stored, actual)
+            before = len(out.problems)
+            _crc(out, f"attachment {excerpt(rec.name)} at byte {start}", stored, actual)
+            if len(out.problems) > before:  # its bytes are not the ones written: never copied
+                out.problems[-1] += "; it is left out"
+                out.readable_bytes = end
+                continue
         elif isinstance(rec, DataEnd):
             in_data, out.data_complete = False, True
             _crc(

@@ -29,7 +29,7 @@ from protocol.errors import DecodeError
 from protocol.link import Received
 from protocol.messages import Path as PathMsg
 
-from .mcapio import McapFileError, Scan, scan
+from .mcapio import McapFileError, Scan, excerpt, plain, scan
 
 PROFILE = "commap"
 TRUTH = "truth.npy"
@@ -124,7 +124,7 @@ def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | No
     meta = {m.name: dict(m.metadata) for m in sc.of(Metadata)}
     if "commap" not in meta:
         raise RecordingError(
-            f"{path}: no 'commap' metadata record (profile {sc.header.profile!r}); this is not a "
+            f"{path}: no 'commap' metadata record (profile {excerpt(sc.header.profile)}); this is not a "
             f"commap recording: {RE_RECORD}"
         )
     return meta["commap"], meta.get("summary")
@@ -133,10 +133,11 @@ def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | No
 def _check_version(meta: dict[str, str], path: Path) -> None:
     got = meta.get("protocol_version", "?")
     if got != str(sim.PROTOCOL_VERSION):
+        version = plain(meta.get("commap", "?"), 24)
         raise RecordingError(
-            f"{path}: metadata 'commap' says protocol version {got}, this commap speaks "
-            f"{sim.PROTOCOL_VERSION}; read it with the commap that wrote it "
-            f"(version {meta.get('commap', '?')}: pip install commap=={meta.get('commap', '?')})"
+            f"{path}: metadata 'commap' says protocol version {plain(got, 24)}, this commap "
+            f"speaks {sim.PROTOCOL_VERSION}; read it with the commap that wrote it "
+            f"(version {version}: pip install commap=={version})"
         )
 
 

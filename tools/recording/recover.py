@@ -7,7 +7,15 @@ indexed file (what live recordings are), which any MCAP reader opens. Works on a
 
 Nothing was lost when every byte of the input was read as whole records and no CRC failed (a
 file that only lacks its summary, as ``mcap recover`` counts it); records were lost when a record
-was cut off or unreadable, or a chunk failed its CRC (its messages are not copied).
+was cut off or unreadable, or a chunk or an attachment failed its CRC.
+
+A damaged record is never re-sealed: a chunk or an attachment whose CRC fails is left out (the
+output would otherwise carry the damaged bytes under a fresh, valid CRC, and every tool would
+call them whole), and the output says what is missing. Records that have no CRC of their own
+(the header, metadata) are only covered by the data section's CRC; when that one fails, which of
+them changed cannot be told, so they are copied and the output carries a ``recovered`` metadata
+record naming every failed check, which ``commap doctor`` reports: a file recovered from a
+damaged one is never called whole.
 """
 
 from __future__ import annotations
@@ -15,12 +23,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.records import Message
+from mcap.records import Message, Metadata
 
 from .mcapio import McapFileError, RecordWriter, scan
 from .model import RecordingError
 
 EXIT_COMPLETE, EXIT_NOTHING_READ, EXIT_SOME_LOST = 0, 1, 3
+RECOVERED = "recovered"  # the metadata record naming what was damaged in the source
+MAX_NOTE = 4096  # characters of that note
+
+
+def recovered_note(src: Path, problems: list[str]) -> dict[str, str]:
+    return {"source": src.name, "damaged": "; ".join(problems)[:MAX_NOTE]}
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +70,11 @@ def recover(source: str | Path, target: str | Path, overwrite: bool = False) -> 
     w = RecordWriter(dst, sc.header, overwrite)
     try:
         for loc in sc.records[1:]:
+            if isinstance(loc.record, Metadata) and loc.record.name == RECOVERED:
+                continue  # a file recovered before: its note is rewritten below
             w.copy(loc.record)
+        if sc.problems:  # what was damaged in the source, in the output itself
+            w.copy(Metadata(RECOVERED, recovered_note(src, sc.problems)))
     except BaseException:
         w.abandon()
         raise
