@@ -12,7 +12,7 @@ import msgpack
 import pytest
 from mcap.records import Attachment, Message, Metadata
 
-from protocol import sim
+from protocol import control
 from tools.recording.doctor import diagnose
 from tools.recording.mcapio import RecordWriter, scan
 from tools.recording.model import open_recording
@@ -85,8 +85,10 @@ def test_the_untouched_recording_resealed_is_whole(recorded: Path, tmp_path: Pat
 
 
 def test_an_end_whose_cost_was_changed_is_named(recorded: Path, tmp_path: Path) -> None:
-    end = next(sim.decode(m.data) for m in open_recording(recorded).messages if m.suffix == "end")
-    assert isinstance(end, sim.End)
+    end = next(
+        control.decode(m.data) for m in open_recording(recorded).messages if m.suffix == "end"
+    )
+    assert isinstance(end, control.End)
     forged = round(end.cost - 0.0624, 4)  # the probe's 3.0999 -> 3.0375
 
     def cheaper(doc: dict) -> None:

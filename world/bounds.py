@@ -27,7 +27,7 @@ Bounds that are not a matter of taste:
   only while every entered cell costs more than the tolerance (a free cell costs ``a``). The
   paper's 0.025 is far above it on every map size allowed (the bound is 2.0·10⁻⁶ at 64², 2.1·10⁻³
   at 2048²); ``a = 1e-12`` on a 21×21 maze made the walk circle until it gave up.
-* ``supporter.t_max`` and the route's length are at most :data:`protocol.sim.MAX_ROUTE`, what a
+* ``supporter.t_max`` and the route's length are at most :data:`protocol.control.MAX_ROUTE`, what a
   Hello carries; windows at most :data:`protocol.codebook.MAX_WINDOW`, what a Sense carries.
 """
 
@@ -38,9 +38,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol.codebook import MAX_WINDOW
+from protocol.control import MAX_ROUTE
 from protocol.grid import TIE_TOL
 from protocol.quantize import MAX_VALUE_BITS, MIN_VALUE_BITS
-from protocol.sim import MAX_ROUTE
 
 from .errors import ScenarioError
 

@@ -28,8 +28,8 @@ What map_server does, and so do we (ROS 1 ``map_server/image_loader.cpp`` and RO
 Bounds: the YAML is at most :data:`MAX_YAML_BYTES`, holds no alias (so no ``<<`` merge) and
 nests at most :data:`MAX_YAML_DEPTH` levels (checked on the parser's events, before anything is
 built: expansion stays linear in the file's size), the image file at most
-:data:`world.maps.MAX_FILE_BYTES`, and an image whose header announces more than
-:data:`world.maps.MAX_MAP_CELLS` pixels is refused before its pixels are decoded.
+:data:`world.mapfiles.MAX_FILE_BYTES`, and an image whose header announces more than
+:data:`world.mapfiles.MAX_MAP_CELLS` pixels is refused before its pixels are decoded.
 """
 
 from __future__ import annotations
@@ -69,6 +69,11 @@ def _number(where: str, key: str, value: object) -> float:
     return float(value)
 
 
+def _line(event: yaml.Event) -> str:
+    mark = event.start_mark
+    return f" line {mark.line + 1}:" if mark is not None else ""
+
+
 def _bounded(where: str, text: str) -> None:
     """Refuse, from the parser's events and before anything is built, YAML whose expansion is
     not bounded by its size: an alias (``*a``, and so a ``<<`` merge; nested aliases grow a
@@ -77,16 +82,15 @@ def _bounded(where: str, text: str) -> None:
     depth = 0
     for event in yaml.parse(text, Loader=yaml.SafeLoader):
         if isinstance(event, yaml.AliasEvent):
-            mark = event.start_mark
             raise MapError(
-                f"{where}: line {mark.line + 1}: a YAML alias (*{str(event.anchor)[:20]}); "
+                f"{where}:{_line(event)} a YAML alias (*{str(event.anchor)[:20]}); "
                 "a map_server YAML needs none: write the value out"
             )
         if isinstance(event, yaml.SequenceStartEvent | yaml.MappingStartEvent):
             depth += 1
             if depth > MAX_YAML_DEPTH:
                 raise MapError(
-                    f"{where}: line {event.start_mark.line + 1}: nested deeper than "
+                    f"{where}:{_line(event)} nested deeper than "
                     f"{MAX_YAML_DEPTH} levels; a map_server YAML is a flat mapping"
                 )
         elif isinstance(event, yaml.SequenceEndEvent | yaml.MappingEndEvent):
@@ -95,7 +99,7 @@ def _bounded(where: str, text: str) -> None:
 
 def read_yaml(yaml_path: Path) -> dict[str, Any]:
     """The map_server YAML as a dict, validated; ``image`` resolved against the YAML's folder."""
-    from world.maps import read_bytes
+    from world.mapfiles import read_bytes
 
     where = str(yaml_path)
     raw = read_bytes(yaml_path, MAX_YAML_BYTES)
@@ -151,7 +155,7 @@ def read_image(path: Path) -> tuple[Grid, Grid | None, int]:
     [0, 1], shape (rows, cols).
 
     The header is read first: more than MAX_MAP_CELLS pixels is refused before decoding."""
-    from world.maps import MAX_FILE_BYTES, check_cells, require_file
+    from world.mapfiles import MAX_FILE_BYTES, check_cells, require_file
 
     where = str(path)
     require_file(path)
