@@ -15,13 +15,13 @@ subprocess of the same scenario.
 YAML or a Moving AI ``.map``), with the start and goal the two free cells farthest apart of a
 rough grid, and prints seconds per step. ``--map-scale K`` first writes a copy of a Moving AI map
 with every cell repeated as a K×K block of the same terrain (a larger building with the same
-plan, as a finer scan of it would give): the Moving AI maps in ``../shared/data/maps/`` are all
+plan, as a finer scan of it would give): the Moving AI maps in ``benchmarks/suite/maps/`` are all
 smaller than 512², and this is how the benchmark runs one at 512² or more (den020d, 118×89, at
 ``--map-scale 6`` is 708×534). The map loader itself never up-samples.
 
     python benchmarks/scale.py --sizes 64,256,1024 [--json OUT] [--after 40] [--quick]
-    python benchmarks/scale.py --map ../shared/data/maps/turtlebot3_world/map.yaml
-    python benchmarks/scale.py --map ../shared/data/maps/movingai/den020d.map --map-scale 6
+    python benchmarks/scale.py --map benchmarks/suite/maps/turtlebot3_world.yaml
+    python benchmarks/scale.py --map benchmarks/suite/maps/den020d.map --map-scale 6
 """
 
 from __future__ import annotations

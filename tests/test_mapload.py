@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.shared_data import FIXTURES, SHARED_MAPS, needs_shared
+from tests.real_maps import ARENA, DEN312D, FIXTURES, TURTLEBOT
 from tools.experiments.experiment import variant
 from world.episode import Episode, run_config
 from world.errors import MapError, ScenarioError
@@ -71,9 +71,8 @@ def test_crop_known_margin_and_explicit(tmp_path: Path) -> None:
         build_map(spec(tmp_path, LAB + "\ncrop = [0, 0, 30, 5]"))
 
 
-@needs_shared
 def test_crop_known_on_the_turtlebot_map(tmp_path: Path) -> None:
-    path = SHARED_MAPS / "turtlebot3_world" / "map.yaml"
+    path = TURTLEBOT
     loaded = load(spec(tmp_path, f'file = "{path}"\ncrop = "known"\nsize = 64'))
     r0, c0, r1, c1 = loaded.box
     assert (r1 - r0) * (c1 - c0) < 0.25 * 384 * 384  # the mapped area is a small part
@@ -91,9 +90,8 @@ def test_unknown_policy_from_the_scenario(tmp_path: Path) -> None:
         spec(tmp_path, LAB + '\nunknown = "maybe"')
 
 
-@needs_shared
 def test_size_is_the_longer_side_and_a_pair_is_exact(tmp_path: Path) -> None:
-    den = f'file = "{SHARED_MAPS / "movingai" / "den312d.map"}"'  # 81 rows x 65 columns
+    den = f'file = "{DEN312D}"'  # 81 rows x 65 columns
     assert build_map(spec(tmp_path, den + "\nsize = 64")).shape == (64, 51)
     assert build_map(spec(tmp_path, den + "\nsize = [40, 60]")).shape == (40, 60)
     assert build_map(spec(tmp_path, LAB + "\nsize = 20")).shape == (12, 20)
@@ -218,9 +216,8 @@ def test_scen_experiment_runs_the_files_pairs(tmp_path: Path) -> None:
     assert all(run["reached"] for run in res.runs.values())
 
 
-@needs_shared
-def test_scen_on_the_shared_arena_map_at_full_and_half_resolution(tmp_path: Path) -> None:
-    arena = f'file = "{SHARED_MAPS / "movingai" / "arena.map"}"'
+def test_scen_on_the_shipped_arena_map_at_full_and_half_resolution(tmp_path: Path) -> None:
+    arena = f'file = "{ARENA}"'
     scen = FIXTURES / "arena.map.scen"  # 3 problems; x is the column
     for size, expected in (("", ((3, 3), (45, 45))), ("\nsize = 25", ((1, 1), (22, 22)))):
         path = scenario(tmp_path, arena + size + f'\nscen = "{scen}"', top='vary = "scen"')

@@ -18,11 +18,9 @@ _ROOT = str(Path(__file__).resolve().parents[1])
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 
-from tests.shared_data import SHARED_MAPS, needs_shared  # noqa: E402
+from tests.real_maps import ARENA, DEN312D, MOVINGAI  # noqa: E402
 from world.errors import MapError  # noqa: E402
 from world.maps import load_map, load_movingai, maze, resample  # noqa: E402
-
-MOVINGAI = sorted((SHARED_MAPS / "movingai").glob("*.map")) if SHARED_MAPS.is_dir() else []
 
 Grid = npt.NDArray[np.float64]
 
@@ -61,7 +59,6 @@ def connected(grid: Grid) -> bool:
 # --------------------------------------------------------------------------- real files
 
 
-@needs_shared
 @pytest.mark.parametrize("path", MOVINGAI, ids=lambda p: p.name)
 def test_movingai_real_files(path: Path) -> None:
     lines = path.read_text().splitlines()
@@ -74,13 +71,12 @@ def test_movingai_real_files(path: Path) -> None:
     np.testing.assert_array_equal(load_map(path), expected)
 
 
-@needs_shared
 def test_movingai_known_cells() -> None:
-    arena = load_movingai(SHARED_MAPS / "movingai" / "arena.map")
+    arena = load_movingai(ARENA)
     assert arena.shape == (49, 49)
     assert arena[0, 0] == 1.0  # 'T'
     assert arena[1, 3] == 0.0  # 'TTT.' -> '.'
-    den = load_movingai(SHARED_MAPS / "movingai" / "den312d.map")
+    den = load_movingai(DEN312D)
     assert den.shape == (81, 65)
     assert den[24, 13] == 1.0  # '@'
     assert den[24, 3] == 0.0  # '.'

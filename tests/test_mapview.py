@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.shared_data import FIXTURES, SHARED_MAPS, needs_shared
+from tests.real_maps import FIXTURES, MAPS
 from tools import cli
 from world.episode import Episode, run_config
 from world.mapsource import build_map
@@ -45,16 +45,15 @@ def test_ascii_has_coordinates_walls_and_markers(capsys: pytest.CaptureFixture[s
     assert grid[0][3:] == "".join("#" if v > 0.501 else "." for v in truth[0])
 
 
-@needs_shared
 @pytest.mark.parametrize(
     ("rel", "extra"),
-    [("turtlebot3_world/map.yaml", ["--crop", "known"]), ("movingai/den312d.map", [])],
+    [("turtlebot3_world.yaml", ["--crop", "known"]), ("den312d.map", [])],
 )
 def test_scenario_new_writes_a_runnable_scenario(
     tmp_path: Path, rel: str, extra: list[str]
 ) -> None:
     out = tmp_path / "my.toml"
-    args = ["scenario", "new", str(SHARED_MAPS / rel), "--size", "64", "--out", str(out)]
+    args = ["scenario", "new", str(MAPS / rel), "--size", "64", "--out", str(out)]
     assert cli.main(args + extra) == 0
     doc = tomllib.loads(out.read_text())
     assert doc["map"]["size"] == 64 and "#" in out.read_text()  # annotated

@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.shared_data import FIXTURES, SHARED_MAPS, needs_shared
+from tests.real_maps import FIXTURES, TURTLEBOT, TURTLEBOT_PGM
 from world.errors import MapError
 from world.maps import MAX_MAP_CELLS, load_map, load_ros_map, read_map
 from world.rosmap import read_ros_map
 
-TURTLEBOT = SHARED_MAPS / "turtlebot3_world" / "map.yaml"
 LAB_KNOWN = (slice(6, 16), slice(10, 30))  # the mapped room of tests/data/maps/lab.pgm
 
 
@@ -69,9 +68,8 @@ def test_unknown_policy(unknown: str, value: float) -> None:
         np.testing.assert_array_equal(load_map(FIXTURES / "lab.yaml"), grid)  # the default
 
 
-@needs_shared
 def test_turtlebot_matches_independent_decoding() -> None:
-    raw = (TURTLEBOT.parent / "map.pgm").read_bytes()
+    raw = TURTLEBOT_PGM.read_bytes()
     pixels = np.frombuffer(raw[-384 * 384 :], dtype=np.uint8).reshape(384, 384)
     # 205: occ = 50/255 = 0.19608 is not < free_thresh 0.196, so unknown (map_server's -1)
     expected = np.select([pixels == 0, pixels == 254, pixels == 205], [1.0, 0.0, np.nan], -1.0)
