@@ -102,7 +102,12 @@ class Episode:
 
 def run_config(scen: Scenario, mode: str) -> RunConfig:
     """The shared parameters the robots get for ``scen`` under ``mode`` (validated)."""
-    truth = build_map(scen.map)
+    try:
+        truth = build_map(scen.map)
+    except ScenarioError as exn:  # MapError too: name the scenario file as well as the key
+        if str(exn).startswith(scen.source):
+            raise
+        raise ScenarioError(f"{scen.source}: {exn}") from None
     validate(scen, truth.shape)
     try:
         codebook = load_codebook(scen.codebook)

@@ -289,6 +289,11 @@ def _with_route(scen: Scenario, route_spec: Any, t_max: int | None) -> Scenario:
             raise ScenarioError(f"{scen.source}: {exn}") from None
         route = family_route(start, shape, t_max)
     else:
+        if len(route_spec) > bounds.MAX_ROUTE:  # before a cell is made of it
+            raise ScenarioError(
+                f"{scen.source}: supporter.route has {len(route_spec)} moves, over the "
+                f"{bounds.MAX_ROUTE} a Hello carries; shorten it"
+            )
         route = route_from_moves(start, route_spec)
         if t_max is not None:
             if t_max > len(route):
