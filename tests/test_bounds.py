@@ -75,7 +75,7 @@ def test_min_a_is_the_planners_tie_bound() -> None:
     t = TIE_TOL * n
     assert bounds.min_a(n, 0.501) == pytest.approx(t * 0.501 / (1 - t))
     assert bounds.min_a(4, 0.0) == TIE_TOL  # a move costs more than the absolute tolerance
-    assert 0.025 > bounds.min_a(bounds.MAX_RUN_CELLS, 1.0)  # the paper's a on the largest map
+    assert bounds.min_a(bounds.MAX_RUN_CELLS, 1.0) < 0.025  # the paper's a on the largest map
     assert bounds.min_a(2 * int(1 / TIE_TOL), 0.5) == math.inf
 
 
