@@ -424,6 +424,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dir", type=Path, required=True, help="a scratch folder (emptied)")
     a = ap.parse_args(argv)
     a.dir.mkdir(parents=True, exist_ok=True)
+    # compile the kernels once, here (as tests/conftest.py does): a child that compiles them on
+    # a busy machine can outlast its timeout and be counted as a hang
+    from protocol import grouping, qp
+    from seeker import incremental
+
+    grouping.load()
+    qp.load()
+    incremental.load()
     for kind, n in (("scenario", a.scenarios), ("map", a.maps)):
         if n:
             counts = campaign(kind, n, a.first, a.dir)
