@@ -34,6 +34,7 @@ Bounds that are not a matter of taste:
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -94,8 +95,9 @@ GENERATOR_OPTIONS: dict[str, dict[str, tuple[type, Range]]] = {
 
 def check(key: str, value: Any) -> None:
     """Raise a one-line :class:`ScenarioError` unless the number ``value`` of ``key`` (as
-    ``section.key``) is in its range; keys without a range pass."""
-    r = RANGES.get(key)
+    ``section.key``, or ``seeker[1].window`` for a member of a team) is in its range; keys
+    without a range pass."""
+    r = RANGES.get(re.sub(r"\[\d+\]\.", ".", key))
     if r is None or isinstance(value, bool) or not isinstance(value, int | float):
         return
     if isinstance(value, float) and not math.isfinite(value):

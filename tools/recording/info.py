@@ -6,6 +6,11 @@ recorded Abstractions decoded by the normative side (:class:`protocol.link.Seeke
 bits from the recorded Paths, FI's bits from the trail (:func:`world.episode.fi_equivalent_bits`),
 TCP bytes from the robots' recorded Reports. The figures are those ``commap demo`` prints; the
 summary metadata is only compared with them (``summary_agrees``).
+
+A filtered copy that is not a whole run (``Recording.partial``: some topics, or ticks from A > 0)
+has no accounting (it needs every message from tick 0): its Info holds the file, the topics and
+the selection, ``partial`` is true, and ``--json`` leaves the accounting keys out rather than
+print zeros as if they were figures.
 """
 
 from __future__ import annotations
@@ -115,29 +120,30 @@ class Info:
     protocol_version: str
     versions: dict[str, str]
     duration_s: float
-    ticks: int
     outcome: str
-    reached: bool
-    steps: int
-    cost: float
     topics: list[TopicStats]
-    abstractions: int
-    paper_bits: int  # Σ n_θ
-    payload_bytes: int
-    padding_bits: int
-    theta_histogram: dict[str, int]  # "θ name" -> count
-    fi_bits: int  # FI's bits on the ticks the Supporter flew (0 in U), as the world reports it
-    fi_route_messages: int  # the ticks of the Supporter's route on this trail (also in U)
-    fi_route_bits: int  # what FI would have sent on them
-    fi_route_bytes: int
-    r_bits: float | None
-    paths: int
-    path_bits: int
-    path_bytes: int
-    zenoh_messages: int
-    zenoh_framing_bytes: int
-    tcp: dict[str, dict[str, int]]
-    robots: dict[str, dict[str, int]]
+    # the accounting (none for a partial copy: ACCOUNTING, left out of its --json)
+    ticks: int = 0
+    reached: bool = False
+    steps: int = 0
+    cost: float = 0.0
+    abstractions: int = 0
+    paper_bits: int = 0  # Σ n_θ
+    payload_bytes: int = 0
+    padding_bits: int = 0
+    theta_histogram: dict[str, int] = field(default_factory=dict)  # "θ name" -> count
+    fi_bits: int = 0  # FI's bits on the ticks the Supporter flew (0 in U), as the world reports
+    fi_route_messages: int = 0  # the ticks of the Supporter's route on this trail (also in U)
+    fi_route_bits: int = 0  # what FI would have sent on them
+    fi_route_bytes: int = 0
+    r_bits: float | None = None
+    paths: int = 0
+    path_bits: int = 0
+    path_bytes: int = 0
+    zenoh_messages: int = 0
+    zenoh_framing_bytes: int = 0
+    tcp: dict[str, dict[str, int]] = field(default_factory=dict)
+    robots: dict[str, dict[str, int]] = field(default_factory=dict)
     per_tick: list[dict[str, Any]] = field(default_factory=list)
     summary_agrees: bool | None = None  # the writer's summary metadata vs these figures
     start: str = ""  # the first and last messages' log times, ISO 8601 UTC
@@ -149,9 +155,44 @@ class Info:
     warnings: list[str] = field(default_factory=list)  # what `commap doctor` would report
     # the messages left out and the messages ticks lack (grouping.describe): key, tick, what
     problems: list[dict[str, Any]] = field(default_factory=list)
+    messages: int = 0  # every message in the file, on every topic
+    selection: dict[str, str] | None = None  # a filtered copy's selection (commap filter)
+    partial: bool = False  # a selection that is not a whole run: no accounting
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if self.partial:
+            for k in ACCOUNTING:
+                d.pop(k, None)
+        return d
+
+
+# the figures a partial copy cannot have (Info.to_dict leaves them out)
+ACCOUNTING = [
+    "ticks",
+    "reached",
+    "steps",
+    "cost",
+    "abstractions",
+    "paper_bits",
+    "payload_bytes",
+    "padding_bits",
+    "theta_histogram",
+    "fi_bits",
+    "fi_route_messages",
+    "fi_route_bits",
+    "fi_route_bytes",
+    "r_bits",
+    "paths",
+    "path_bits",
+    "path_bytes",
+    "zenoh_messages",
+    "zenoh_framing_bytes",
+    "tcp",
+    "robots",
+    "per_tick",
+    "summary_agrees",
+]
 
 
 def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
@@ -162,6 +203,8 @@ def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
         return f"aborted at tick {len(run.ticks) - 1}: {run.abort.reason}"
     if max_steps and dec.steps >= max_steps:
         return "stopped at the step cap"
+    if rec.selection is not None and run.end is None:
+        return f"the copy ends at tick {len(run.ticks) - 1}: {rec.selection_text()}"
     if not rec.complete or run.end is None:
         return f"recording ends at tick {len(run.ticks) - 1} (the writer did not finish)"
     return "stopped at the step cap"
@@ -201,17 +244,50 @@ def _agrees(rec: Recording, info: Info) -> bool | None:
     return same and abs(float(s.get("cost", "nan")) - info.cost) <= 1e-9 * max(1.0, info.cost)
 
 
-def info(rec: Recording) -> Info:
-    """The accounting of ``rec``, every figure recomputed from the recorded bytes."""
-    run = ticks(rec)
-    dec = decode_run(rec, run)
-    link = [lt for lt in dec.link if lt.received is not None]
-    n_msgs = len(link)
+def _topics(rec: Recording) -> list[TopicStats]:
     topics: dict[str, TopicStats] = {}
     for m in rec.messages:
         ts = topics.setdefault(m.topic, TopicStats(m.topic, 0, 0, m.encoding))
         ts.messages += 1
         ts.bytes += len(m.data)
+    return list(topics.values())
+
+
+def _file(rec: Recording) -> dict[str, Any]:
+    """The Info fields that come from the file alone (a partial copy has only these)."""
+    times = [m.log_time for m in rec.messages]
+    return {
+        "file": str(rec.path),
+        "file_bytes": rec.scan.size,
+        "complete": rec.complete,
+        "stop": rec.scan.stop,
+        "run_id": rec.run_id,
+        "scenario": str(rec.scenario.get("name", "?")),
+        "mode": rec.config.mode,
+        "protocol_version": rec.meta.get("protocol_version", "?"),
+        "versions": {k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
+        "duration_s": (max(times) - min(times)) / 1e9 if times else 0.0,
+        "topics": _topics(rec),
+        "messages": len(rec.messages),
+        "selection": rec.selection,
+    }
+
+
+def _partial(rec: Recording) -> Info:
+    """A selection's Info: file, topics, selection; no accounting (module docstring)."""
+    out = Info(**_file(rec), outcome=rec.selection_text(), partial=True)
+    _file_facts(rec, None, out)
+    return out
+
+
+def info(rec: Recording) -> Info:
+    """The accounting of ``rec``, every figure recomputed from the recorded bytes."""
+    if rec.partial:
+        return _partial(rec)
+    run = ticks(rec)
+    dec = decode_run(rec, run)
+    link = [lt for lt in dec.link if lt.received is not None]
+    n_msgs = len(link)
     by_theta = Counter(lt.received.theta for lt in link if lt.received)
     names = [t.name for t in rec.config.active_codebook.templates]
     flown = n_msgs if rec.config.mode != "u" else min(dec.steps, rec.config.t_max)
@@ -219,25 +295,14 @@ def info(rec: Recording) -> Info:
     paper_bits = sum(lt.received.bits for lt in link if lt.received)
     payload_bytes = sum(len(t.abstraction.data) for t in run.ticks if t.abstraction is not None)
     path_msgs = [t.path for t in run.ticks if t.path is not None]
-    times = [m.log_time for m in rec.messages]
     per_tick = [_tick_row(t, lt, fi, names) for t, lt in zip(run.ticks, dec.link, strict=False)]
     out = Info(
-        file=str(rec.path),
-        file_bytes=rec.scan.size,
-        complete=rec.complete,
-        stop=rec.scan.stop,
-        run_id=rec.run_id,
-        scenario=str(rec.scenario.get("name", "?")),
-        mode=rec.config.mode,
-        protocol_version=rec.meta.get("protocol_version", "?"),
-        versions={k: rec.meta[k] for k in ("commap", "eclipse-zenoh", "mcap") if k in rec.meta},
-        duration_s=(max(times) - min(times)) / 1e9 if times else 0.0,
+        **_file(rec),
         ticks=len(run.ticks),
         outcome=_outcome(rec, run, dec),
         reached=dec.reached,
         steps=dec.steps,
         cost=dec.cost,
-        topics=list(topics.values()),
         abstractions=n_msgs,
         paper_bits=paper_bits,
         payload_bytes=payload_bytes,
@@ -267,7 +332,7 @@ def _iso(ns: int) -> str:
     return datetime.fromtimestamp(ns / 1e9, UTC).isoformat(timespec="milliseconds")
 
 
-def _file_facts(rec: Recording, run: Run, out: Info) -> None:
+def _file_facts(rec: Recording, run: Run | None, out: Info) -> None:
     """Dates, rates, attachments, metadata, chunks; the warnings `commap doctor` would give."""
     sc = rec.scan
     times = [m.log_time for m in rec.messages]
@@ -290,7 +355,7 @@ def _file_facts(rec: Recording, run: Run, out: Info) -> None:
     out.warnings = list(sc.notes) + summary_problems(sc)
     if not sc.complete:
         out.warnings.append(f"not finished: {sc.stop}")
-    if any(t.move is None for t in run.ticks):
+    if run is not None and any(t.move is None for t in run.ticks):
         out.warnings.append(f"tick {run.ticks[-1].tick} is not whole (no Move recorded)")
     if out.summary_agrees is False:
         out.warnings.append("the writer's summary metadata differs from the recorded bytes")
