@@ -5,10 +5,13 @@ message, the tick and the field."""
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 from collections.abc import Callable
 from pathlib import Path
 
 import msgpack
+import numpy as np
 import pytest
 from mcap.records import Attachment, Message, Metadata
 
@@ -36,6 +39,7 @@ def reseal(
     dst: Path,
     edit: Edit = lambda i, topic, data: data,
     meta: Callable[[str, dict[str, str]], dict[str, str]] = lambda name, d: d,
+    attachment: Callable[[bytes], bytes] = lambda data: data,
 ) -> Path:
     """Copy ``src`` with the writer commap uses (chunked, zstd, every CRC), editing messages."""
     sc = scan(src)
@@ -51,6 +55,8 @@ def reseal(
             n += 1
         elif isinstance(r, Metadata):
             r = dataclasses.replace(r, metadata=meta(r.name, dict(r.metadata)))
+        elif isinstance(r, Attachment):
+            r = dataclasses.replace(r, data=attachment(r.data))
         w.copy(r)
     w.finish()
     fresh = scan(dst)
@@ -255,3 +261,33 @@ def test_a_flipped_bit_in_a_recorded_string_gives_short_lines(
         assert r.returncode in (1, 3) and "Traceback" not in r.stderr
         lines = (r.stdout + r.stderr).splitlines()
         assert lines and max(len(line) for line in lines) < 400, max(lines, key=len)[:300]
+
+
+def test_a_true_map_unlike_the_scenarios_generator_is_named(recorded: Path, tmp_path: Path) -> None:
+    def far_corner(data: bytes) -> bytes:  # a cell no robot ever sensed, made a little lighter
+        x = np.load(io.BytesIO(data))
+        x[-1, -1] = x[-1, -1] * 0.5
+        buf = io.BytesIO()
+        np.save(buf, x)
+        return buf.getvalue()
+
+    d = diagnose(reseal(recorded, tmp_path / "truth.mcap", attachment=far_corner))
+    lines = [p for p in d.problems if "attachment truth.npy" in p]
+    assert len(lines) == 1, d.problems
+    assert (
+        "values: 1 cells differ from the maze map of seed 3 the recorded scenario makes" in lines[0]
+    )
+
+
+def test_a_hello_unlike_the_recorded_scenario_is_named(recorded: Path, tmp_path: Path) -> None:
+    def meta(name: str, d: dict[str, str]) -> dict[str, str]:
+        if name == "commap":
+            doc = json.loads(d["scenario"])
+            doc["sigma"] = 2.5
+            d["scenario"] = json.dumps(doc)
+        return d
+
+    d = diagnose(reseal(recorded, tmp_path / "hello.mcap", meta=meta))
+    lines = [p for p in d.problems if "config.sigma" in p]
+    assert len(lines) == 1 and "/hello/" in lines[0], d.problems
+    assert "config.sigma: 3.33, but the recorded scenario says 2.5" in lines[0]

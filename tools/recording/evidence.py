@@ -6,6 +6,10 @@ independently — the attached true map, the recorded Hello's config, the record
 recorded payloads — and name, for each disagreement, the message (index, key, byte offset), the
 tick and the field. ``commap doctor`` and ``commap replay --verify`` run them.
 
+- **Scenario**: the Hello's config (starts, goal, windows, route, a, ε, σ, n_m, λ₀, method,
+  walls) is the recorded scenario's, the mode the metadata's, and the attached true map is the
+  one the scenario's generator makes from its seed (a map read from a file cannot be rebuilt
+  here: the file may not be on this machine).
 - **Senses**: every sensed window is the true map's window at the sensed position: the Seeker's
   at the position its Moves put it (from the start), the Supporter's at its route's cell of the
   tick (the route is in the Hello), ``values`` equal to the attached map's cells exactly (the
@@ -32,10 +36,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from protocol.window import window_cells
+from world.errors import ScenarioError
+from world.mapsource import build_map
+from world.scenario import MapSpec
 
 from .info import Decoded, decode_run
 from .info import info as run_info
@@ -75,6 +83,13 @@ class Contradiction:
         return f"{self.where}: {self.field}: {self.what}"
 
 
+def _plain(v: Any) -> Any:
+    """JSON's lists and Python's tuples compared alike (the scenario went through JSON)."""
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
 def _short(v: object) -> str:
     text = repr(v)
     return text if len(text) <= MAX_SHOWN else text[: MAX_SHOWN - 3] + "..."
@@ -90,6 +105,69 @@ class _Checker:
     def say(self, m: Msg | None, tick: int | None, field: str, what: str) -> None:
         where = self.rec.where(m, tick) if m is not None else f"{self.rec.path}"
         self.out.append(Contradiction(where, field, what))
+
+    def scenario(self) -> None:
+        cfg, sc = self.cfg, self.rec.scenario
+        where = f"{self.rec.path}: the Hello's config"
+        hello = next((m for m in self.rec.messages if m.suffix.startswith("hello/")), None)
+        if hello is not None:
+            where = self.rec.where(hello)
+        for key in (
+            "seeker_start",
+            "goal",
+            "seeker_window",
+            "supporter_route",
+            "supporter_window",
+            "a",
+            "epsilon",
+            "sigma",
+            "n_m",
+            "lambda0",
+            "method",
+            "walls",
+        ):
+            if key in sc and _plain(sc[key]) != _plain(getattr(cfg, key)):
+                shown = _short(_plain(getattr(cfg, key)))
+                self.out.append(
+                    Contradiction(
+                        where,
+                        f"config.{key}",
+                        f"{shown}, but the recorded scenario says {_short(_plain(sc[key]))}",
+                    )
+                )
+        mode = self.rec.meta.get("mode")
+        if mode is not None and mode != cfg.mode:
+            self.out.append(
+                Contradiction(
+                    where, "config.mode", f"{cfg.mode!r}, but the metadata says {_short(mode)}"
+                )
+            )
+        m = sc.get("map")
+        if not isinstance(m, dict) or not m.get("generator") or m.get("file"):
+            return
+        try:
+            spec = MapSpec(
+                generator=str(m["generator"]),
+                size=tuple(m["size"]) if isinstance(m.get("size"), list) else m.get("size"),
+                seed=int(m.get("seed", 0)),
+                options=dict(m.get("options") or {}),
+            )
+            made = build_map(spec)
+        except (ScenarioError, KeyError, TypeError, ValueError) as exn:
+            what = f"its map cannot be built ({str(exn)[:120]})"
+            self.out.append(Contradiction(f"{self.rec.path}: metadata 'commap'", "scenario", what))
+            return
+        truth = self.rec.truth
+        if made.shape != truth.shape or not np.array_equal(made, truth):
+            n = int((made != truth).sum()) if made.shape == truth.shape else truth.size
+            self.out.append(
+                Contradiction(
+                    f"{self.rec.path}: attachment truth.npy",
+                    "values",
+                    f"{n} cells differ from the {m['generator']} map of seed {spec.seed} "
+                    "the recorded scenario makes",
+                )
+            )
 
     def senses(self) -> None:
         cfg = self.cfg
@@ -282,6 +360,7 @@ def contradictions(rec: Recording, run: Run) -> list[Contradiction]:
     """Every field of ``rec`` that the rest of it contradicts (module docstring); raises
     :class:`~tools.recording.model.RecordingError` where the Moves themselves are impossible."""
     c = _Checker(rec, run, decode_run(rec, run))
+    c.scenario()
     c.senses()
     c.end()
     c.bits()
