@@ -280,6 +280,36 @@ def write_scenario_case(rnd: random.Random, folder: Path) -> Path:
     return path
 
 
+def sweep(folder: Path) -> tuple[Counter[str], list[str]]:
+    """Every value line of every base scenario set to every value of :data:`EXTREMES`, loaded
+    and validated in this process (``load_scenario`` and ``run_config``, not run): the counts of
+    valid scenarios, ``ScenarioError`` lines, and anything else (each such case listed)."""
+    from world.episode import run_config
+    from world.errors import ScenarioError
+    from world.scenario import load_scenario
+
+    shutil.copy(FIXTURES / "walls.map", folder / "walls.map")
+    shutil.copy(REPO / "protocol" / "data" / "default_codebook.json", folder / "codebook.json")
+    counts: Counter[str] = Counter()
+    other: list[str] = []
+    for name, text in SCENARIOS.items():
+        lines = text.splitlines()
+        for i in _lines_with_values(text):
+            key = lines[i].split("=", 1)[0]
+            for v in EXTREMES:
+                path = folder / name
+                path.write_text("\n".join([*lines[:i], f"{key}= {v}", *lines[i + 1 :]]) + "\n")
+                try:
+                    run_config(load_scenario(path), "as")
+                    counts["valid"] += 1
+                except ScenarioError as exn:
+                    counts["error" if "\n" not in str(exn) else "multi-line error"] += 1
+                except Exception as exn:  # what the invariant forbids: counted and named
+                    counts[type(exn).__name__] += 1
+                    other.append(f"{name}: {key.strip()} = {v[:40]}: {exn!r:.120}")
+    return counts, other
+
+
 # ---- map-file mutations ----------------------------------------------------------------------
 
 MAP_FILES = ("walls.map", "lab.yaml", "lab_p5.yaml", "grid.npy", "lab.png")
@@ -421,6 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", type=int, default=100)
     ap.add_argument("--maps", type=int, default=100)
     ap.add_argument("--first", type=int, default=0, help="first seed")
+    ap.add_argument("--sweep", action="store_true", help="also every key x every extreme value")
     ap.add_argument("--dir", type=Path, required=True, help="a scratch folder (emptied)")
     a = ap.parse_args(argv)
     a.dir.mkdir(parents=True, exist_ok=True)
@@ -432,6 +463,12 @@ def main(argv: list[str] | None = None) -> int:
     grouping.load()
     qp.load()
     incremental.load()
+    if a.sweep:
+        folder = a.dir / "sweep"
+        folder.mkdir(parents=True, exist_ok=True)
+        counts, other = sweep(folder)
+        print("\n".join(other))
+        print("scenario sweep: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     for kind, n in (("scenario", a.scenarios), ("map", a.maps)):
         if n:
             counts = campaign(kind, n, a.first, a.dir)

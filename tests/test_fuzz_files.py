@@ -9,6 +9,9 @@ cases by the hundred (the figures in docs/decisions.md).
 from __future__ import annotations
 
 import random
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -110,3 +113,21 @@ def test_deep_yaml_nesting_is_refused(tmp_path: Path) -> None:
     )
     assert (o.kind, o.code) == ("error", 1), o.stderr
     assert "nested deeper than 8 levels" in o.stderr
+
+
+def test_every_key_set_to_every_extreme_value_loads_or_names_it(tmp_path: Path) -> None:
+    """1,400 files, loaded and validated (not run) in one capped child: each gives a scenario or
+    one ScenarioError line; before issue 24, 17 of them raised ValueError, MemoryError or
+    OSError."""
+    p = subprocess.run(
+        [sys.executable, "-m", "tests.fuzz_files", "--sweep", "--scenarios", "0", "--maps", "0"]
+        + ["--dir", str(tmp_path)],
+        cwd=fuzz_files.REPO,
+        capture_output=True,
+        text=True,
+        preexec_fn=fuzz_files._cap,
+        timeout=600,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    last = p.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(r"scenario sweep: error \d+, valid \d+", last), p.stdout[-2000:]

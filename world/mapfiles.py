@@ -21,8 +21,17 @@ def map_error(where: object, problem: str, fix: str) -> MapError:
 
 def require_file(path: Path) -> None:
     """Raise a MapError naming ``path`` unless it is an existing regular file."""
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except OSError as exn:  # a name too long for the file system, a loop of links
+        raise map_error(_cut(path), f"not a usable path ({exn.strerror})", "check it") from None
+    if not found:
         raise map_error(path, "map file not found", "check the path")
+
+
+def _cut(path: Path, limit: int = 80) -> str:
+    text = str(path)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def read_bytes(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:

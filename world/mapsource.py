@@ -107,7 +107,13 @@ def _build(spec: object) -> LoadedMap:
     if options:
         raise MapError(f"map: options {sorted(options)} only apply to generators")
     path = Path(str(file))
-    if not path.exists():
+    try:
+        there = path.exists()
+    except OSError as exn:  # a name too long for the file system, a loop of links
+        raise ScenarioError(
+            f"map.file {str(path)[:80]!r}: not a usable path ({exn.strerror}); check it"
+        ) from None
+    if not there:
         raise ScenarioError(
             f"map.file {str(path)!r} does not exist; check the path (relative to the scenario file)"
         )

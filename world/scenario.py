@@ -470,7 +470,13 @@ def load_scenario(source: str | Path) -> Scenario:
         text = resources.files("world").joinpath(f"data/{source}.toml").read_text()
         return scenario_from_dict(tomllib.loads(text), str(source))
     path = Path(source)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except OSError as exn:
+        raise ScenarioError(
+            f"scenario {str(source)[:80]!r}: not a usable path ({exn.strerror})"
+        ) from None
+    if not found:
         raise ScenarioError(
             f"scenario {str(source)!r} is neither a built-in ({', '.join(BUILTIN)}) nor a file"
         )
