@@ -32,7 +32,7 @@ class Demo:
     def __init__(self, cwd: Path, *args: str) -> None:
         self.t0 = time.monotonic()
         self.p = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", "demo", *args],
+            [sys.executable, "-m", "tools.cli", "demo", "--timeout", "300", *args],
             cwd=cwd,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -64,7 +64,10 @@ class Demo:
                 self._new.wait(min(left, 1.0))
 
     def finish(self, timeout: float = 120) -> tuple[int, str, str, float]:
-        out, _ = self.p.communicate(timeout=timeout)
+        # not communicate(): it would read stderr too, racing the reader thread for its lines
+        assert self.p.stdout is not None
+        out = self.p.stdout.read()  # until the demo exits (bounded by the wait below)
+        self.p.wait(timeout)
         self._reader.join(10)
         return self.p.returncode, out, "\n".join(self.err), time.monotonic() - self.t0
 

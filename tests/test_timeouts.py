@@ -95,7 +95,7 @@ def test_a_robot_that_answered_and_died_is_named(
     assert re.fullmatch(
         r"commap world: error: the seeker answered the hello of run 't5' [0-9.]+ s after the "
         r"start, then went away [0-9.]+ s after it \(its process ended, or it froze or was cut "
-        r"off past its link's lease\) and was not back within [0-9]+ s \(--peer-timeout 3 s\)",
+        r"off past its link's lease\) and was not back within --peer-timeout 3 s",
         line,
     ), line
 

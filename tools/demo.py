@@ -69,8 +69,13 @@ class _Lines:
                 self._echo(line.rstrip("\n"))
 
     def text(self, wait_s: float = 2.0) -> str:
-        self._thread.join(wait_s)
+        self.join(wait_s)
         return "\n".join(self.lines)
+
+    def join(self, wait_s: float = 2.0) -> None:
+        """Until the child's stream ends (it has exited), at most ``wait_s``: every line it said
+        is then echoed before the demo says how it ended."""
+        self._thread.join(wait_s)
 
 
 class _Stop(Exception):
@@ -170,13 +175,16 @@ def run_demo(
             for s, handler in old.items():
                 signal.signal(s, handler)
             stop(procs)
+        for lines in said.values():
+            lines.join()
         if code is None:
             return 1, f"demo: timed out after {timeout_s:.0f} s", {}
         codes = {role: p.returncode for role, p in procs.items()}
         if any(codes.values()):
-            failed = [f"{r} exited {c}" for r, c in codes.items() if c]
-            tail = said["world"].text().strip().splitlines()[-3:] if quiet else []
-            return code, "\n".join([*tail, "demo: " + ", ".join(failed)]), {}
+            first = next((r for r, c in codes.items() if c == code), "world")
+            tail = said[first].text().strip().splitlines()[-3:] if quiet else []
+            line = f"demo: the {first} exited {code}; the other processes were stopped"
+            return code, "\n".join([*tail, line]), {}
         return 0, world_out.text().strip(), json.loads(summary.read_text())
 
 

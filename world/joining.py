@@ -174,11 +174,15 @@ class Joining:
     def _what(self, seat: Seat, now: float) -> str:
         at = (seat.answered or now) - self.t0
         if seat.away is not None:
+            waited = (
+                f"was not back within --peer-timeout {self.peer_timeout_s:.0f} s"
+                if now - seat.away > self.peer_timeout_s
+                else "was not back when its --join-timeout to set up ran out"
+            )
             return (
                 f"the {seat.role} answered the hello of run {self.run!r} {at:.1f} s after the "
                 f"start, then went away {seat.away - self.t0:.1f} s after it (its process ended, "
-                "or it froze or was cut off past its link's lease) and was not back within "
-                f"{now - seat.away:.0f} s (--peer-timeout {self.peer_timeout_s:.0f} s)"
+                f"or it froze or was cut off past its link's lease) and {waited}"
             )
         return (
             f"the {seat.role} answered the hello of run {self.run!r} {at:.1f} s after the start "

@@ -12,6 +12,7 @@ import functools
 import json
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -197,14 +198,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
     t0 = time.perf_counter()
-    echo = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    lock = threading.Lock()  # the children's lines come from one thread each: whole lines
+
+    def echo(line: str) -> None:
+        with lock:
+            sys.stderr.write(line + "\n")
+            sys.stderr.flush()
+
     code, text, _ = run_demo(
         args.scenario,
         args.mode,
         args.timeout,
         speculate=not args.no_speculate,
         credentials=args.credentials,
-        echo=echo,
+        echo=None if args.quiet else echo,
         pace_s=args.pace,
     )
     if code:  # what went wrong was said as it happened (or is in ``text`` under --quiet)
