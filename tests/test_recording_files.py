@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import subprocess
 from pathlib import Path
 
 import jsonschema
@@ -14,13 +15,22 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from PIL import Image
 
-from tools.recording.foxglove import GRID, POSES, SCHEMA_FILES, export, schema
+from tools.recording.foxglove import (
+    BITS,
+    POSES,
+    PUBLISHED,
+    SCHEMA_FILES,
+    TOPICS,
+    export,
+    schema,
+)
 from tools.recording.mcapio import scan
 from tools.recording.model import RecordingError, open_recording
 from tools.recording.recover import recover
 from tools.recording.render import render
 from world.episode import Episode
 
+from .js_tools import JS, node_ready
 from .recording_helpers import make_recording, small_scenario
 from .test_recording_tools import commap
 
@@ -126,11 +136,21 @@ def test_a_recovered_run_still_verifies(recorded: tuple[Path, Episode], tmp_path
 # ---- Foxglove ----------------------------------------------------------------------------------
 
 
-def test_packaged_schemas_are_the_published_ones(shared: Path) -> None:
-    for name, file in SCHEMA_FILES.items():
-        published = (shared / "data" / "foxglove" / file).read_bytes()
-        assert schema(name) == published
-        assert json.loads(published)["title"] == name
+def test_packaged_schemas_are_the_published_ones() -> None:
+    """The shipped foxglove.* schemas are @foxglove/schemas' own (the version the lock pins)."""
+    why = node_ready()
+    if why:
+        pytest.skip(why)
+    r = subprocess.run(
+        ["node", str(JS / "foxglove_schemas.mjs")], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0, r.stderr
+    published = json.loads(r.stdout)
+    for name in PUBLISHED:
+        mine = json.loads(schema(name))
+        assert mine == published[name.removeprefix("foxglove.")]
+        assert mine["title"] == name and mine["required"]  # 2.x: every field is required
+    assert json.loads(schema(BITS))["title"] == BITS
 
 
 def test_export_views_validate_against_the_schemas(
@@ -146,17 +166,18 @@ def test_export_views_validate_against_the_schemas(
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes  # indexed: a viewer can seek
         names = {s.name for s in summary.schemas.values()}
-        assert names == {GRID, POSES}
+        assert names == set(SCHEMA_FILES)
         for s in summary.schemas.values():
             assert s.encoding == "jsonschema" and json.loads(s.data)["title"] == s.name
         validators = {n: jsonschema.Draft7Validator(json.loads(schema(n))) for n in names}
         for sch, ch, msg in reader.iter_messages():
             if sch is None:
                 continue
-            assert ch.message_encoding == "json" and sch.name in (GRID, POSES)
+            assert ch.message_encoding == "json" and sch.name == TOPICS[ch.topic]
             validators[sch.name].validate(json.loads(msg.data))
             counts[ch.topic] = counts.get(ch.topic, 0) + 1
     assert counts["/viz/estimate"] == counts["/viz/trail"] == counts["/viz/plan"] == ep.steps
+    assert counts["/viz/robots"] == counts["/viz/bits"] == ep.steps
     assert counts["/viz/true_map"] == 1 and counts["/viz/supporter"] == ep.messages
     assert open_recording(out).messages[0].topic.startswith("commap/")  # still a recording
 

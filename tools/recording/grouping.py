@@ -24,7 +24,7 @@ from protocol.errors import ProtocolError
 from protocol.link import SeekerModel
 from protocol.messages import decode_path
 
-from .model import Fault, Msg, Recording, Run, Tick
+from .model import Fault, FaultLog, Msg, Recording, Run, Tick
 
 ROLES = ("seeker", "supporter")
 RUN_KEYS = ("path", "abstraction", "move", "end", "abort")
@@ -63,8 +63,11 @@ def key_problem(suffix: str, mode: str) -> str | None:
     return "unexpected key: no message of the protocol is published on it"
 
 
-class _Grouper:
-    def __init__(self, rec: Recording) -> None:
+class Grouper:
+    """Groups messages fed one at a time (:meth:`offer`, then :meth:`finish`); faults are
+    remembered on ``rec`` (a recording, or a live run's :class:`~.model.FaultLog`)."""
+
+    def __init__(self, rec: FaultLog) -> None:
         self.rec, self.cfg, self.run = rec, rec.config, Run()
         self.model = SeekerModel(rec.config)
         self.ahead: dict[int, tuple[sim.Sense, Msg]] = {}  # Supporter Senses sent ahead
@@ -99,6 +102,18 @@ class _Grouper:
             )
         setattr(t, slot, m)
         self.run.tick_of[m.index] = t.tick
+
+    def offer(self, m: Msg) -> None:
+        """Take ``m`` into its tick, or leave it out as a fault (never raises on a message)."""
+        if m.index in self.rec.faults:  # a Hello left out at opening, or by an earlier call
+            f = self.rec.faults[m.index]
+            assert isinstance(f, Fault)
+            self.run.faults.append(f)
+            return
+        try:
+            self.add(m)
+        except _Skip as skip:
+            self.fault(m, skip.what)
 
     def add(self, m: Msg) -> None:
         s = m.suffix
@@ -254,15 +269,9 @@ class _Grouper:
 
 def ticks(rec: Recording) -> Run:
     """Group the lockstep messages by tick (module docstring); never raises on a message."""
-    g = _Grouper(rec)
+    g = Grouper(rec)
     for m in rec.messages:
-        if m.index in rec.faults:  # a Hello left out at opening, or left out by an earlier call
-            g.run.faults.append(rec.faults[m.index])
-            continue
-        try:
-            g.add(m)
-        except _Skip as skip:
-            g.fault(m, skip.what)
+        g.offer(m)
     g.finish()
     return g.run
 

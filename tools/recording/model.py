@@ -54,20 +54,14 @@ class Msg:
     offset: int  # byte offset of its record
 
 
-@dataclass
-class Recording:
-    path: Path
-    scan: Scan
+class FaultLog:
+    """What the tools left out of a run, by message index (or (tick, key) for a message a tick
+    lacks): a :class:`Recording`, or a live run's messages (``tools.recording.views.LiveRun``).
+    Subclasses are dataclasses with ``run_id``, ``config`` and ``faults``."""
+
     run_id: str
-    meta: dict[str, str]
-    scenario: dict[str, Any]
-    summary: dict[str, str] | None  # the writer's summary metadata (absent if it was killed)
-    truth: FloatArray
     config: RunConfig
-    messages: list[Msg]
-    channels: dict[int, Channel]
-    # what the tools left out, by message index (or (tick, key) for a message a tick lacks)
-    faults: dict[int | tuple[int, str], Fault] = field(default_factory=dict)
+    faults: dict[int | tuple[int, str], Fault]
 
     def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
         """Leave ``m`` out of the run and remember why (once: the command reports it)."""
@@ -82,6 +76,22 @@ class Recording:
         msgs = sorted((k, f) for k, f in self.faults.items() if isinstance(k, int))
         gaps = sorted((k, f) for k, f in self.faults.items() if not isinstance(k, int))
         return [f for _, f in msgs] + [f for _, f in gaps]
+
+
+@dataclass
+class Recording(FaultLog):
+    path: Path
+    scan: Scan
+    run_id: str
+    meta: dict[str, str]
+    scenario: dict[str, Any]
+    summary: dict[str, str] | None  # the writer's summary metadata (absent if it was killed)
+    truth: FloatArray
+    config: RunConfig
+    messages: list[Msg]
+    channels: dict[int, Channel]
+    # what the tools left out, by message index (or (tick, key) for a message a tick lacks)
+    faults: dict[int | tuple[int, str], Fault] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:

@@ -87,6 +87,7 @@ class Step:
     move: bytes | None
     estimate: FloatArray  # the Seeker's estimate after the tick (what it moved on)
     plan: list[tuple[int, int]]  # the Seeker's plan after the tick, from its position
+    known: npt.NDArray[np.bool_]  # the cells it measured or was sent something about (flat)
 
 
 def _show(data: bytes | None, decoded: object = None) -> str:
@@ -107,10 +108,12 @@ def _move_text(data: bytes | None) -> str:
 class Replayer:
     """Fresh agents driven by the recorded messages of one tick at a time."""
 
-    def __init__(self, cfg: RunConfig, *, check: bool = False) -> None:
+    def __init__(self, cfg: RunConfig, *, check: bool = False, supporter: bool = True) -> None:
+        """``supporter=False``: the Seeker alone, fed the recorded Abstractions (a viewer needs
+        only its estimate and plan; the Supporter's encoder is the costly half of a tick)."""
         self.cfg = cfg
         self.seeker = SeekerAgent(cfg)
-        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
+        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" and (supporter or check) else None
         self.check = check
         self.model = SeekerModel(cfg)
         self.decoder = Decoder()
@@ -122,9 +125,10 @@ class Replayer:
         """
         path = self.seeker.on_sense(t.tick, t.seeker.pos, t.seeker.values)
         made = None
-        if helped and self.supporter is not None and t.supporter and t.path and t.abstraction:
-            self.supporter.on_sense(t.tick, t.supporter.pos, t.supporter.values)
-            made = self.supporter.on_path(t.path.data).payload
+        if helped and t.supporter and t.path and t.abstraction:
+            if self.supporter is not None:
+                self.supporter.on_sense(t.tick, t.supporter.pos, t.supporter.values)
+                made = self.supporter.on_path(t.path.data).payload
             # a verifier stops at the first difference, and a recorded abstraction unlike the
             # one made may not even decode: it is passed on only when it is the same bytes
             if made == t.abstraction.data or not self.check:
@@ -134,7 +138,8 @@ class Replayer:
         except RuntimeError:  # at the goal: the Seeker has no move
             move = None
         plan = list(self.seeker.plan.path) if self.seeker.plan is not None else []
-        return Step(t.tick, path if helped else None, made, move, self.seeker.estimate, plan)
+        known = self.seeker.knowledge.known.copy()
+        return Step(t.tick, path if helped else None, made, move, self.seeker.estimate, plan, known)
 
     def reference(self, t: Tick, helped: bool) -> FloatArray:
         """An independent decoding of the knowledge the recorded bytes give the Seeker."""
@@ -219,9 +224,10 @@ def verify(
 
 
 def replay_steps(rec: Recording, run: Run | None = None) -> Iterator[tuple[Tick, Step]]:
-    """The fresh Seeker's state after every recorded tick (for pictures and viewers)."""
+    """The fresh Seeker's state after every recorded tick (for pictures); the Seeker alone, fed
+    the recorded Abstractions (``Step.abstraction`` is None)."""
     run = run or ticks(rec)
-    rp = Replayer(rec.config)
+    rp = Replayer(rec.config, supporter=False)
     for t in run.ticks:
         try:
             yield t, rp.step(t, run.helped(rec.config, t.tick))
