@@ -29,9 +29,10 @@ import queue
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 import zenoh
 
 from protocol import keys, sim
@@ -50,6 +51,16 @@ ROUTE_POLL_S = 1.0
 RESEND_S = 2.0  # a tick's Senses go again after this long without an answer (module docstring)
 REPORT_TIMEOUT_S = 3.0
 STATUS_PERIOD_S = 5.0  # the world logs the tick this often (INFO: what `commap world` prints)
+
+
+class Tap(Protocol):
+    """Something that sees every message the world records, as it records it (the live
+    Foxglove server's feed: ``tools.recording.live``). Called in the world's thread: it must
+    return at once, whatever happens to it (it is never waited for)."""
+
+    def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None: ...
+
+    def message(self, key: str, payload: bytes, log_time_ns: int) -> None: ...
 
 
 @dataclass
@@ -82,7 +93,9 @@ class ZenohRobots:
         recorder: Recorder | None,
         pace_s: float = 0.0,
         peer_timeout_s: float = PEER_TIMEOUT_S,
+        tap: Tap | None = None,
     ) -> None:
+        self.tap = tap
         self.session, self.run, self.cfg, self.rec, self.pace_s = (
             session,
             run_id,
@@ -127,6 +140,9 @@ class ZenohRobots:
         self.inbox.put(f"liveliness{kind}", role.encode())
 
     def _record(self, key: str, payload: bytes, t: int | None = None) -> None:
+        if self.tap is not None:
+            t = time.time_ns() if t is None else t
+            self.tap.message(key, payload, t)
         if self.rec:
             self.rec.record(key, payload, t)
             if self.rec.error is not None:
@@ -385,8 +401,11 @@ class ZenohRobots:
             self._pub[keys.abort(self.run)].put(payload)
         except Exception:  # the session may already be closing; the abort is best effort
             log.debug("could not publish abort", exc_info=True)
+        t = time.time_ns()
+        if self.tap is not None:
+            self.tap.message(keys.abort(self.run), payload, t)
         if self.rec and self.rec.error is None:
-            self.rec.record(keys.abort(self.run), payload)
+            self.rec.record(keys.abort(self.run), payload, t)
 
 
 def summary_metadata(ep: Episode, reports: dict[str, dict[str, int]]) -> dict[str, Any]:
@@ -425,9 +444,11 @@ def serve_world(
     peer_timeout_s: float = PEER_TIMEOUT_S,
     say: Callable[[str], None] = log.warning,
     overwrite: bool = False,
+    tap: Tap | None = None,
 ) -> WorldResult:
     """Run one distributed episode as the world, in the session ``open_session`` opens; then
     route other runs that use this world's router until they end (:func:`route_others`).
+    ``tap`` sees every recorded message as it is recorded (also without a recording).
 
     Raises PeerLost / JoinTimeout / DecodeError / RecordingFailed, and whatever
     ``open_session`` raises."""
@@ -443,10 +464,12 @@ def serve_world(
         "mcap": _version("mcap"),
     }
     rec = _recorder(record, meta, truth, overwrite) if record else None
+    if tap is not None:
+        tap.start(meta, truth)
     try:
         with open_session() as session:
             token = session.liveliness().declare_token(keys.alive(run_id, "world"))
-            robots = ZenohRobots(session, run_id, cfg, rec, pace_s, peer_timeout_s)
+            robots = ZenohRobots(session, run_id, cfg, rec, pace_s, peer_timeout_s, tap)
             try:
                 robots.handshake(join_timeout_s)
                 ep = lockstep(scen, cfg, robots)

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
+    EXIT_ERROR,
     EXIT_OK,
     EXIT_PEER_LOST,
     EXIT_THROUGH_WALLS,
@@ -78,16 +79,55 @@ def cmd_world(args: argparse.Namespace) -> int:
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     check_output(record or None, args.force)
     check_output(args.summary, args.force)
-    from world.errors import PeerLost
-    from world.node import serve_world
     from world.scenario import load_scenario
 
-    from ..runtime.net import open_router, open_to_its_network, zenoh_config
-    from .episodes import episode_dict
+    from ..runtime.net import zenoh_config
 
     scen = load_scenario(args.scenario)
     conf = zenoh_config(args, router=True)
+    feed = _foxglove_feed(args) if args.foxglove is not None else None
+    if feed is None and args.foxglove is not None:
+        return EXIT_ERROR
     signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _serve(args, run_id, record, scen, conf, feed)
+    finally:
+        if feed is not None:
+            feed.close()
+
+
+def _foxglove_feed(args: argparse.Namespace) -> Any:
+    """The live view's server process (``--foxglove``), or None after one line saying why not."""
+    from ..recording.live import Feed, LiveError, exposure_warning, parse_endpoint
+
+    try:
+        host, port = parse_endpoint(args.foxglove)
+    except ValueError as exn:
+        raise UsageError(f"--foxglove {exn}") from None
+    try:
+        feed = Feed(host, port, say)
+    except LiveError as exn:
+        print(f"commap world: error: {exn}", file=sys.stderr)
+        return None
+    warning = exposure_warning(host, feed.port)
+    if warning:  # said even with --quiet, as the Zenoh one is
+        print(f"commap world: {warning}", file=sys.stderr, flush=True)
+    if not args.quiet:
+        say(
+            f"Foxglove live view on ws://{host}:{feed.port} (Foxglove: Open connection, "
+            "Foxglove WebSocket; layout: docs/foxglove/commap-layout.json)"
+        )
+    return feed
+
+
+def _serve(
+    args: argparse.Namespace, run_id: str, record: str, scen: Any, conf: Any, feed: Any
+) -> int:
+    from world.errors import PeerLost
+    from world.node import serve_world
+
+    from ..runtime.net import open_router, open_to_its_network
+    from .episodes import episode_dict
 
     def listen() -> Any:  # the status line once the port is really ours
         session = open_router(conf, args.listen, args.connect)
@@ -111,6 +151,7 @@ def cmd_world(args: argparse.Namespace) -> int:
             args.peer_timeout,
             say,
             overwrite=args.force,
+            tap=feed,
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)
@@ -208,6 +249,14 @@ def register(sub: Any) -> None:
         "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
+    w.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="[HOST:]PORT",
+        help="serve the run live to Foxglove over its WebSocket protocol (without a value: "
+        "127.0.0.1:8765; a PORT alone is on loopback; 0 picks a free port)",
+    )
     add_force_arg(w)
     add_network_args(w, router=True)
     add_latency_arg(w)

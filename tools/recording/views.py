@@ -3,7 +3,7 @@
 :class:`ViewStream` is fed a run's messages one at a time, in the order the world recorded them
 (from a recording, or live from the world as it records them), and hands out one
 :class:`TickView` per tick as soon as the tick is over (its Move is recorded, or the next tick
-begins): the Seeker's estimate after the tick, the cells it knows something about, its trail
+begins; its Move, Path and Abstraction are in): the Seeker's estimate after the tick, the cells it knows something about, its trail
 and plan, every robot's position and window, and the tick's bits. The Foxglove views
 (:mod:`tools.recording.foxglove`: ``commap export``, the live server of ``commap world
 --foxglove`` and ``commap replay --foxglove``) and the rosbag2 export
@@ -148,8 +148,16 @@ class ViewStream:
         :class:`RecordingError`."""
         self.grouper.offer(m)
         ticks = self.grouper.run.ticks
-        ready = len(ticks) - 1 if ticks and ticks[-1].move_msg is None else len(ticks)
+        ready = len(ticks) if ticks and self._whole(ticks[-1]) else len(ticks) - 1
         return self._emit(ready)
+
+    def _whole(self, t: Tick) -> bool:
+        """Has tick ``t`` all its messages? (The Path may be recorded after the Move: they come
+        from two publishers; the world records a tick's messages before the next tick begins.)"""
+        if t.move_msg is None:
+            return False
+        helped = self.grouper.run.helped(self.cfg, t.tick)
+        return not helped or (t.path is not None and t.abstraction is not None)
 
     def finish(self) -> list[TickView]:
         """The ticks still open at the end (a last tick whose Move was not recorded)."""

@@ -1,0 +1,425 @@
+"""A run watched live in Foxglove: the views of :mod:`tools.recording.foxglove`, served over the
+Foxglove WebSocket protocol by Foxglove's own SDK (``foxglove-sdk``: ``foxglove.start_server``).
+
+``commap world --foxglove [HOST:]PORT`` serves the run as it happens, ``commap replay RUN.mcap
+--foxglove [HOST:]PORT`` a recording at its recorded pace. Both send exactly the JSON documents
+``commap export`` writes (one conversion: :class:`tools.recording.foxglove.Views`), on one
+channel per view topic, with the published schemas (encoding ``jsonschema``).
+
+Why a separate process for the world. The views need the Seeker's estimate, which only a
+decode and a replan give (:mod:`tools.recording.views`): work the world's thread must not do,
+since the world's tick is the run's clock. The world hands every message it records, as it
+records it, to a server process through a pipe that it never waits on (:class:`Feed`: a
+non-blocking write; what the pipe does not take waits in memory, at most
+:data:`MAX_BACKLOG_BYTES`, after which the live view is dropped with one line and the run goes
+on). The server process runs at the lowest CPU priority (``nice`` :data:`NICE`), so on a busy
+machine it falls behind rather than slowing the robots, and catches up when they wait.
+
+Clients are never waited for either: the SDK keeps at most :data:`BACKLOG_MESSAGES` outgoing
+messages per client and drops the oldest when a client does not read (a client that reads
+nothing at all is disconnected by the SDK). The true map and the Supporter's route are sent
+once; a client that subscribes later is sent them again (:data:`~tools.recording.foxglove.LATCHED`).
+
+The server binds loopback unless told otherwise (``--foxglove 0.0.0.0:8765``), and then says in
+one line that anyone who reaches the port can watch the run (there is no authentication).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fcntl
+import io
+import ipaddress
+import logging
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import msgpack
+import numpy as np
+import numpy.typing as npt
+
+from protocol import sim
+from protocol.errors import ProtocolError
+from protocol.keys import encoding_of
+
+from .foxglove import LATCHED, SCHEMA_FILES, TOPICS, View, Views, encode, schema
+from .model import Msg, Recording, RecordingError
+from .views import LiveRun, ViewStream
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+BACKLOG_MESSAGES = 256  # per client (the SDK's message_backlog_size): the oldest dropped
+MAX_BACKLOG_BYTES = 64 << 20  # what the world holds for a server process that fell behind
+PIPE_BYTES = 1 << 20  # the pipe's size, asked of the kernel (Linux F_SETPIPE_SZ)
+READY_TIMEOUT_S = 60.0  # the server process imports numpy, the agents, the SDK
+DRAIN_TIMEOUT_S = 60.0  # at the end of the run, for the server process to show every tick
+LINGER_S = 1.0  # after the last view, before the server stops (clients get what is queued)
+NICE = 19
+MAX_FRAME_BYTES = 64 << 20  # one message from the world (a true map of 2048² float64 is 32 MiB)
+
+
+class LiveError(Exception):
+    """The live view cannot start (a port in use, a server process that did not come up)."""
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` (``PORT`` alone is on loopback; ``[::1]:PORT`` for IPv6); ValueError."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host = DEFAULT_HOST
+    host = host.strip("[]") or DEFAULT_HOST
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(
+            f"{text!r}: PORT must be a number 0..65535 (0 = any free port), as in 8765 or 0.0.0.0:8765"
+        )
+    return host, int(port)
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def exposure_warning(host: str, port: int) -> str | None:
+    """The one line said when the live view is served beyond loopback (None on loopback)."""
+    if is_loopback(host):
+        return None
+    return (
+        f"warning: the Foxglove live view listens on {host}:{port}, beyond loopback: anyone who "
+        "reaches that port can watch the run (the protocol has no authentication); "
+        "omit the host to serve on 127.0.0.1"
+    )
+
+
+class Server:
+    """Foxglove's WebSocket server with one JSON channel per view topic."""
+
+    def __init__(self, host: str, port: int, name: str = "commap") -> None:
+        import foxglove
+
+        self._lock = threading.Lock()
+        self.latched: dict[str, tuple[int, bytes]] = {}
+        self.ctx = ctx = foxglove.Context()  # the channels close when their context goes
+        self.channels = {
+            topic: foxglove.Channel(
+                topic,
+                schema=foxglove.Schema(name=kind, encoding="jsonschema", data=schema(kind)),
+                message_encoding="json",
+                context=ctx,
+            )
+            for topic, kind in TOPICS.items()
+        }
+        assert set(TOPICS.values()) <= set(SCHEMA_FILES)
+        try:
+            self.ws = foxglove.start_server(
+                name=name,
+                host=host,
+                port=port,
+                context=ctx,
+                server_listener=_listener(self),
+                message_backlog_size=BACKLOG_MESSAGES,
+            )
+        except RuntimeError as exn:
+            why = str(exn).removeprefix("FoxgloveError: ")
+            raise LiveError(
+                f"cannot serve the Foxglove live view on {host}:{port}: {why}; choose another "
+                "port (--foxglove PORT, 0 for any free one)"
+            ) from None
+        self.host = host
+        self.port = int(self.ws.port)
+
+    def log(self, topic: str, log_time: int, data: bytes) -> None:
+        with self._lock:
+            if topic in LATCHED:
+                self.latched[topic] = (log_time, data)
+            self.channels[topic].log(data, log_time=log_time)
+
+    def send(self, views: Iterable[View]) -> int:
+        n = 0
+        for topic, t, doc in views:
+            self.log(topic, t, encode(doc))
+            n += 1
+        return n
+
+    def resend_latched(self, topic: str) -> None:
+        with self._lock:
+            held = self.latched.get(topic)
+            if held is not None:
+                self.channels[topic].log(held[1], log_time=held[0])
+
+    def stop(self) -> None:
+        with contextlib.suppress(Exception):
+            self.ws.stop()
+
+
+def _listener(server: Server) -> Any:
+    """The SDK's callbacks: a late subscriber to a topic sent once is sent its message again."""
+    from foxglove.websocket import ServerListener
+
+    class Listener(ServerListener):
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            if channel.topic in LATCHED:
+                server.resend_latched(channel.topic)
+
+    return Listener()
+
+
+class LiveViews:
+    """The views of a run whose messages come one by one (the server process's side)."""
+
+    def __init__(self, server: Server, say: Callable[[str], None]) -> None:
+        self.server, self.say = server, say
+        self.run_id = ""
+        self.truth: npt.NDArray[np.float64] | None = None
+        self.views: Views | None = None
+        self.index = 0
+        self.sent = 0
+        self.stopped = False
+
+    def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None:
+        self.run_id, self.truth = meta.get("run_id", ""), truth
+
+    def message(self, key: str, payload: bytes, log_time: int) -> None:
+        prefix = f"commap/{self.run_id}/"
+        suffix = key[len(prefix) :] if key.startswith(prefix) else ""
+        m = Msg(self.index, key, suffix, encoding_of(key), log_time, payload, -1)
+        self.index += 1
+        if self.stopped or self.truth is None:
+            return
+        if self.views is None:
+            if not suffix.startswith("hello/"):
+                return  # nothing is shown before the run's parameters are known
+            try:
+                hello = sim.decode(payload)
+            except ProtocolError:
+                return
+            if not isinstance(hello, sim.Hello):
+                return
+            run = LiveRun(self.run_id, hello.config)
+            self.views = Views(ViewStream(run, hello.config, self.truth), self.truth)
+        self._send(lambda v: v.add(m))
+
+    def finish(self) -> None:
+        if self.views is not None and not self.stopped:
+            self._send(lambda v: v.finish())
+
+    def _send(self, make: Callable[[Views], list[View]]) -> None:
+        assert self.views is not None
+        try:
+            self.sent += self.server.send(make(self.views))
+        except RecordingError as exn:  # bytes the fresh Seeker cannot take: the view stops
+            self.stopped = True
+            self.say(f"the live view stops: {exn}; the run goes on")
+
+
+# ---- the world's side ------------------------------------------------------------------------
+
+
+class Feed:
+    """The world's :class:`world.node.Tap`: a server process (``python -m
+    tools.recording.live``) fed every recorded message through a pipe never waited on."""
+
+    def __init__(self, host: str, port: int, say: Callable[[str], None]) -> None:
+        self.say = say
+        self.buf = bytearray()
+        self.dead = False
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tools.recording.live", "--host", host, "--port", str(port)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        line = _read_line(self.proc.stdout, READY_TIMEOUT_S)
+        if not line.startswith("ready "):
+            self._kill()
+            raise LiveError(
+                line.removeprefix("error ")
+                if line.startswith("error ")
+                else f"the Foxglove server process did not start within {READY_TIMEOUT_S:.0f} s"
+            )
+        self.host, self.port = host, int(line.split()[1])
+        self.fd = self.proc.stdin.fileno()
+        with contextlib.suppress(OSError, AttributeError):
+            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)  # type: ignore[attr-defined]
+        os.set_blocking(self.fd, False)
+
+    def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None:
+        buf = io.BytesIO()
+        np.save(buf, np.asarray(truth, dtype=np.float64))
+        self._send(["start", meta, buf.getvalue()])
+
+    def message(self, key: str, payload: bytes, log_time_ns: int) -> None:
+        self._send(["msg", key, bytes(payload), log_time_ns])
+
+    def _send(self, frame: list[Any]) -> None:
+        if self.dead:
+            return
+        self.buf += msgpack.packb(frame)
+        if len(self.buf) > MAX_BACKLOG_BYTES:
+            self.say(
+                f"the Foxglove server fell {len(self.buf) >> 20} MiB behind the run; the live "
+                "view stops, the run goes on"
+            )
+            self._kill()
+            return
+        self._pump()
+
+    def _pump(self) -> None:
+        try:
+            while self.buf:
+                n = os.write(self.fd, self.buf)
+                del self.buf[:n]
+        except BlockingIOError:
+            pass  # the pipe is full: the rest goes with the next message
+        except OSError:
+            code = self.proc.poll()
+            self.say(
+                f"the Foxglove server process ended (exit {code}); the live view stops, the "
+                "run goes on"
+            )
+            self._kill()
+
+    def close(self, timeout_s: float = DRAIN_TIMEOUT_S) -> None:
+        """After the run: hand over what is left, let the server show it, stop it (bounded)."""
+        if self.dead:
+            return
+        deadline = time.monotonic() + timeout_s
+        while self.buf and not self.dead and time.monotonic() < deadline:
+            select.select([], [self.fd], [], 0.1)
+            self._pump()
+        if self.dead:
+            return
+        with contextlib.suppress(OSError):
+            assert self.proc.stdin is not None
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            self.say(
+                f"the Foxglove server had not shown the whole run {timeout_s:.0f} s after it "
+                "ended; stopped"
+            )
+        self._kill()
+
+    def _kill(self) -> None:
+        self.dead = True
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+        for f in (self.proc.stdin, self.proc.stdout):
+            with contextlib.suppress(OSError):
+                if f is not None:
+                    f.close()
+
+
+def _read_line(fh: Any, timeout_s: float) -> str:
+    """One line from a pipe, or "" after ``timeout_s`` or at its end."""
+    deadline, data = time.monotonic() + timeout_s, b""
+    fd = fh.fileno()
+    while not data.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            return ""
+        chunk = os.read(fd, 4096)
+        if not chunk:
+            break
+        data += chunk
+    return data.decode(errors="replace").strip()
+
+
+# ---- replay ----------------------------------------------------------------------------------
+
+
+def serve_recording(
+    rec: Recording,
+    server: Server,
+    rate: float = 1.0,
+    loop: bool = False,
+    wait_s: float = 0.0,
+    on_pass: Callable[[int], None] | None = None,
+) -> int:
+    """Send ``rec``'s views at the recorded pace × ``rate`` (again and again with ``loop``,
+    until interrupted); returns the view messages sent. ``wait_s``: a pause before each pass
+    (a client connecting has time to subscribe)."""
+    if not rate > 0:
+        raise RecordingError(
+            f"--rate {rate} must be > 0 (1 = the recorded pace, 2 = twice as fast)"
+        )
+    sent, passes = 0, 0
+    while True:
+        time.sleep(wait_s)
+        views = Views(ViewStream(rec, rec.config, rec.truth), rec.truth)
+        first = rec.messages[0].log_time if rec.messages else 0
+        t0 = time.monotonic()
+        for m in rec.messages:
+            out = views.add(m)
+            if out:
+                ahead = (m.log_time - first) / 1e9 / rate - (time.monotonic() - t0)
+                if ahead > 0:
+                    time.sleep(ahead)
+                sent += server.send(out)
+        sent += server.send(views.finish())
+        passes += 1
+        if on_pass is not None:
+            on_pass(passes)
+        if not loop:
+            return sent
+        rec.faults.clear()  # the next pass reports nothing twice
+
+
+# ---- the server process ----------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The server process of ``commap world --foxglove``: msgpack frames on stdin (``start`` with
+    the metadata and the true map, then ``msg`` per recorded message), "ready PORT" or "error
+    LINE" on stdout; ends at the end of stdin."""
+    p = argparse.ArgumentParser(prog="python -m tools.recording.live")
+    p.add_argument("--host", default=DEFAULT_HOST)
+    p.add_argument("--port", type=int, default=DEFAULT_PORT)
+    args = p.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the world, which ends us
+    with contextlib.suppress(OSError):
+        os.nice(NICE)
+
+    def say(line: str) -> None:
+        print(f"commap world: foxglove: {line}", file=sys.stderr, flush=True)
+
+    try:
+        server = Server(args.host, args.port)
+    except LiveError as exn:
+        print(f"error {exn}", flush=True)
+        return 1
+    print(f"ready {server.port}", flush=True)
+    live = LiveViews(server, say)
+    unpacker = msgpack.Unpacker(raw=False, max_buffer_size=MAX_FRAME_BYTES)
+    try:
+        while chunk := os.read(0, 1 << 16):
+            unpacker.feed(chunk)
+            for frame in unpacker:
+                if frame[0] == "start":
+                    live.start(frame[1], np.load(io.BytesIO(frame[2]), allow_pickle=False))
+                elif frame[0] == "msg":
+                    live.message(frame[1], frame[2], frame[3])
+        live.finish()
+        time.sleep(LINGER_S)
+    finally:
+        server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
