@@ -253,7 +253,7 @@ class Feed:
         self.host, self.port = host, int(line.split()[1])
         self.fd = self.proc.stdin.fileno()
         with contextlib.suppress(OSError, AttributeError):
-            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)  # type: ignore[attr-defined]
+            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
         os.set_blocking(self.fd, False)
 
     def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None:

@@ -2,9 +2,9 @@
 
 :class:`ViewStream` is fed a run's messages one at a time, in the order the world recorded them
 (from a recording, or live from the world as it records them), and hands out one
-:class:`TickView` per tick as soon as the tick is over (its Move is recorded, or the next tick
-begins; its Move, Path and Abstraction are in): the Seeker's estimate after the tick, the cells it knows something about, its trail
-and plan, every robot's position and window, and the tick's bits. The Foxglove views
+:class:`TickView` per tick as soon as the tick is over (its Move, Path and Abstraction are in,
+or the next tick begins): the Seeker's estimate after the tick, the cells it knows something
+about, its trail and plan, every robot's position and window, and the tick's bits. The Foxglove views
 (:mod:`tools.recording.foxglove`: ``commap export``, the live server of ``commap world
 --foxglove`` and ``commap replay --foxglove``) and the rosbag2 export
 (:mod:`tools.recording.ros2`) are renderings of these, so every viewer shows the same run.
