@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable, Iterator
 from functools import wraps
 from typing import TYPE_CHECKING, Any
@@ -26,6 +27,7 @@ from ..cliutil import (
     EXIT_ERROR,
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
+    UsageError,
     add_force_arg,
     check_output,
     check_output_dir,
@@ -39,6 +41,8 @@ if TYPE_CHECKING:
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_NOTHING_READ = 1
+REPUBLISH_WAIT_S = 5.0  # for a Zenoh subscriber to be known (DESIGN.md §5)
+FOXGLOVE_WAIT_S = 300.0  # for a person to open Foxglove and connect
 EXIT_READ_WITH_PROBLEMS = EXIT_NOT_AS_HOPED  # every output made, some messages left out
 
 
@@ -121,6 +125,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from .replay import republish, verify
 
     rec = open_recording(args.recording)
+    if args.foxglove is not None:
+        return _replay_foxglove(args, rec)
     if args.verify:
         v = verify(rec, _bar(args, "tick", "verify"))
         if v.divergence is not None:
@@ -159,11 +165,50 @@ def cmd_replay(args: argparse.Namespace) -> int:
         ) from None
     with session:
         while True:
-            it = republish(rec, session, args.rate, args.run_id, args.wait)
+            wait = REPUBLISH_WAIT_S if args.wait is None else args.wait
+            it = republish(rec, session, args.rate, args.run_id, wait)
             sent = sum(1 for _ in progress(it, n, "msg", args.quiet, "republish"))
             print(f"republished {sent} messages of {rec.path}", file=sys.stderr)
             if not args.loop:
                 return EXIT_OK
+
+
+def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
+    """``replay --foxglove``: the recording's views at its pace, to Foxglove clients."""
+    from .live import LINGER_S, LiveError, Server, exposure_warning, parse_endpoint, serve_recording
+
+    try:
+        host, port = parse_endpoint(args.foxglove)
+    except ValueError as exn:
+        raise UsageError(f"--foxglove {exn}") from None
+    try:
+        server = Server(host, port)
+    except LiveError as exn:
+        print(f"commap replay: error: {exn}", file=sys.stderr)
+        return EXIT_ERROR
+    try:
+        warning = exposure_warning(host, server.port)
+        if warning:
+            print(f"commap replay: {warning}", file=sys.stderr, flush=True)
+        wait = FOXGLOVE_WAIT_S if args.wait is None else args.wait
+        if not args.quiet:
+            print(
+                f"commap replay: serving {rec.path} on ws://{host}:{server.port} (Foxglove: Open "
+                f"connection, Foxglove WebSocket); waiting up to {wait:.0f} s for a client",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        def passed(n: int) -> None:
+            if not args.quiet:
+                print(f"commap replay: pass {n} of {rec.path} done", file=sys.stderr, flush=True)
+
+        sent = serve_recording(rec, server, args.rate, args.loop, wait, passed)
+        time.sleep(LINGER_S)
+        print(f"served {sent} Foxglove view messages of {rec.path}", file=sys.stderr)
+    finally:
+        server.stop()
+    return _problems("replay", rec)
 
 
 @_guarded("cat")
@@ -290,6 +335,14 @@ def register(sub: Any) -> None:
         help="replay with fresh agents; exit 3 at the first divergence",
     )
     how.add_argument("--republish", action="store_true", help="publish it on its Zenoh keys")
+    how.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="[HOST:]PORT",
+        help="serve its Foxglove views over the Foxglove WebSocket protocol, at the recorded "
+        "pace (without a value: 127.0.0.1:8765; a PORT alone is on loopback)",
+    )
     p.add_argument(
         "--connect",
         metavar="ENDPOINT",
@@ -305,7 +358,10 @@ def register(sub: Any) -> None:
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
-        "--wait", type=float, default=5.0, help="seconds to wait for a subscriber before starting"
+        "--wait",
+        type=float,
+        help="seconds to wait for a subscriber before starting (default 5; with --foxglove "
+        f"{FOXGLOVE_WAIT_S:.0f}: a person opens Foxglove)",
     )
     p.set_defaults(func=cmd_replay)
 

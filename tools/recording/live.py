@@ -64,6 +64,7 @@ READY_TIMEOUT_S = 60.0  # the server process imports numpy, the agents, the SDK
 DRAIN_TIMEOUT_S = 60.0  # at the end of the run, for the server process to show every tick
 LINGER_S = 1.0  # after the last view, before the server stops (clients get what is queued)
 NICE = 19
+SETTLE_S = 0.5  # after a client's first subscription, for the others it makes at once
 MAX_FRAME_BYTES = 64 << 20  # one message from the world (a true map of 2048² float64 is 32 MiB)
 
 
@@ -112,6 +113,7 @@ class Server:
 
         self._lock = threading.Lock()
         self.latched: dict[str, tuple[int, bytes]] = {}
+        self.subscribed = threading.Event()  # some client has subscribed to some topic
         self.ctx = ctx = foxglove.Context()  # the channels close when their context goes
         self.channels = {
             topic: foxglove.Channel(
@@ -171,6 +173,7 @@ def _listener(server: Server) -> Any:
 
     class Listener(ServerListener):
         def on_subscribe(self, client: Any, channel: Any) -> None:
+            server.subscribed.set()
             if channel.topic in LATCHED:
                 server.resend_latched(channel.topic)
 
@@ -352,15 +355,16 @@ def serve_recording(
     on_pass: Callable[[int], None] | None = None,
 ) -> int:
     """Send ``rec``'s views at the recorded pace × ``rate`` (again and again with ``loop``,
-    until interrupted); returns the view messages sent. ``wait_s``: a pause before each pass
-    (a client connecting has time to subscribe)."""
+    until interrupted); returns the view messages sent. First waits, at most ``wait_s``, for a
+    client to subscribe (and :data:`SETTLE_S` more for its other subscriptions)."""
     if not rate > 0:
         raise RecordingError(
             f"--rate {rate} must be > 0 (1 = the recorded pace, 2 = twice as fast)"
         )
     sent, passes = 0, 0
+    if server.subscribed.wait(wait_s):
+        time.sleep(SETTLE_S)
     while True:
-        time.sleep(wait_s)
         views = Views(ViewStream(rec, rec.config, rec.truth), rec.truth)
         first = rec.messages[0].log_time if rec.messages else 0
         t0 = time.monotonic()
