@@ -46,7 +46,7 @@ import msgpack
 import numpy as np
 import numpy.typing as npt
 
-from protocol import sim
+from protocol import control
 from protocol.errors import ProtocolError
 from protocol.keys import encoding_of
 
@@ -206,10 +206,10 @@ class LiveViews:
             if not suffix.startswith("hello/"):
                 return  # nothing is shown before the run's parameters are known
             try:
-                hello = sim.decode(payload)
+                hello = control.decode(payload)
             except ProtocolError:
                 return
-            if not isinstance(hello, sim.Hello):
+            if not isinstance(hello, control.Hello):
                 return
             run = LiveRun(self.run_id, hello.config)
             self.views = Views(ViewStream(run, hello.config, self.truth), self.truth)
