@@ -43,6 +43,7 @@ Command = Callable[[argparse.Namespace], int]
 EXIT_NOTHING_READ = 1
 REPUBLISH_WAIT_S = 5.0  # for a Zenoh subscriber to be known (DESIGN.md §5)
 FOXGLOVE_WAIT_S = 300.0  # for a person to open Foxglove and connect
+DISTRO_NOTE = "Jazzy message definitions, bag format 9"
 EXIT_READ_WITH_PROBLEMS = EXIT_NOT_AS_HOPED  # every output made, some messages left out
 
 
@@ -288,14 +289,44 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 @_guarded("export")
 def cmd_export(args: argparse.Namespace) -> int:
+    if args.ros2:
+        return _export_ros2(args)
     check_output(args.out, args.force, inputs=[args.recording])
     from .foxglove import export
     from .model import open_recording
+    from .views import placement_of
 
     rec = open_recording(args.recording)
-    e = export(rec, args.out, args.force, _bar(args, "tick", "export"))
+    place, note = placement_of(rec)
+    if note:
+        print(f"commap export: {note}", file=sys.stderr)
+    e = export(rec, args.out, args.force, _bar(args, "msg", "export"), place)
     views = ", ".join(f"{t} ({n})" for t, n in e.added.items())
     print(f"{e.path}: {e.copied} recorded messages and Foxglove views {views}")
+    return _problems("export", rec)
+
+
+def _export_ros2(args: argparse.Namespace) -> int:
+    """``export --ros2``: a rosbag2 bag (a directory) of ROS 2 messages."""
+    from pathlib import Path
+
+    out = Path(args.out)
+    if out.exists() and out.resolve() == Path(args.recording).resolve():
+        raise UsageError(f"{out} is this command's input; write the bag to another path")
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists; give another path, or --force to replace it")
+    check_output(out.with_name(f".{out.name}.partial"), True)  # its directory is writable
+    from .model import open_recording
+    from .ros2 import export_ros2
+    from .views import placement_of
+
+    rec = open_recording(args.recording)
+    place, note = placement_of(rec)
+    if note:
+        print(f"commap export: {note}", file=sys.stderr)
+    bag = export_ros2(rec, out, args.force, _bar(args, "msg", "export"), place)
+    topics = ", ".join(f"{t} ({n})" for t, n in bag.counts.items())
+    print(f"{bag.path}: a rosbag2 bag (MCAP, ROS 2 {DISTRO_NOTE}) with {topics}")
     return _problems("export", rec)
 
 
@@ -397,8 +428,15 @@ def register(sub: Any) -> None:
     add_force_arg(p)
     p.set_defaults(func=cmd_recover)
 
-    p = command(sub, "export", "a copy with Foxglove views (foxglove.Grid, PosesInFrame)")
+    p = command(
+        sub, "export", "a copy with Foxglove views, or (--ros2) a rosbag2 bag of ROS 2 messages"
+    )
     p.add_argument("recording", help=rec_help)
-    p.add_argument("out", help="the new MCAP file")
+    p.add_argument("out", help="the new MCAP file (with --ros2: the bag's new directory)")
+    p.add_argument(
+        "--ros2",
+        action="store_true",
+        help="write a rosbag2 bag (OccupancyGrid, Path, PoseStamped, String) for ros2 bag play",
+    )
     add_force_arg(p)
     p.set_defaults(func=cmd_export)

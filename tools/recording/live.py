@@ -31,6 +31,7 @@ import contextlib
 import fcntl
 import io
 import ipaddress
+import json
 import logging
 import os
 import select
@@ -40,6 +41,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable
+from types import SimpleNamespace
 from typing import Any
 
 import msgpack
@@ -52,7 +54,7 @@ from protocol.keys import encoding_of
 
 from .foxglove import LATCHED, SCHEMA_FILES, TOPICS, View, Views, encode, schema
 from .model import Msg, Recording, RecordingError
-from .views import LiveRun, ViewStream
+from .views import LiveRun, Placement, ViewStream, placement_of
 
 log = logging.getLogger(__name__)
 
@@ -188,12 +190,20 @@ class LiveViews:
         self.run_id = ""
         self.truth: npt.NDArray[np.float64] | None = None
         self.views: Views | None = None
+        self.place = Placement()
         self.index = 0
         self.sent = 0
         self.stopped = False
 
     def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None:
         self.run_id, self.truth = meta.get("run_id", ""), truth
+        try:
+            scenario = json.loads(meta.get("scenario", "{}"))
+        except json.JSONDecodeError:
+            scenario = {}
+        self.place, note = placement_of(SimpleNamespace(scenario=scenario, truth=truth))  # type: ignore[arg-type]
+        if note:
+            self.say(note)
 
     def message(self, key: str, payload: bytes, log_time: int) -> None:
         prefix = f"commap/{self.run_id}/"
@@ -212,7 +222,8 @@ class LiveViews:
             if not isinstance(hello, control.Hello):
                 return
             run = LiveRun(self.run_id, hello.config)
-            self.views = Views(ViewStream(run, hello.config, self.truth), self.truth)
+            stream = ViewStream(run, hello.config, self.truth)
+            self.views = Views(stream, self.truth, self.place)
         self._send(lambda v: v.add(m))
 
     def finish(self) -> None:
@@ -364,8 +375,9 @@ def serve_recording(
     sent, passes = 0, 0
     if server.subscribed.wait(wait_s):
         time.sleep(SETTLE_S)
+    place, _ = placement_of(rec)
     while True:
-        views = Views(ViewStream(rec, rec.config, rec.truth), rec.truth)
+        views = Views(ViewStream(rec, rec.config, rec.truth), rec.truth, place)
         first = rec.messages[0].log_time if rec.messages else 0
         t0 = time.monotonic()
         for m in rec.messages:

@@ -23,9 +23,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import numpy.typing as npt
+import yaml
 
 from protocol.config import RunConfig
 from protocol.errors import ProtocolError
@@ -33,7 +36,7 @@ from protocol.grid import MOVES, cell_cost
 from protocol.messages import path_bits
 
 from .grouping import Grouper
-from .model import Fault, FaultLog, Msg, RecordingError, Tick
+from .model import Fault, FaultLog, Msg, Recording, RecordingError, Tick
 from .replay import Replayer
 
 Cell = tuple[int, int]
@@ -108,6 +111,8 @@ class TickView:
     theta: int | None  # the tick's θ (None: no Abstraction)
     template: str | None
     n_theta: int  # its bits (0 when none)
+    levels: tuple[int, ...]  # its quantized values, as sent (() when none)
+    payload: bytes | None  # its bytes as recorded
     bits: int  # Σ n_θ up to this tick
     payload_bytes: int  # Σ of the Abstractions' bytes up to this tick
     path_bits: int  # Σ of the Paths' bits up to this tick
@@ -220,6 +225,8 @@ class ViewStream:
             theta=received.theta if received else None,
             template=self.template_names[received.theta] if received else None,
             n_theta=received.bits if received else 0,
+            levels=tuple(received.levels) if received else (),
+            payload=t.abstraction.data if received and t.abstraction else None,
             bits=self.bits,
             payload_bytes=self.payload_bytes,
             path_bits=self.path_bits,
@@ -241,3 +248,45 @@ def stream(
         if not skip(m):
             out += vs.add(m)
     return out + vs.finish()
+
+
+def placement_of(rec: Recording) -> tuple[Placement, str]:
+    """Where ``rec``'s grid lies: the map_server YAML's ``resolution`` and ``origin`` when the
+    map came from one (scaled by the scenario's crop and resampling, so each coarse cell is the
+    patch of pixels it was made from), else 1 m cells from (0, 0). The second value is a note
+    for the user ("" when there is nothing to say)."""
+    spec = rec.scenario.get("map") or {}
+    file = spec.get("file")
+    if not isinstance(file, str) or not file.lower().endswith((".yaml", ".yml")):
+        return Placement(), ""
+    path = Path(file)
+    default = "cells are placed 1 m apart from (0, 0)"
+    if not path.is_file():
+        return (
+            Placement(),
+            f"the map's YAML {file} is not here (run from where the run was); {default}",
+        )
+    from world.errors import WorldError
+    from world.mapsource import load
+    from world.rosmap import read_yaml
+
+    try:
+        read_yaml(path)  # validates resolution and origin (it keeps neither)
+        doc = yaml.safe_load(path.read_text()) or {}
+        loaded = load(SimpleNamespace(**spec))
+    except (WorldError, OSError, yaml.YAMLError) as exn:
+        return Placement(), f"{exn}; {default}"
+    if loaded.truth.shape != rec.truth.shape:
+        return Placement(), f"{file} no longer gives the recorded map; {default}"
+    res = float(doc.get("resolution", 1.0))
+    ox, oy, yaw = (float(v) for v in doc.get("origin", [0.0, 0.0, 0.0]))
+    r0, c0, r1, c1 = loaded.box
+    rows, cols = loaded.truth.shape
+    sx, sy = res * (c1 - c0) / cols, res * (r1 - r0) / rows
+    note = (
+        ""
+        if math.isclose(sx, sy, rel_tol=1e-9)
+        else f"the map's cells are {sx:g} x {sy:g} m (resampled unevenly); placed as {sx:g} m squares"
+    )
+    corner = Placement(res, ox, oy, yaw).point(c0, loaded.file_shape[0] - r1)
+    return Placement(sx, corner[0], corner[1], yaw, str(path)), note
