@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from .js_tools import node_ready
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # script, extra arguments, a pattern every figure line of its output must show
@@ -28,6 +30,7 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
     ("supporter_view.py", (), r"(?s)realistic\s+3\s+[0-3]\s+[0-9.]+ \(lowest.*maze\s+3\s+[0-3]\s+"),
+    ("foxglove_live.py", (), r"serving cost: [+-][0-9.]+ % per tick"),
 ]
 
 
@@ -47,6 +50,8 @@ def test_quick_mode_runs_and_prints_its_figures(
     script: str, extra: tuple[str, ...], pattern: str
 ) -> None:
     path = ROOT / "benchmarks" / script
+    if script == "foxglove_live.py" and (why := node_ready()):
+        pytest.skip(why)  # its client is Foxglove's TypeScript one
     if not path.exists():
         pytest.fail(f"{script} is listed but missing")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

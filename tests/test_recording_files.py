@@ -34,6 +34,8 @@ from .js_tools import JS, node_ready
 from .recording_helpers import make_recording, small_scenario
 from .test_recording_tools import commap
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Episode]:
@@ -256,3 +258,26 @@ def test_scan_reports_where_it_stopped(recorded: tuple[Path, Episode], tmp_path:
     sc = scan(cut)
     assert not sc.complete and sc.stop is not None and "cut off" in sc.stop
     assert sc.readable_bytes <= 3000 and io.BytesIO(path.read_bytes()).read(8) == b"\x89MCAP0\r\n"
+
+
+def test_the_shipped_foxglove_layout_is_current_and_shows_our_topics() -> None:
+    """docs/foxglove/commap-layout.json is what tools.recording.layout builds with Foxglove's own
+    layout types, and every topic and plotted field it names is one the views carry."""
+    from tools.recording.layout import layout_json
+
+    shipped = json.loads((ROOT / "docs" / "foxglove" / "commap-layout.json").read_text())
+    assert shipped == json.loads(layout_json())
+    panels, stack = [], [shipped["content"]]
+    while stack:
+        node = stack.pop()
+        if node.get("type") == "panel":
+            panels.append(node)
+        stack += [item["content"] for item in node.get("items", [])]
+    assert sorted(p["panelType"] for p in panels) == ["Plot", "ThreeDee", "ThreeDee"]
+    shown = {t for p in panels if p["panelType"] == "ThreeDee" for t in p["config"]["topics"]}
+    assert shown == set(TOPICS) - {"/viz/bits"}  # every map-like view is drawn somewhere
+    (plot,) = (p for p in panels if p["panelType"] == "Plot")
+    fields = json.loads(schema(BITS))["properties"]
+    for series in plot["config"]["paths"]:
+        topic, _, field = series["value"].partition(".")
+        assert topic == "/viz/bits" and field in fields, series

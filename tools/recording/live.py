@@ -12,8 +12,9 @@ since the world's tick is the run's clock. The world hands every message it reco
 records it, to a server process through a pipe that it never waits on (:class:`Feed`: a
 non-blocking write; what the pipe does not take waits in memory, at most
 :data:`MAX_BACKLOG_BYTES`, after which the live view is dropped with one line and the run goes
-on). The server process runs at the lowest CPU priority (``nice`` :data:`NICE`), so on a busy
-machine it falls behind rather than slowing the robots, and catches up when they wait.
+on). The server process runs at the lowest CPU priority (Linux ``SCHED_IDLE``, else ``nice``
+:data:`NICE`), so on a busy machine it falls behind rather than slowing the robots, and catches
+up when they wait.
 
 Clients are never waited for either: the SDK keeps at most :data:`BACKLOG_MESSAGES` outgoing
 messages per client and drops the oldest when a client does not read (a client that reads
@@ -399,6 +400,16 @@ def serve_recording(
 # ---- the server process ----------------------------------------------------------------------
 
 
+def lowest_priority() -> None:
+    """Run this process (and the threads it starts after) only on CPU time nobody else wants:
+    Linux's SCHED_IDLE where there is one, else ``nice`` :data:`NICE`."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        with contextlib.suppress(OSError):
+            os.nice(NICE)
+
+
 def main(argv: list[str] | None = None) -> int:
     """The server process of ``commap world --foxglove``: msgpack frames on stdin (``start`` with
     the metadata and the true map, then ``msg`` per recorded message), "ready PORT" or "error
@@ -408,8 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port", type=int, default=DEFAULT_PORT)
     args = p.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the world, which ends us
-    with contextlib.suppress(OSError):
-        os.nice(NICE)
+    lowest_priority()
 
     def say(line: str) -> None:
         print(f"commap world: foxglove: {line}", file=sys.stderr, flush=True)

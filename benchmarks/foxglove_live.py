@@ -1,0 +1,196 @@
+"""What serving a run live to Foxglove costs the run: the world's tick with ``--foxglove`` and a
+connected client against the same run without, measured in the same benchmark run.
+
+Each round runs the three processes on loopback twice, in turn: the plain world, then the world
+with ``--foxglove`` and an independent client (Foxglove's ``@foxglove/ws-protocol``,
+tests/js/foxglove_client.mjs) subscribed to every view before the robots start. A run's figure
+is the median of the world's tick times (``Episode.tick_seconds``, from ``--summary``); each
+way's figure is the best of its ``--repeat`` rounds, so that a slow spell of the shared machine
+hits both alike. The client runs at ``--client-nice`` (19 by default: what a viewer spends on
+its own drawing is not the server's cost, and a real viewer usually runs elsewhere; 0 measures a
+viewer on the robots' machine competing with them). The target (issue 23): at most 5 % more
+per tick. Both runs must send the same bytes (checked), and the client must have received a
+view of every tick (checked).
+
+    python benchmarks/foxglove_live.py [--scenario realistic] [--repeat 3] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import select
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+JS = ROOT / "tests" / "js"
+QUICK_SCENARIO = """
+name = "small-maze"
+max_steps = 300
+[map]
+generator = "maze"
+size = 21
+seed = 3
+[seeker]
+start = [1, 1]
+goal = [19, 19]
+window = 3
+[supporter]
+start = [5, 10]
+route = "DDDDDDDDRRRRRRRR"
+window = 7
+[encoder]
+sigma = 3.33
+lambda0 = 0.001
+"""
+TIMEOUT_S = 600.0
+
+
+def _cli(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def _wait_line(p: subprocess.Popen[str], needle: str, timeout_s: float) -> None:
+    assert p.stdout is not None
+    deadline, seen = time.monotonic() + timeout_s, ""
+    while time.monotonic() < deadline:
+        if select.select([p.stdout], [], [], 0.5)[0]:
+            line = p.stdout.readline()
+            if not line:
+                break
+            seen += line
+            if needle in line:
+                return
+        elif p.poll() is not None:
+            break
+    raise SystemExit(f"no {needle!r} within {timeout_s:.0f} s:\n{seen}")
+
+
+def one_run(
+    scenario: str, tmp: Path, foxglove: bool, client_nice: int = 19
+) -> tuple[list[float], list[str], dict]:
+    """One run; returns its tick times, its payloads and (with ``foxglove``) what the client got."""
+    from tools.runtime.net import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    summary = tmp / f"summary-{time.monotonic_ns()}.json"
+    args = [
+        "world",
+        "--scenario",
+        scenario,
+        "--listen",
+        endpoint,
+        "--record",
+        "",
+        "--summary",
+        str(summary),
+    ]
+    port = free_port()
+    procs: list[subprocess.Popen[str]] = []
+    client = None
+    try:
+        world = _cli(*args, *(("--foxglove", str(port)) if foxglove else ()))
+        procs.append(world)
+        if foxglove:
+            _wait_line(world, "Foxglove live view on", 120)
+            client = subprocess.Popen(
+                ["nice", "-n", str(client_nice), "node", str(JS / "foxglove_client.mjs")]
+                + [f"ws://127.0.0.1:{port}", str(TIMEOUT_S)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            procs.append(client)  # type: ignore[arg-type]
+            _wait_line(client, "subscribed", 60)
+        procs += [_cli("seeker", "--connect", endpoint), _cli("supporter", "--connect", endpoint)]
+        for p in procs:
+            if p is client:
+                continue
+            out, _ = p.communicate(timeout=TIMEOUT_S)
+            if p.returncode:
+                raise SystemExit(f"a process of the run failed ({p.returncode}):\n{out}")
+        got: dict = {}
+        if client is not None:
+            out, err = client.communicate(timeout=120)
+            got = json.loads(out.splitlines()[-1])
+        doc = json.loads(summary.read_text())
+        return list(doc["tick_seconds"]), list(doc["payloads"]), got
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--scenario", default="realistic")
+    p.add_argument("--repeat", type=int, default=3, help="rounds; each figure is the best median")
+    p.add_argument("--quick", action="store_true", help="one round on a small maze (tests)")
+    p.add_argument(
+        "--client-nice",
+        type=int,
+        default=19,
+        help="the client's nice value (19: a viewer's own drawing is not the server's cost; 0 "
+        "for a viewer competing with the robots on this machine)",
+    )
+    args = p.parse_args(argv)
+    if (
+        shutil.which("node") is None
+        or not (JS / "node_modules" / "@foxglove" / "ws-protocol").is_dir()
+    ):
+        raise SystemExit(
+            "foxglove_live.py needs node and tests/js's packages (bash .ci/deps installs them)"
+        )
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        scenario = args.scenario
+        if args.quick:
+            args.repeat = 1
+            scenario = str(tmp / "small.toml")
+            Path(scenario).write_text(QUICK_SCENARIO)
+        plain: list[float] = []
+        served: list[float] = []
+        for r in range(args.repeat):
+            ticks, want, _ = one_run(scenario, tmp, foxglove=False)
+            plain.append(statistics.median(ticks))
+            ticks_f, bytes_f, got = one_run(scenario, tmp, True, args.client_nice)
+            served.append(statistics.median(ticks_f))
+            if bytes_f != want:
+                raise SystemExit("the run with --foxglove sent other bytes than the one without")
+            estimates = got.get("counts", {}).get("/viz/estimate", 0)
+            if estimates != len(ticks_f):
+                raise SystemExit(f"the client got {estimates} estimates of {len(ticks_f)} ticks")
+            views = sum(got["counts"].values())
+            print(
+                f"round {r + 1}: plain {1e3 * plain[-1]:.2f} ms, with --foxglove and a client "
+                f"{1e3 * served[-1]:.2f} ms per tick (median of {len(ticks_f)} ticks); the client "
+                f"got {views} view messages, {estimates} estimates",
+                flush=True,
+            )
+    base, fox = min(plain), min(served)
+    print(
+        f"scenario {args.scenario if not args.quick else 'small maze (--quick)'}, {args.repeat} round(s)"
+    )
+    print(f"tick without --foxglove: {1e3 * base:.2f} ms (best median)")
+    print(f"tick with --foxglove and a connected client: {1e3 * fox:.2f} ms (best median)")
+    print(
+        f"serving cost: {100 * (fox / base - 1):+.1f} % per tick (target: at most +5 %; client nice {args.client_nice})"
+    )
+
+
+if __name__ == "__main__":
+    main()
