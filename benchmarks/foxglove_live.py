@@ -5,8 +5,9 @@ Each round runs the three processes on loopback twice, in turn: the plain world,
 with ``--foxglove`` and an independent client (Foxglove's ``@foxglove/ws-protocol``,
 tests/js/foxglove_client.mjs) subscribed to every view before the robots start. A run's figure
 is the median of the world's tick times (``Episode.tick_seconds``, from ``--summary``); each
-way's figure is the best of its ``--repeat`` rounds, so that a slow spell of the shared machine
-hits both alike. The client runs at ``--client-nice`` (19 by default: what a viewer spends on
+way's figure is the best of its ``--repeat`` rounds, and the rounds alternate which way runs
+first (ABBA), so that a slow spell of the shared machine hits both alike; the median of the
+rounds' paired ratios is printed too. The client runs at ``--client-nice`` (19 by default: what a viewer spends on
 its own drawing is not the server's cost, and a real viewer usually runs elsewhere; 0 measures a
 viewer on the robots' machine competing with them). The target (issue 23): at most 5 % more
 per tick. Both runs must send the same bytes (checked), and the client must have received a
@@ -165,9 +166,13 @@ def main(argv: list[str] | None = None) -> None:
         plain: list[float] = []
         served: list[float] = []
         for r in range(args.repeat):
-            ticks, want, _ = one_run(scenario, tmp, foxglove=False)
+            # ABBA: odd rounds start with the served run, so a drift of the machine's load
+            # within a round favours neither way
+            runs = {}
+            for foxglove in (False, True) if r % 2 == 0 else (True, False):
+                runs[foxglove] = one_run(scenario, tmp, foxglove, args.client_nice)
+            (ticks, want, _), (ticks_f, bytes_f, got) = runs[False], runs[True]
             plain.append(statistics.median(ticks))
-            ticks_f, bytes_f, got = one_run(scenario, tmp, True, args.client_nice)
             served.append(statistics.median(ticks_f))
             if bytes_f != want:
                 raise SystemExit("the run with --foxglove sent other bytes than the one without")
@@ -182,13 +187,16 @@ def main(argv: list[str] | None = None) -> None:
                 flush=True,
             )
     base, fox = min(plain), min(served)
+    paired = statistics.median(f / b for f, b in zip(served, plain, strict=True))
     print(
         f"scenario {args.scenario if not args.quick else 'small maze (--quick)'}, {args.repeat} round(s)"
     )
     print(f"tick without --foxglove: {1e3 * base:.2f} ms (best median)")
     print(f"tick with --foxglove and a connected client: {1e3 * fox:.2f} ms (best median)")
     print(
-        f"serving cost: {100 * (fox / base - 1):+.1f} % per tick (target: at most +5 %; client nice {args.client_nice})"
+        f"serving cost: {100 * (fox / base - 1):+.1f} % per tick (best medians; the median of the "
+        f"rounds' paired ratios: {100 * (paired - 1):+.1f} %; target: at most +5 %; client nice "
+        f"{args.client_nice})"
     )
 
 

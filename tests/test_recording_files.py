@@ -180,6 +180,13 @@ def test_export_views_validate_against_the_schemas(
             counts[ch.topic] = counts.get(ch.topic, 0) + 1
     assert counts["/viz/estimate"] == counts["/viz/trail"] == counts["/viz/plan"] == ep.steps
     assert counts["/viz/robots"] == counts["/viz/bits"] == ep.steps
+    with open(out, "rb") as fh:
+        bits = [
+            json.loads(m.data) for _, _, m in make_reader(fh).iter_messages(topics=["/viz/bits"])
+        ]
+    assert [b["theta"] for b in bits if b["theta"] >= 0] == ep.thetas
+    assert bits[-1]["bits"] == ep.paper_bits and bits[-1]["steps"] == ep.steps
+    assert bits[-1]["cost"] == pytest.approx(ep.cost)
     assert counts["/viz/true_map"] == 1 and counts["/viz/supporter"] == ep.messages
     assert open_recording(out).messages[0].topic.startswith("commap/")  # still a recording
 
