@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import select
 import shutil
 import signal
@@ -165,12 +166,18 @@ def main(argv: list[str] | None = None) -> None:
             Path(scenario).write_text(QUICK_SCENARIO)
         plain: list[float] = []
         served: list[float] = []
+        cpu_plain: list[float] = []  # CPU seconds of a run, its processes' start-up included
+        cpu_served: list[float] = []
         for r in range(args.repeat):
             # ABBA: odd rounds start with the served run, so a drift of the machine's load
             # within a round favours neither way
             runs = {}
             for foxglove in (False, True) if r % 2 == 0 else (True, False):
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
                 runs[foxglove] = one_run(scenario, tmp, foxglove, args.client_nice)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                spent = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+                (cpu_served if foxglove else cpu_plain).append(spent)
             (ticks, want, _), (ticks_f, bytes_f, got) = runs[False], runs[True]
             plain.append(statistics.median(ticks))
             served.append(statistics.median(ticks_f))
@@ -188,6 +195,12 @@ def main(argv: list[str] | None = None) -> None:
             )
     base, fox = min(plain), min(served)
     paired = statistics.median(f / b for f, b in zip(served, plain, strict=True))
+    print(
+        f"CPU of a run, all its processes and their start-up: {statistics.median(cpu_plain):.1f} s "
+        f"without, {statistics.median(cpu_served):.1f} s with --foxglove and the client (the "
+        "server process's share runs at SCHED_IDLE)"
+    )
+    print(f"load average while measured: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     print(
         f"scenario {args.scenario if not args.quick else 'small maze (--quick)'}, {args.repeat} round(s)"
     )
