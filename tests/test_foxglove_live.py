@@ -25,13 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from mcap.reader import make_reader
 
 from tools.recording import live
 from tools.recording.foxglove import CELL, TOPICS, export, schema
-from tools.recording.model import open_recording
-from tools.recording.replay import replay_steps
+from tools.recording.grouping import ticks
+from tools.recording.model import Recording, open_recording
+from tools.recording.replay import Replayer
 from tools.runtime.net import free_port
 
 from .js_tools import JS, node_ready
@@ -100,6 +102,14 @@ def result(p: subprocess.Popen[str], timeout: float = 120) -> dict[str, Any]:
     return json.loads(out.splitlines()[-1])
 
 
+def recorded_estimates(rec: Recording) -> list[npt.NDArray[np.float64]]:
+    """The Seeker's estimate after every tick, decoded from the recorded bytes alone (a second
+    decoder on the knowledge they give: what ``replay --verify`` holds the Seeker to)."""
+    run = ticks(rec)
+    rp = Replayer(rec.config, check=True)
+    return [rp.reference(t, run.helped(rec.config, t.tick)) for t in run.ticks]
+
+
 def check_against_recording(got: dict[str, Any], recording: Path, tmp: Path) -> None:
     """The client's channels, counts and grids against the recording."""
     chans = {c["topic"]: c for c in got["channels"]}
@@ -117,13 +127,13 @@ def check_against_recording(got: dict[str, Any], recording: Path, tmp: Path) -> 
             if ch.topic in TOPICS:
                 want[ch.topic] = want.get(ch.topic, 0) + 1
     assert got["counts"] == want
-    steps = [s for _, s in replay_steps(open_recording(recording))]
-    assert len(got["grids"]["/viz/estimate"]) == len(steps) == want["/viz/estimate"]
+    estimates = recorded_estimates(open_recording(recording))
+    assert len(got["grids"]["/viz/estimate"]) == len(estimates) == want["/viz/estimate"]
     shape = rec.config.shape
-    for text, step in zip(got["grids"]["/viz/estimate"], steps, strict=True):
+    for text, x in zip(got["grids"]["/viz/estimate"], estimates, strict=True):
         cells = np.frombuffer(base64.b64decode(json.loads(text)["data"]), dtype=CELL)
         occupancy = cells["occupancy"].reshape(shape)[::-1]  # the bottom row first
-        assert np.array_equal(occupancy, step.estimate.reshape(shape).astype(np.float32))
+        assert np.array_equal(occupancy, x.reshape(shape).astype(np.float32))
     (truth_text,) = got["grids"]["/viz/true_map"]
     cells = np.frombuffer(base64.b64decode(json.loads(truth_text)["data"]), dtype=CELL)
     assert np.array_equal(cells["occupancy"].reshape(shape)[::-1], rec.truth.astype(np.float32))
@@ -182,16 +192,20 @@ def test_a_live_run_and_its_replay_reach_an_independent_client(
 def test_clients_that_never_read_or_send_garbage_do_not_harm_the_run(
     procs: Procs, clients: Clients, scenario: Path, tmp_path: Path
 ) -> None:
-    """A client that subscribes and then never reads, and one that sends bytes of no protocol:
-    the run ends as usual, its recording verifies, and a normal client gets every view."""
+    """A client that subscribes and then never reads, one that sends bytes of no protocol, one
+    that vanishes mid-run: the run ends as usual, its recording verifies, and a normal client
+    gets every view."""
     port = free_port()
     endpoint = start_world(procs, scenario, tmp_path, port)
     stall = clients.start(port, 300, "stall")
     garbage = clients.start(port, 120, "garbage")
+    vanish = clients.start(port)
     normal = clients.start(port)
-    for c in (stall, garbage, normal):
+    for c in (stall, garbage, vanish, normal):
         wait_line(c, "subscribed", 30)
     start_robots(procs, endpoint)
+    time.sleep(2)
+    os.kill(vanish.pid, signal.SIGKILL)  # a client that vanishes mid-run, without a goodbye
     for name in ("world", "seeker", "supporter"):
         code, out = procs.wait(name, 180)
         assert code == 0, out

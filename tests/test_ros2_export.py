@@ -19,6 +19,7 @@ from tools.recording.views import Placement, placement_of
 from world.episode import Episode
 
 from .recording_helpers import make_recording, small_scenario
+from .test_foxglove_live import recorded_estimates
 from .test_recording_tools import commap
 
 REPO = Path(__file__).resolve().parents[1]
@@ -77,12 +78,14 @@ def test_every_message_reads_back_and_equals_the_recording(
     assert np.array_equal(truth, np.rint(100 * rec.truth))
 
     steps = [s for _, s in replay_steps(rec)]
-    assert len(msgs["/seeker/estimate"]) == len(steps) == ep.steps
-    for (_, g), s in zip(msgs["/seeker/estimate"], steps, strict=True):
+    estimates = recorded_estimates(rec)
+    assert len(msgs["/seeker/estimate"]) == len(steps) == len(estimates) == ep.steps
+    for (_, g), s, x in zip(msgs["/seeker/estimate"], steps, estimates, strict=True):
         data = np.asarray(g.data).reshape(rows, cols)[::-1]
         known = s.known.reshape(rows, cols)
         assert np.array_equal(data[~known], np.full((~known).sum(), -1))  # unknown: -1
-        assert np.array_equal(data[known], np.rint(100 * s.estimate.reshape(rows, cols)[known]))
+        assert np.array_equal(data[known], np.rint(100 * x.reshape(rows, cols)[known]))
+        assert np.all(x.reshape(rows, cols)[~known] == 0.5)  # what it knows nothing of: the prior
     assert 0 < s.known.sum() < s.known.size  # both kinds of cell were checked
 
     trail = [(round(rows - p.pose.position.y - 0.5), round(p.pose.position.x - 0.5))

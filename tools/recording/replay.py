@@ -138,7 +138,8 @@ class Replayer:
         except RuntimeError:  # at the goal: the Seeker has no move
             move = None
         plan = list(self.seeker.plan.path) if self.seeker.plan is not None else []
-        known = self.seeker.knowledge.known.copy()
+        known = np.zeros(self.seeker.estimate.size, dtype=bool)
+        known[self.seeker.knowledge.touched] = True  # measured, or in a row it was sent
         return Step(t.tick, path if helped else None, made, move, self.seeker.estimate, plan, known)
 
     def reference(self, t: Tick, helped: bool) -> FloatArray:
