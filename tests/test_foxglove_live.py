@@ -29,7 +29,7 @@ import numpy.typing as npt
 import pytest
 from mcap.reader import make_reader
 
-from tools.recording import live
+from tools.recording import feed
 from tools.recording.foxglove import CELL, TOPICS, export, schema
 from tools.recording.grouping import ticks
 from tools.recording.model import Recording, open_recording
@@ -256,43 +256,42 @@ def test_replay_of_a_damaged_recording_is_one_line(
 
 def test_a_server_process_that_dies_is_one_line_and_never_blocks() -> None:
     said: list[str] = []
-    feed = live.Feed("127.0.0.1", 0, said.append)
-    feed.start({"run_id": "t"}, np.zeros((4, 4)))
-    os.kill(feed.proc.pid, signal.SIGKILL)
-    feed.proc.wait(10)
-    t0 = time.monotonic()
+    f = feed.Feed("127.0.0.1", 0, said.append)
+    f.start({"run_id": "t"}, np.zeros((4, 4)))
+    os.kill(f.proc.pid, signal.SIGKILL)
+    f.proc.wait(10)
+    assert not os.get_blocking(f.fd)  # a write can never wait on the process
     for i in range(2000):
-        feed.message("commap/t/move", bytes(64), i)
-    assert time.monotonic() - t0 < 30  # generous: it must not wait on the dead process
+        f.message("commap/t/move", bytes(64), i)
     assert len(said) == 1 and "the Foxglove server process ended" in said[0], said
-    feed.close()
+    f.close()
 
 
 def test_a_server_process_that_falls_behind_is_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
     """A stopped server process (SIGSTOP: it reads nothing) fills the pipe; the world's side
     holds at most MAX_BACKLOG_BYTES, then drops the live view with one line."""
-    monkeypatch.setattr(live, "MAX_BACKLOG_BYTES", 4 << 20)
+    monkeypatch.setattr(feed, "MAX_BACKLOG_BYTES", 4 << 20)
     said: list[str] = []
-    feed = live.Feed("127.0.0.1", 0, said.append)
-    os.kill(feed.proc.pid, signal.SIGSTOP)
+    f = feed.Feed("127.0.0.1", 0, said.append)
+    os.kill(f.proc.pid, signal.SIGSTOP)
     try:
         for i in range(20_000):
-            feed.message("commap/t/sense/seeker", bytes(1000), i)
-        assert feed.dead and len(said) == 1 and "fell 4 MiB behind" in said[0], said
+            f.message("commap/t/sense/seeker", bytes(1000), i)
+        assert f.dead and len(said) == 1 and "fell 4 MiB behind" in said[0], said
     finally:
         with contextlib.suppress(ProcessLookupError):  # dropped: it was killed (by PID)
-            os.kill(feed.proc.pid, signal.SIGCONT)
-        feed.close()
+            os.kill(f.proc.pid, signal.SIGCONT)
+        f.close()
 
 
 def test_endpoints_and_the_loopback_rule() -> None:
-    assert live.parse_endpoint("8765") == ("127.0.0.1", 8765)
-    assert live.parse_endpoint("0.0.0.0:9000") == ("0.0.0.0", 9000)
-    assert live.parse_endpoint("[::1]:9000") == ("::1", 9000)
+    assert feed.parse_endpoint("8765") == ("127.0.0.1", 8765)
+    assert feed.parse_endpoint("0.0.0.0:9000") == ("0.0.0.0", 9000)
+    assert feed.parse_endpoint("[::1]:9000") == ("::1", 9000)
     for bad in ("x", "1:2:x", "70000", ""):
         with pytest.raises(ValueError, match="PORT must be a number"):
-            live.parse_endpoint(bad)
-    assert live.exposure_warning("127.0.0.1", 1) is None
-    assert live.exposure_warning("localhost", 1) is None
-    warning = live.exposure_warning("0.0.0.0", 8765)
+            feed.parse_endpoint(bad)
+    assert feed.exposure_warning("127.0.0.1", 1) is None
+    assert feed.exposure_warning("localhost", 1) is None
+    warning = feed.exposure_warning("0.0.0.0", 8765)
     assert warning is not None and "anyone who reaches that port can watch the run" in warning

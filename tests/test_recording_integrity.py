@@ -13,6 +13,7 @@ from mcap.reader import make_reader
 from mcap.records import Attachment
 
 from tools.recording.doctor import diagnose
+from tools.recording.foxglove import SCHEMA_FILES, schema
 from tools.recording.grouping import ticks
 from tools.recording.mcapio import scan
 from tools.recording.model import open_recording
@@ -134,7 +135,9 @@ def test_outputs_are_never_overwritten(recorded: tuple[Path, Episode], tmp_path:
     r = commap("export", str(copy), str(out), "--force")
     assert r.returncode == 0, r.stderr
     assert diagnose(out).ok, diagnose(out).problems  # compressed, whole, every CRC right
-    assert out.stat().st_size < 4 * path.stat().st_size  # zstd: views are cheap to store
+    # zstd: views are cheap to store; each schema is stored twice (data section and summary)
+    schemas = sum(len(schema(n)) for n in SCHEMA_FILES)
+    assert out.stat().st_size < 4 * path.stat().st_size + 2 * schemas
 
 
 def test_filter_keeps_whole_ticks_that_still_verify(

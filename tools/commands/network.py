@@ -98,7 +98,7 @@ def cmd_world(args: argparse.Namespace) -> int:
 
 def _foxglove_feed(args: argparse.Namespace) -> Any:
     """The live view's server process (``--foxglove``), or None after one line saying why not."""
-    from ..recording.live import Feed, LiveError, exposure_warning, parse_endpoint
+    from ..recording.feed import Feed, LiveError, exposure_warning, parse_endpoint
 
     try:
         host, port = parse_endpoint(args.foxglove)
@@ -171,10 +171,18 @@ def _serve(
             **episode_dict(ep),
             "payloads": [p.hex() for p in ep.payloads],
             "tick_seconds": ep.tick_seconds,
+            "world_cpu_seconds": _cpu_seconds(),  # this process's own (benchmarks)
         }
         with open(args.summary, "w" if args.force else "x") as fh:
             json.dump(doc, fh, indent=1)
     return EXIT_THROUGH_WALLS if res.episode.infeasible else EXIT_OK
+
+
+def _cpu_seconds() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def cmd_robot(args: argparse.Namespace) -> int:

@@ -176,7 +176,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
     """``replay --foxglove``: the recording's views at its pace, to Foxglove clients."""
-    from .live import LINGER_S, LiveError, Server, exposure_warning, parse_endpoint, serve_recording
+    from .feed import LiveError, exposure_warning, parse_endpoint
+    from .live import LINGER_S, Server, serve_recording
 
     try:
         host, port = parse_endpoint(args.foxglove)

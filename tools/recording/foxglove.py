@@ -31,6 +31,7 @@ their title, encoding ``jsonschema``, message encoding ``json``. ``commap.TickBi
 from __future__ import annotations
 
 import base64
+import functools
 import json
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -84,9 +85,12 @@ COLOURS = {"seeker": (0.12, 0.47, 0.71), "supporter": (0.84, 0.15, 0.16)}
 View = tuple[str, int, dict[str, Any]]  # (topic, log time in ns, JSON document)
 
 
+@functools.cache
 def schema(name: str) -> bytes:
-    """The JSON Schema of ``name`` (one of :data:`SCHEMA_FILES`), as shipped."""
-    return resources.files("tools.recording").joinpath(f"data/{SCHEMA_FILES[name]}").read_bytes()
+    """The JSON Schema of ``name`` (one of :data:`SCHEMA_FILES`), as shipped, in compact JSON
+    (every file and client carries it: the published SceneUpdate is 50 kB indented, 22 kB not)."""
+    text = resources.files("tools.recording").joinpath(f"data/{SCHEMA_FILES[name]}").read_text()
+    return json.dumps(json.loads(text), separators=(",", ":"), ensure_ascii=False).encode()
 
 
 def _time(ns: int) -> dict[str, int]:

@@ -9,7 +9,8 @@ channel per view topic, with the published schemas (encoding ``jsonschema``).
 Why a separate process for the world. The views need the Seeker's estimate, which only a
 decode and a replan give (:mod:`tools.recording.views`): work the world's thread must not do,
 since the world's tick is the run's clock. The world hands every message it records, as it
-records it, to a server process through a pipe that it never waits on (:class:`Feed`: a
+records it, to a server process through a pipe that it never waits on
+(:class:`tools.recording.feed.Feed`: a
 non-blocking write; what the pipe does not take waits in memory, at most
 :data:`MAX_BACKLOG_BYTES`, after which the live view is dropped with one line and the run goes
 on). The server process runs at the lowest CPU priority (Linux ``SCHED_IDLE``, else ``nice``
@@ -29,15 +30,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
 import io
-import ipaddress
 import json
 import logging
 import os
-import select
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -53,59 +50,22 @@ from protocol import control
 from protocol.errors import ProtocolError
 from protocol.keys import encoding_of
 
+from .feed import DEFAULT_HOST, DEFAULT_PORT, LiveError
 from .foxglove import LATCHED, SCHEMA_FILES, TOPICS, View, Views, encode, schema
 from .model import Msg, Recording, RecordingError
 from .views import LiveRun, Placement, ViewStream, placement_of
 
 log = logging.getLogger(__name__)
 
-DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
-BACKLOG_MESSAGES = 256  # per client (the SDK's message_backlog_size): the oldest dropped
-MAX_BACKLOG_BYTES = 64 << 20  # what the world holds for a server process that fell behind
-PIPE_BYTES = 1 << 20  # the pipe's size, asked of the kernel (Linux F_SETPIPE_SZ)
-READY_TIMEOUT_S = 60.0  # the server process imports numpy, the agents, the SDK
-DRAIN_TIMEOUT_S = 60.0  # at the end of the run, for the server process to show every tick
-LINGER_S = 1.0  # after the last view, before the server stops (clients get what is queued)
+# per client (the SDK's message_backlog_size, its default): the oldest dropped when full. A
+# server that fell behind on a busy machine sends in bursts when it catches up; 1024 messages
+# (170 ticks) of a 64² run is about 45 MB per client at worst
+BACKLOG_MESSAGES = 1024
+LINGER_S = 2.0  # after the last view, before the server stops (clients get what is queued)
+GAP_S = 0.002  # between two views: 500 a second (a 64² run live sends ~6 per tick)
 NICE = 19
 SETTLE_S = 0.5  # after a client's first subscription, for the others it makes at once
 MAX_FRAME_BYTES = 64 << 20  # one message from the world (a true map of 2048² float64 is 32 MiB)
-
-
-class LiveError(Exception):
-    """The live view cannot start (a port in use, a server process that did not come up)."""
-
-
-def parse_endpoint(text: str) -> tuple[str, int]:
-    """``[HOST:]PORT`` (``PORT`` alone is on loopback; ``[::1]:PORT`` for IPv6); ValueError."""
-    host, sep, port = text.rpartition(":")
-    if not sep:
-        host = DEFAULT_HOST
-    host = host.strip("[]") or DEFAULT_HOST
-    if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(
-            f"{text!r}: PORT must be a number 0..65535 (0 = any free port), as in 8765 or 0.0.0.0:8765"
-        )
-    return host, int(port)
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def exposure_warning(host: str, port: int) -> str | None:
-    """The one line said when the live view is served beyond loopback (None on loopback)."""
-    if is_loopback(host):
-        return None
-    return (
-        f"warning: the Foxglove live view listens on {host}:{port}, beyond loopback: anyone who "
-        "reaches that port can watch the run (the protocol has no authentication); "
-        "omit the host to serve on 127.0.0.1"
-    )
 
 
 class Server:
@@ -117,6 +77,7 @@ class Server:
         self._lock = threading.Lock()
         self.latched: dict[str, tuple[int, bytes]] = {}
         self.subscribed = threading.Event()  # some client has subscribed to some topic
+        self._next = 0.0  # when the next view may go (GAP_S)
         self.ctx = ctx = foxglove.Context()  # the channels close when their context goes
         self.channels = {
             topic: foxglove.Channel(
@@ -153,9 +114,15 @@ class Server:
             self.channels[topic].log(data, log_time=log_time)
 
     def send(self, views: Iterable[View]) -> int:
+        """Log each view; at most one per :data:`GAP_S` (a server that fell behind catches up
+        at a pace a client can read, instead of in a burst the SDK would partly drop)."""
         n = 0
         for topic, t, doc in views:
+            wait = self._next - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
             self.log(topic, t, encode(doc))
+            self._next = time.monotonic() + GAP_S
             n += 1
         return n
 
@@ -240,121 +207,6 @@ class LiveViews:
             self.say(f"the live view stops: {exn}; the run goes on")
 
 
-# ---- the world's side ------------------------------------------------------------------------
-
-
-class Feed:
-    """The world's :class:`world.node.Tap`: a server process (``python -m
-    tools.recording.live``) fed every recorded message through a pipe never waited on."""
-
-    def __init__(self, host: str, port: int, say: Callable[[str], None]) -> None:
-        self.say = say
-        self.buf = bytearray()
-        self.dead = False
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tools.recording.live", "--host", host, "--port", str(port)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-        )
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        line = _read_line(self.proc.stdout, READY_TIMEOUT_S)
-        if not line.startswith("ready "):
-            self._kill()
-            raise LiveError(
-                line.removeprefix("error ")
-                if line.startswith("error ")
-                else f"the Foxglove server process did not start within {READY_TIMEOUT_S:.0f} s"
-            )
-        self.host, self.port = host, int(line.split()[1])
-        self.fd = self.proc.stdin.fileno()
-        with contextlib.suppress(OSError, AttributeError):
-            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
-        os.set_blocking(self.fd, False)
-
-    def start(self, meta: dict[str, str], truth: npt.NDArray[np.float64]) -> None:
-        buf = io.BytesIO()
-        np.save(buf, np.asarray(truth, dtype=np.float64))
-        self._send(["start", meta, buf.getvalue()])
-
-    def message(self, key: str, payload: bytes, log_time_ns: int) -> None:
-        self._send(["msg", key, bytes(payload), log_time_ns])
-
-    def _send(self, frame: list[Any]) -> None:
-        if self.dead:
-            return
-        self.buf += msgpack.packb(frame)
-        if len(self.buf) > MAX_BACKLOG_BYTES:
-            self.say(
-                f"the Foxglove server fell {len(self.buf) >> 20} MiB behind the run; the live "
-                "view stops, the run goes on"
-            )
-            self._kill()
-            return
-        self._pump()
-
-    def _pump(self) -> None:
-        try:
-            while self.buf:
-                n = os.write(self.fd, self.buf)
-                del self.buf[:n]
-        except BlockingIOError:
-            pass  # the pipe is full: the rest goes with the next message
-        except OSError:
-            code = self.proc.poll()
-            self.say(
-                f"the Foxglove server process ended (exit {code}); the live view stops, the "
-                "run goes on"
-            )
-            self._kill()
-
-    def close(self, timeout_s: float = DRAIN_TIMEOUT_S) -> None:
-        """After the run: hand over what is left, let the server show it, stop it (bounded)."""
-        if self.dead:
-            return
-        deadline = time.monotonic() + timeout_s
-        while self.buf and not self.dead and time.monotonic() < deadline:
-            select.select([], [self.fd], [], 0.1)
-            self._pump()
-        if self.dead:
-            return
-        with contextlib.suppress(OSError):
-            assert self.proc.stdin is not None
-            self.proc.stdin.close()
-        try:
-            self.proc.wait(max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            self.say(
-                f"the Foxglove server had not shown the whole run {timeout_s:.0f} s after it "
-                "ended; stopped"
-            )
-        self._kill()
-
-    def _kill(self) -> None:
-        self.dead = True
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait()
-        for f in (self.proc.stdin, self.proc.stdout):
-            with contextlib.suppress(OSError):
-                if f is not None:
-                    f.close()
-
-
-def _read_line(fh: Any, timeout_s: float) -> str:
-    """One line from a pipe, or "" after ``timeout_s`` or at its end."""
-    deadline, data = time.monotonic() + timeout_s, b""
-    fd = fh.fileno()
-    while not data.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        if left <= 0 or not select.select([fd], [], [], left)[0]:
-            return ""
-        chunk = os.read(fd, 4096)
-        if not chunk:
-            break
-        data += chunk
-    return data.decode(errors="replace").strip()
-
-
 # ---- replay ----------------------------------------------------------------------------------
 
 
@@ -402,12 +254,32 @@ def serve_recording(
 
 def lowest_priority() -> None:
     """Run this process (and the threads it starts after) only on CPU time nobody else wants:
-    Linux's SCHED_IDLE where there is one, else ``nice`` :data:`NICE`."""
+    Linux's SCHED_IDLE where there is one, else ``nice`` :data:`NICE`; and its session's
+    autogroup (it is started in a session of its own) at nice :data:`NICE`.
+
+    Why the autogroup: Linux shares the CPU fairly between sessions first, then between the
+    tasks of a session. In the world's session a viewer at SCHED_IDLE would run whenever the
+    robots wait on each other, and the CPU time it took would count against the session, whose
+    robots then wait longer for a CPU when they wake (on a busy machine this made the tick
+    ~30 % slower). In a session of its own at nice 19 it takes only what the others leave."""
     try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
         with contextlib.suppress(OSError):
             os.nice(NICE)
+    with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as fh:
+        fh.write(str(NICE))
+
+
+def normal_priority() -> None:
+    """Back to an ordinary process once the run is over (so the views left are shown soon),
+    where the system lets it (raising a priority may need CAP_SYS_NICE); every thread."""
+    with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as fh:
+        fh.write("0")
+    with contextlib.suppress(OSError, AttributeError):
+        for tid in os.listdir("/proc/self/task"):
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -419,6 +291,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port", type=int, default=DEFAULT_PORT)
     args = p.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the world, which ends us
+    # the world's sign that the run is over (the frames still in the pipe are then shown at
+    # an ordinary priority: nothing is left to slow down)
+    signal.signal(signal.SIGUSR1, lambda signum, frame: normal_priority())
     lowest_priority()
 
     def say(line: str) -> None:
