@@ -13,13 +13,14 @@ records it, to a server process through a pipe that it never waits on
 (:class:`tools.recording.feed.Feed`: a
 non-blocking write; what the pipe does not take waits in memory, at most
 :data:`MAX_BACKLOG_BYTES`, after which the live view is dropped with one line and the run goes
-on). The server process runs at the lowest CPU priority (Linux ``SCHED_IDLE``, else ``nice``
-:data:`NICE`), so on a busy machine it falls behind rather than slowing the robots, and catches
-up when they wait.
+on). The server process runs at the lowest CPU priority (:func:`lowest_priority`: a session of
+its own at nice :data:`NICE`, Linux ``SCHED_IDLE`` inside), so on a busy machine it falls behind
+rather than slowing the robots, and catches up when they wait; once the run is over (the world
+sends SIGUSR1) it shows the rest at an ordinary priority.
 
 Clients are never waited for either: the SDK keeps at most :data:`BACKLOG_MESSAGES` outgoing
-messages per client and drops the oldest when a client does not read (a client that reads
-nothing at all is disconnected by the SDK). The true map and the Supporter's route are sent
+messages per client and drops the oldest when a client does not read (the SDK disconnects a
+client whose control-plane queue, as large, fills). The true map and the Supporter's route are sent
 once; a client that subscribes later is sent them again (:data:`~tools.recording.foxglove.LATCHED`).
 
 The server binds loopback unless told otherwise (``--foxglove 0.0.0.0:8765``), and then says in
