@@ -358,7 +358,9 @@ def register(sub: Any) -> None:
     p.add_argument("recording", help="an MCAP file")
     p.set_defaults(func=cmd_doctor)
 
-    p = command(sub, "replay", "verify a recording with fresh agents, or republish it")
+    p = command(
+        sub, "replay", "verify a recording with fresh agents, republish it, or serve it to Foxglove"
+    )
     p.add_argument("recording", help=rec_help)
     how = p.add_mutually_exclusive_group(required=True)
     how.add_argument(
