@@ -206,7 +206,8 @@ def main(argv: list[str] | None = None) -> None:
         "server process's share runs at SCHED_IDLE)"
     )
     print(
-        "the world process's own CPU (its start-up included): "
+        "the world process's own CPU (its start-up and the wait for the robots included; with "
+        "--foxglove the robots start once the client has subscribed): "
         f"{statistics.median(w for w, _ in world_cpu):.2f} s without, "
         f"{statistics.median(f for _, f in world_cpu):.2f} s with"
     )
