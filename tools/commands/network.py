@@ -28,6 +28,8 @@ from ..cliutil import (
     check_output,
     command,
     new_run_id,
+    positive_float,
+    seconds_float,
 )
 from ..runtime.latency import add_latency_arg
 from ..runtime.net import add_network_args
@@ -39,8 +41,21 @@ if TYPE_CHECKING:
     from ..runtime.robot import Node
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
+def _on_signal(signum: int, frame: object) -> None:
+    """SIGTERM and SIGINT stop a process as Ctrl-C does, once: a second signal (a terminal's
+    Ctrl-C reaches every process of its group, and the demo forwards its own) must not land in
+    the middle of the shutdown that closes the recording."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+def _stop_on_signals() -> None:
+    """SIGTERM, and SIGINT unless it was inherited ignored (a background job of a script: the
+    terminal's Ctrl-C is not for it), stop the process as Ctrl-C does (:func:`_on_signal`)."""
+    signal.signal(signal.SIGTERM, _on_signal)
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _on_signal)
 
 
 def format_summary(res: WorldResult) -> list[str]:
@@ -88,7 +103,7 @@ def cmd_world(args: argparse.Namespace) -> int:
     feed = _foxglove_feed(args) if args.foxglove is not None else None
     if feed is None and args.foxglove is not None:
         return EXIT_ERROR
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_signals()
     try:
         return _serve(args, run_id, record, scen, conf, feed)
     finally:
@@ -186,6 +201,9 @@ def _cpu_seconds() -> float:
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
+    from ..runtime import kernels
+
+    warm = kernels.start(args.command)  # while it imports, connects and waits for the hello
     from protocol.keys import RunIdError, check_run_id
     from seeker.node import SeekerNode
     from supporter.node import SupporterNode
@@ -201,7 +219,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (ValueError, RunIdError) as exn:
         raise UsageError(f"--run-id: {exn}") from None
     conf = zenoh_config(args, router=False)
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_signals()
     if not args.quiet:
         print(
             f"commap {args.command}: waiting for a world's hello at {args.connect}",
@@ -210,7 +228,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
         )
     try:
         return run_robot(
-            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
+            args.command,
+            make,
+            conf,
+            args.connect,
+            run_id,
+            args.join_timeout,
+            args.peer_timeout,
+            warm,
         )
     except KeyboardInterrupt:
         print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
@@ -221,18 +246,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
     t0 = time.perf_counter()
+    echo = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     code, text, _ = run_demo(
         args.scenario,
         args.mode,
         args.timeout,
         speculate=not args.no_speculate,
         credentials=args.credentials,
+        echo=echo,
+        pace_s=args.pace,
     )
+    if code:  # what went wrong was said as it happened (or is in ``text`` under --quiet)
+        print(text, file=sys.stderr)
+        return code
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
-    print(
-        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+    procs = (
+        "two processes (world, seeker: U has no Supporter)"
+        if args.mode == "u"
+        else "three processes (world, seeker, supporter)"
     )
+    print(f"demo: {procs} over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all")
     return code
 
 
@@ -254,7 +288,10 @@ def register(sub: Any) -> None:
         help="the MCAP recording (default runs/<run-id>.mcap; '' for none)",
     )
     w.add_argument(
-        "--pace", type=float, default=0.0, help="minimum seconds per tick (for people watching)"
+        "--pace",
+        type=seconds_float,
+        default=0.0,
+        help="minimum seconds per tick (for people watching)",
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
     w.add_argument(
@@ -276,10 +313,22 @@ def register(sub: Any) -> None:
         add_network_args(r, router=False)
         add_latency_arg(r)
         r.set_defaults(func=cmd_robot)
-    d = command(sub, "demo", "world, seeker and supporter as three processes on this machine")
+    d = command(
+        sub,
+        "demo",
+        "world, seeker and supporter as three processes on this machine (two in mode u)",
+    )
     add_scenario_arg(d)
     add_mode_arg(d)
-    d.add_argument("--timeout", type=float, default=600.0, help="seconds before the demo gives up")
+    d.add_argument(
+        "--timeout", type=positive_float, default=600.0, help="seconds before the demo gives up"
+    )
+    d.add_argument(
+        "--pace",
+        type=seconds_float,
+        default=0.0,
+        help="minimum seconds per tick (for people watching)",
+    )
     d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
     add_latency_arg(d)

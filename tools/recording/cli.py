@@ -6,7 +6,9 @@ command runs (``commap --help`` imports none of it). Every bad input (not MCAP, 
 another protocol version, undecodable bytes) is a :class:`~tools.recording.model.RecordingError`,
 printed as one line (``commap <command>: error: ...``) with exit code 1. Other exit codes:
 ``replay --verify`` 3 when the replay diverges; ``recover`` 3 when records were lost;
-``doctor`` 3 when it found a problem; 64 an output that exists without ``--force``. ``info``,
+``doctor`` 3 when it found a problem; 64 a usage error: a bad option value, an option that does
+not fit the recording (:class:`~tools.recording.model.OptionError`: ``render --tick 999``, a
+selection that keeps nothing), an output that exists without ``--force``. ``info``,
 ``cat``, ``render`` and ``replay --verify`` read a recording that holds messages left out of the
 run (malformed, unexpected, duplicated: :mod:`tools.recording.grouping`) to the end, print one
 ``problem`` line per message on stderr (and ``info --json`` lists them), and exit 3: read, with
@@ -21,20 +23,27 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from functools import wraps
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
     EXIT_ERROR,
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
+    EXIT_USAGE,
     UsageError,
     add_force_arg,
     check_output,
     check_output_dir,
     command,
+    count_int,
+    positive_float,
+    positive_int,
     progress,
+    seconds_float,
 )
 from ..runtime.net import DEFAULT_ENDPOINT
+from .selection import ticks_arg, time_arg
 
 if TYPE_CHECKING:
     from .model import Recording
@@ -53,10 +62,13 @@ def _guarded(name: str, fail: int = EXIT_ERROR) -> Callable[[Command], Command]:
         def run(args: argparse.Namespace) -> int:
             from protocol.errors import ProtocolError
 
-            from .model import RecordingError
+            from .model import OptionError, RecordingError
 
             try:
                 return fn(args)
+            except OptionError as exn:  # the options do not fit this file: a usage error
+                print(f"commap {name}: error: {exn}", file=sys.stderr)
+                return EXIT_USAGE
             except (RecordingError, ProtocolError) as exn:
                 print(f"commap {name}: error: {exn}", file=sys.stderr)
                 return fail
@@ -113,9 +125,16 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     for line in d.problems:
         print(f"{args.recording}: {line}" if not line.startswith(str(args.recording)) else line)
     if d.ok and not args.quiet:
+        what = (
+            "a selection made by `commap filter` (not a whole run: its ticks are not checked)"
+            if d.partial
+            else f"every tick whole up to the Abort; the run was aborted at {d.aborted}"
+            if d.aborted is not None
+            else "every tick whole, the summary agrees"
+        )
         print(
-            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunks, "
-            f"{d.crcs_checked} CRCs match, every tick whole, the summary agrees"
+            f"{args.recording}: OK: {d.messages} messages in {d.chunks} chunk{'' if d.chunks == 1 else 's'}, "
+            f"{d.crcs_checked} CRCs match, {what}"
         )
     return EXIT_OK if d.ok else EXIT_NOT_AS_HOPED
 
@@ -129,6 +148,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.foxglove is not None:
         return _replay_foxglove(args, rec)
     if args.verify:
+        rec.require_whole("replay --verify")
         v = verify(rec, _bar(args, "tick", "verify"))
         if v.divergence is not None:
             print(
@@ -141,6 +161,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )
+        from .grouping import ticks
+
+        run = ticks(rec)
+        if run.abort is not None and run.end is None:
+            note = f" up to the Abort (the run was aborted: {run.abort.reason})"
         print(
             f"{rec.path}: verified {v.ticks} ticks: {v.messages} messages byte for byte and "
             f"{v.estimates} estimates exactly{note}"
@@ -179,6 +204,8 @@ def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
     from .feed import LiveError, exposure_warning, parse_endpoint
     from .live import LINGER_S, Server, serve_recording
 
+    rec.require_whole("replay --foxglove")
+
     try:
         host, port = parse_endpoint(args.foxglove)
     except ValueError as exn:
@@ -213,21 +240,31 @@ def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
     return _problems("replay", rec)
 
 
+def _check_times(args: argparse.Namespace) -> None:
+    s, e = args.start, args.end
+    if s is not None and e is not None and s.relative == e.relative and e.ns <= s.ns:
+        raise UsageError(f"--end {e.text} is not after --start {s.text}; give start < end")
+
+
+def _times(args: argparse.Namespace, rec: Recording) -> Any:
+    from .selection import time_range
+
+    return time_range(args.start, args.end, min((m.log_time for m in rec.messages), default=0))
+
+
 @_guarded("cat")
 def cmd_cat(args: argparse.Namespace) -> int:
-    from .cat import lines, raw_lines
-    from .filter import parse_ticks
-    from .model import RecordingError, open_recording
+    _check_times(args)
+    from .cat import limited, lines, raw_lines
+    from .model import open_recording
 
-    try:
-        span = parse_ticks(args.ticks) if args.ticks else None
-    except ValueError as exn:
-        raise RecordingError(str(exn)) from None
     rec = None if args.raw else open_recording(args.recording)
     docs: Iterator[dict[str, Any]] = (
-        raw_lines(args.recording, args.topics) if rec is None else lines(rec, args.topics, span)
+        raw_lines(args.recording, args.topics, args.ticks, args.start, args.end)
+        if rec is None
+        else lines(rec, args.topics, args.ticks, _times(args, rec))
     )
-    for doc in docs:
+    for doc in limited(docs, args.limit):
         if "damaged" in doc:
             for p in doc["damaged"]:
                 print(f"commap cat: warning: {args.recording}: damaged: {p}", file=sys.stderr)
@@ -238,25 +275,28 @@ def cmd_cat(args: argparse.Namespace) -> int:
 @_guarded("filter")
 def cmd_filter(args: argparse.Namespace) -> int:
     check_output(args.out, args.force, inputs=[args.recording])
-    from .filter import filter_recording, parse_ticks
+    _check_times(args)
+    from .filter import EmptySelection, filter_recording
     from .grouping import ticks
-    from .model import RecordingError, open_recording
+    from .model import OptionError, open_recording
 
-    try:
-        span = parse_ticks(args.ticks) if args.ticks else None
-    except ValueError as exn:
-        raise RecordingError(str(exn)) from None
     rec = open_recording(args.recording)
-    f = filter_recording(rec, args.out, args.topics, span, args.force)
-    print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}")
+    try:
+        f = filter_recording(rec, args.out, args.topics, args.ticks, args.force, _times(args, rec))
+    except EmptySelection as exn:
+        raise OptionError(str(exn)) from None
+    how = "a whole run from tick 0" if f.whole else "a selection (see `commap info`)"
+    print(f"{f.path}: kept {f.kept} messages, dropped {f.dropped}: {how}")
     # the copy is made either way; the source's left-out messages are named as every reader does
-    ticks(rec)
+    if not rec.partial:
+        ticks(rec)
     return _problems("filter", rec)
 
 
 @_guarded("render")
 def cmd_render(args: argparse.Namespace) -> int:
-    check_output_dir(args.out)
+    if Path(args.out).suffix.lower() not in (".png", ".gif"):  # render.ONE_FILE: no matplotlib
+        check_output_dir(args.out)
     from .model import open_recording
     from .render import render  # matplotlib: only this command imports it
 
@@ -264,8 +304,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     res = render(
         rec, args.out, args.tick, args.gif, args.dpi, args.force, _bar(args, "tick", "render")
     )
-    what = f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "")
-    print(f"{what} in {args.out}" + (f"; animation {res.gif}" if res.gif else ""))
+    parts = []
+    if Path(args.out).suffix.lower() == ".png":
+        parts.append(f"{res.pngs[0]}: tick {res.ticks - 1 if args.tick is None else args.tick}")
+    elif res.pngs:
+        parts.append(
+            f"{len(res.pngs)} PNG" + ("s" if len(res.pngs) != 1 else "") + f" in {args.out}"
+        )
+    if res.gif:
+        parts.append(f"animation {res.gif}")
+    print("; ".join(parts))
     return _problems("render", rec)
 
 
@@ -298,6 +346,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .views import placement_of
 
     rec = open_recording(args.recording)
+    rec.require_whole("export")
     place, note = placement_of(rec)
     if note:
         print(f"commap export: {note}", file=sys.stderr)
@@ -322,6 +371,7 @@ def _export_ros2(args: argparse.Namespace) -> int:
     from .views import placement_of
 
     rec = open_recording(args.recording)
+    rec.require_whole("export --ros2")
     place, note = placement_of(rec)
     if note:
         print(f"commap export: {note}", file=sys.stderr)
@@ -341,7 +391,20 @@ def _topics_arg(p: argparse.ArgumentParser) -> None:
 
 
 def _ticks_arg(p: argparse.ArgumentParser, what: str) -> None:
-    p.add_argument("--ticks", metavar="A:B", help=f"only the {what} of ticks A to B-1 (A:, :B, T)")
+    p.add_argument(
+        "--ticks",
+        type=ticks_arg,
+        metavar="A:B",
+        help=f"only the {what} of ticks A to B-1 (A:, :B, T)",
+    )
+    for name, side in (("--start", "at or after"), ("--end", "before")):
+        p.add_argument(
+            name,
+            type=time_arg,
+            metavar="TIME",
+            help=f"only the {what} logged {side} TIME: nanoseconds, an RFC 3339 date or "
+            "+SECONDS after the first message",
+        )
 
 
 def register(sub: Any) -> None:
@@ -388,12 +451,12 @@ def register(sub: Any) -> None:
         help="be the router instead, listening here (subscribers connect)",
     )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
-    p.add_argument("--rate", type=float, default=1.0, help="pace × RATE (1: as recorded)")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="pace × RATE (1: as recorded)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
         "--wait",
-        type=float,
+        type=seconds_float,
         help="seconds to wait for a subscriber before starting (default 5; with --foxglove "
         f"{FOXGLOVE_WAIT_S:.0f}: a person opens Foxglove)",
     )
@@ -404,11 +467,14 @@ def register(sub: Any) -> None:
     _topics_arg(p)
     _ticks_arg(p, "messages")
     p.add_argument(
+        "--limit", type=positive_int, metavar="N", help="print at most N messages (the first)"
+    )
+    p.add_argument(
         "--raw", action="store_true", help="bytes in hex, no decoding (reads damaged files)"
     )
     p.set_defaults(func=cmd_cat)
 
-    p = command(sub, "filter", "a copy of a recording with only some topics and ticks")
+    p = command(sub, "filter", "a copy of a recording with only some topics, ticks or times")
     p.add_argument("recording", help=rec_help)
     p.add_argument("out", help="the new MCAP file")
     _topics_arg(p)
@@ -418,10 +484,16 @@ def register(sub: Any) -> None:
 
     p = command(sub, "render", "pictures of a run (the paper's Fig. 5): PNGs and a GIF")
     p.add_argument("recording", help=rec_help)
-    p.add_argument("--out", required=True, metavar="DIR", help="directory for the images")
-    p.add_argument("--tick", type=int, help="only this tick (default: one PNG per tick)")
-    p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick")
-    p.add_argument("--dpi", type=int, default=90, help="resolution of the images")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR|FILE.png|FILE.gif",
+        help="a directory for the images (a PNG per tick, <run>-tickNNNN.png); FILE.png: one "
+        "picture (--tick T, else the last tick); FILE.gif: the animation of every tick alone",
+    )
+    p.add_argument("--tick", type=count_int, help="only this tick (default: one PNG per tick)")
+    p.add_argument("--gif", action="store_true", help="also an animated GIF of every tick (DIR)")
+    p.add_argument("--dpi", type=positive_int, default=90, help="resolution of the images")
     add_force_arg(p)
     p.set_defaults(func=cmd_render)
 
