@@ -47,6 +47,7 @@ CASES: dict[str, list[list[str]]] = {
         ["world", "--pace", "-1"],
         ["world", "--run-id", "a b"],
         ["world", "--record", "{taken}"],
+        ["world", "--foxglove", "x:y"],
     ],
     "seeker": [["seeker", "--join-timeout", "0"], ["seeker", "--cpu-latency", "x"]],
     "supporter": [["supporter", "--peer-timeout", "-1"]],
@@ -73,7 +74,11 @@ CASES: dict[str, list[list[str]]] = {
     ],
     "info": [["info"], ["info", "{rec}", "--bogus"]],
     "doctor": [["doctor"]],
-    "replay": [["replay", "{rec}", "--verify", "--rate", "0"], ["replay", "{rec}"]],
+    "replay": [
+        ["replay", "{rec}", "--verify", "--rate", "0"],
+        ["replay", "{rec}"],
+        ["replay", "{rec}", "--foxglove", "99999"],
+    ],
     "cat": [
         ["cat", "{rec}", "--ticks", "5:x"],
         ["cat", "{rec}", "--ticks", "9:3"],
@@ -96,7 +101,7 @@ CASES: dict[str, list[list[str]]] = {
         ["render", "{rec}", "--out", "{dir}/img", "--dpi", "0"],
     ],
     "recover": [["recover", "{rec}", "{taken}"]],
-    "export": [["export", "{rec}", "{taken}"]],
+    "export": [["export", "{rec}", "{taken}"], ["export", "{rec}", "{taken}", "--ros2"]],
     "list": [["list", "bogus", "{rec}"]],
     "get": [
         ["get", "attachment", "{rec}", "-n", "nope", "-o", "{dir}/x.bin"],

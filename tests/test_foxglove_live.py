@@ -29,6 +29,7 @@ import numpy.typing as npt
 import pytest
 from mcap.reader import make_reader
 
+from tools.cliutil import parse_endpoint
 from tools.recording import feed
 from tools.recording.foxglove import CELL, TOPICS, export, schema
 from tools.recording.grouping import ticks
@@ -232,7 +233,7 @@ def test_a_port_in_use_is_one_line(procs: Procs, scenario: Path, tmp_path: Path)
         assert not (tmp_path / "runs").exists()  # nothing recorded: the run never started
     procs.start("bad", "world", "--scenario", str(scenario), "--foxglove", "x:y")
     code, out = procs.wait("bad", 60)
-    assert code == 64 and "--foxglove 'x:y': PORT must be a number" in out, out
+    assert code == 64 and "'x:y': PORT must be a number" in out, out
 
 
 def test_replay_of_a_damaged_recording_is_one_line(
@@ -285,12 +286,12 @@ def test_a_server_process_that_falls_behind_is_dropped(monkeypatch: pytest.Monke
 
 
 def test_endpoints_and_the_loopback_rule() -> None:
-    assert feed.parse_endpoint("8765") == ("127.0.0.1", 8765)
-    assert feed.parse_endpoint("0.0.0.0:9000") == ("0.0.0.0", 9000)
-    assert feed.parse_endpoint("[::1]:9000") == ("::1", 9000)
+    assert parse_endpoint("8765") == ("127.0.0.1", 8765)
+    assert parse_endpoint("0.0.0.0:9000") == ("0.0.0.0", 9000)
+    assert parse_endpoint("[::1]:9000") == ("::1", 9000)
     for bad in ("x", "1:2:x", "70000", ""):
         with pytest.raises(ValueError, match="PORT must be a number"):
-            feed.parse_endpoint(bad)
+            parse_endpoint(bad)
     assert feed.exposure_warning("127.0.0.1", 1) is None
     assert feed.exposure_warning("localhost", 1) is None
     warning = feed.exposure_warning("0.0.0.0", 8765)

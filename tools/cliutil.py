@@ -126,6 +126,46 @@ positive_float = _number(float, "a number > 0", 0.0, True)
 seconds_float = _number(float, "a number of seconds >= 0", 0.0, False)
 
 
+FOXGLOVE_DEFAULT = "127.0.0.1:8765"
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` of a Foxglove live view (a PORT alone is on loopback; ``[::1]:PORT`` for
+    IPv6); ValueError naming the fix."""
+    host, sep, port = text.rpartition(":")
+    host = (host if sep else "").strip("[]") or FOXGLOVE_DEFAULT.split(":")[0]
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(
+            f"{text!r}: PORT must be a number 0..65535 (0 = any free port), as in 8765 or "
+            "0.0.0.0:8765"
+        )
+    return host, int(port)
+
+
+def foxglove_endpoint(text: str) -> str:
+    """argparse's check of ``--foxglove [HOST:]PORT`` (a usage error, exit 64, when parsed)."""
+    try:
+        parse_endpoint(text)
+    except ValueError as exn:
+        raise argparse.ArgumentTypeError(str(exn)) from None
+    return text
+
+
+foxglove_endpoint.__name__ = "[HOST:]PORT"
+
+
+def add_foxglove_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=FOXGLOVE_DEFAULT,
+        type=foxglove_endpoint,
+        metavar="[HOST:]PORT",
+        help=f"serve {what} to Foxglove over its WebSocket protocol (without a value: "
+        f"{FOXGLOVE_DEFAULT}; a PORT alone is on loopback; 0 picks a free port)",
+    )
+
+
 def add_scenario_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="realistic", help=SCENARIO_HELP)
 

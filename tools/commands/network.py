@@ -23,6 +23,7 @@ from ..cliutil import (
     EXIT_THROUGH_WALLS,
     UsageError,
     add_force_arg,
+    add_foxglove_arg,
     add_mode_arg,
     add_scenario_arg,
     check_output,
@@ -115,10 +116,7 @@ def _foxglove_feed(args: argparse.Namespace) -> Any:
     """The live view's server process (``--foxglove``), or None after one line saying why not."""
     from ..recording.feed import Feed, LiveError, exposure_warning, parse_endpoint
 
-    try:
-        host, port = parse_endpoint(args.foxglove)
-    except ValueError as exn:
-        raise UsageError(f"--foxglove {exn}") from None
+    host, port = parse_endpoint(args.foxglove)  # checked when parsed
     try:
         feed = Feed(host, port, say)
     except LiveError as exn:
@@ -294,14 +292,7 @@ def register(sub: Any) -> None:
         help="minimum seconds per tick (for people watching)",
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
-    w.add_argument(
-        "--foxglove",
-        nargs="?",
-        const="127.0.0.1:8765",
-        metavar="[HOST:]PORT",
-        help="serve the run live to Foxglove over its WebSocket protocol (without a value: "
-        "127.0.0.1:8765; a PORT alone is on loopback; 0 picks a free port)",
-    )
+    add_foxglove_arg(w, "the run live")
     add_force_arg(w)
     add_network_args(w, router=True)
     add_latency_arg(w)

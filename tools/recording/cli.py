@@ -31,12 +31,14 @@ from ..cliutil import (
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
     EXIT_USAGE,
+    FOXGLOVE_DEFAULT,
     UsageError,
     add_force_arg,
     check_output,
     check_output_dir,
     command,
     count_int,
+    foxglove_endpoint,
     positive_float,
     positive_int,
     progress,
@@ -206,10 +208,7 @@ def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
 
     rec.require_whole("replay --foxglove")
 
-    try:
-        host, port = parse_endpoint(args.foxglove)
-    except ValueError as exn:
-        raise UsageError(f"--foxglove {exn}") from None
+    host, port = parse_endpoint(args.foxglove)  # checked when parsed
     try:
         server = Server(host, port)
     except LiveError as exn:
@@ -435,10 +434,11 @@ def register(sub: Any) -> None:
     how.add_argument(
         "--foxglove",
         nargs="?",
-        const="127.0.0.1:8765",
+        const=FOXGLOVE_DEFAULT,
+        type=foxglove_endpoint,
         metavar="[HOST:]PORT",
         help="serve its Foxglove views over the Foxglove WebSocket protocol, at the recorded "
-        "pace (without a value: 127.0.0.1:8765; a PORT alone is on loopback)",
+        f"pace (without a value: {FOXGLOVE_DEFAULT}; a PORT alone is on loopback)",
     )
     p.add_argument(
         "--connect",

@@ -23,7 +23,10 @@ import msgpack
 import numpy as np
 import numpy.typing as npt
 
-DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+from ..cliutil import parse_endpoint
+
+__all__ = ["Feed", "LiveError", "exposure_warning", "is_loopback", "parse_endpoint"]
+
 MAX_BACKLOG_BYTES = 64 << 20  # what the world holds for a server process that fell behind
 PIPE_BYTES = 1 << 20  # the pipe's size, asked of the kernel (Linux F_SETPIPE_SZ)
 READY_TIMEOUT_S = 60.0  # the server process imports numpy, the agents, the SDK
@@ -32,19 +35,6 @@ DRAIN_TIMEOUT_S = 60.0  # at the end of the run, for the server process to show 
 
 class LiveError(Exception):
     """The live view cannot start (a port in use, a server process that did not come up)."""
-
-
-def parse_endpoint(text: str) -> tuple[str, int]:
-    """``[HOST:]PORT`` (``PORT`` alone is on loopback; ``[::1]:PORT`` for IPv6); ValueError."""
-    host, sep, port = text.rpartition(":")
-    if not sep:
-        host = DEFAULT_HOST
-    host = host.strip("[]") or DEFAULT_HOST
-    if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(
-            f"{text!r}: PORT must be a number 0..65535 (0 = any free port), as in 8765 or 0.0.0.0:8765"
-        )
-    return host, int(port)
 
 
 def is_loopback(host: str) -> bool:

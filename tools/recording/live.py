@@ -51,7 +51,7 @@ from protocol import control
 from protocol.errors import ProtocolError
 from protocol.keys import encoding_of
 
-from .feed import DEFAULT_HOST, DEFAULT_PORT, LiveError
+from .feed import LiveError
 from .foxglove import LATCHED, SCHEMA_FILES, TOPICS, View, Views, encode, schema
 from .model import Msg, Recording, RecordingError
 from .views import LiveRun, Placement, ViewStream, placement_of
@@ -288,8 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     the metadata and the true map, then ``msg`` per recorded message), "ready PORT" or "error
     LINE" on stdout; ends at the end of stdin."""
     p = argparse.ArgumentParser(prog="python -m tools.recording.live")
-    p.add_argument("--host", default=DEFAULT_HOST)
-    p.add_argument("--port", type=int, default=DEFAULT_PORT)
+    p.add_argument("--host", required=True)
+    p.add_argument("--port", type=int, required=True)
     args = p.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the world, which ends us
     # the world's sign that the run is over (the frames still in the pipe are then shown at
