@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable, Iterator
 from functools import wraps
 from pathlib import Path
@@ -30,12 +31,14 @@ from ..cliutil import (
     EXIT_NOT_AS_HOPED,
     EXIT_OK,
     EXIT_USAGE,
+    FOXGLOVE_DEFAULT,
     UsageError,
     add_force_arg,
     check_output,
     check_output_dir,
     command,
     count_int,
+    foxglove_endpoint,
     positive_float,
     positive_int,
     progress,
@@ -49,6 +52,9 @@ if TYPE_CHECKING:
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_NOTHING_READ = 1
+REPUBLISH_WAIT_S = 5.0  # for a Zenoh subscriber to be known (DESIGN.md §5)
+FOXGLOVE_WAIT_S = 300.0  # for a person to open Foxglove and connect
+DISTRO_NOTE = "Jazzy message definitions, bag format 9"
 EXIT_READ_WITH_PROBLEMS = EXIT_NOT_AS_HOPED  # every output made, some messages left out
 
 
@@ -141,6 +147,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from .replay import republish, verify
 
     rec = open_recording(args.recording)
+    if args.foxglove is not None:
+        return _replay_foxglove(args, rec)
     if args.verify:
         rec.require_whole("replay --verify")
         v = verify(rec, _bar(args, "tick", "verify"))
@@ -185,11 +193,50 @@ def cmd_replay(args: argparse.Namespace) -> int:
         ) from None
     with session:
         while True:
-            it = republish(rec, session, args.rate, args.run_id, args.wait)
+            wait = REPUBLISH_WAIT_S if args.wait is None else args.wait
+            it = republish(rec, session, args.rate, args.run_id, wait)
             sent = sum(1 for _ in progress(it, n, "msg", args.quiet, "republish"))
             print(f"republished {sent} messages of {rec.path}", file=sys.stderr)
             if not args.loop:
                 return EXIT_OK
+
+
+def _replay_foxglove(args: argparse.Namespace, rec: Any) -> int:
+    """``replay --foxglove``: the recording's views at its pace, to Foxglove clients."""
+    from .feed import LiveError, exposure_warning, parse_endpoint
+    from .live import LINGER_S, Server, serve_recording
+
+    rec.require_whole("replay --foxglove")
+
+    host, port = parse_endpoint(args.foxglove)  # checked when parsed
+    try:
+        server = Server(host, port)
+    except LiveError as exn:
+        print(f"commap replay: error: {exn}", file=sys.stderr)
+        return EXIT_ERROR
+    try:
+        warning = exposure_warning(host, server.port)
+        if warning:
+            print(f"commap replay: {warning}", file=sys.stderr, flush=True)
+        wait = FOXGLOVE_WAIT_S if args.wait is None else args.wait
+        if not args.quiet:
+            print(
+                f"commap replay: serving {rec.path} on ws://{host}:{server.port} (Foxglove: Open "
+                f"connection, Foxglove WebSocket); waiting up to {wait:.0f} s for a client",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        def passed(n: int) -> None:
+            if not args.quiet:
+                print(f"commap replay: pass {n} of {rec.path} done", file=sys.stderr, flush=True)
+
+        sent = serve_recording(rec, server, args.rate, args.loop, wait, passed)
+        time.sleep(LINGER_S)
+        print(f"served {sent} Foxglove view messages of {rec.path}", file=sys.stderr)
+    finally:
+        server.stop()
+    return _problems("replay", rec)
 
 
 def _check_times(args: argparse.Namespace) -> None:
@@ -290,15 +337,46 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 @_guarded("export")
 def cmd_export(args: argparse.Namespace) -> int:
+    if args.ros2:
+        return _export_ros2(args)
     check_output(args.out, args.force, inputs=[args.recording])
     from .foxglove import export
     from .model import open_recording
+    from .views import placement_of
 
     rec = open_recording(args.recording)
     rec.require_whole("export")
-    e = export(rec, args.out, args.force, _bar(args, "tick", "export"))
+    place, note = placement_of(rec)
+    if note:
+        print(f"commap export: {note}", file=sys.stderr)
+    e = export(rec, args.out, args.force, _bar(args, "msg", "export"), place)
     views = ", ".join(f"{t} ({n})" for t, n in e.added.items())
     print(f"{e.path}: {e.copied} recorded messages and Foxglove views {views}")
+    return _problems("export", rec)
+
+
+def _export_ros2(args: argparse.Namespace) -> int:
+    """``export --ros2``: a rosbag2 bag (a directory) of ROS 2 messages."""
+    from pathlib import Path
+
+    out = Path(args.out)
+    if out.exists() and out.resolve() == Path(args.recording).resolve():
+        raise UsageError(f"{out} is this command's input; write the bag to another path")
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists; give another path, or --force to replace it")
+    check_output(out.with_name(f".{out.name}.partial"), True)  # its directory is writable
+    from .model import open_recording
+    from .ros2 import export_ros2
+    from .views import placement_of
+
+    rec = open_recording(args.recording)
+    rec.require_whole("export --ros2")
+    place, note = placement_of(rec)
+    if note:
+        print(f"commap export: {note}", file=sys.stderr)
+    bag = export_ros2(rec, out, args.force, _bar(args, "msg", "export"), place)
+    topics = ", ".join(f"{t} ({n})" for t, n in bag.counts.items())
+    print(f"{bag.path}: a rosbag2 bag (MCAP, ROS 2 {DISTRO_NOTE}) with {topics}")
     return _problems("export", rec)
 
 
@@ -342,7 +420,9 @@ def register(sub: Any) -> None:
     p.add_argument("recording", help="an MCAP file")
     p.set_defaults(func=cmd_doctor)
 
-    p = command(sub, "replay", "verify a recording with fresh agents, or republish it")
+    p = command(
+        sub, "replay", "verify a recording with fresh agents, republish it, or serve it to Foxglove"
+    )
     p.add_argument("recording", help=rec_help)
     how = p.add_mutually_exclusive_group(required=True)
     how.add_argument(
@@ -351,6 +431,15 @@ def register(sub: Any) -> None:
         help="replay with fresh agents; exit 3 at the first divergence",
     )
     how.add_argument("--republish", action="store_true", help="publish it on its Zenoh keys")
+    how.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=FOXGLOVE_DEFAULT,
+        type=foxglove_endpoint,
+        metavar="[HOST:]PORT",
+        help="serve its Foxglove views over the Foxglove WebSocket protocol, at the recorded "
+        f"pace (without a value: {FOXGLOVE_DEFAULT}; a PORT alone is on loopback)",
+    )
     p.add_argument(
         "--connect",
         metavar="ENDPOINT",
@@ -368,8 +457,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--wait",
         type=seconds_float,
-        default=5.0,
-        help="seconds to wait for a subscriber before starting",
+        help="seconds to wait for a subscriber before starting (default 5; with --foxglove "
+        f"{FOXGLOVE_WAIT_S:.0f}: a person opens Foxglove)",
     )
     p.set_defaults(func=cmd_replay)
 
@@ -414,8 +503,15 @@ def register(sub: Any) -> None:
     add_force_arg(p)
     p.set_defaults(func=cmd_recover)
 
-    p = command(sub, "export", "a copy with Foxglove views (foxglove.Grid, PosesInFrame)")
+    p = command(
+        sub, "export", "a copy with Foxglove views, or (--ros2) a rosbag2 bag of ROS 2 messages"
+    )
     p.add_argument("recording", help=rec_help)
-    p.add_argument("out", help="the new MCAP file")
+    p.add_argument("out", help="the new MCAP file (with --ros2: the bag's new directory)")
+    p.add_argument(
+        "--ros2",
+        action="store_true",
+        help="write a rosbag2 bag (OccupancyGrid, Path, PoseStamped, String) for ros2 bag play",
+    )
     add_force_arg(p)
     p.set_defaults(func=cmd_export)
