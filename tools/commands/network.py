@@ -12,16 +12,19 @@ import functools
 import json
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
+    EXIT_ERROR,
     EXIT_OK,
     EXIT_PEER_LOST,
     EXIT_THROUGH_WALLS,
     UsageError,
     add_force_arg,
+    add_foxglove_arg,
     add_mode_arg,
     add_scenario_arg,
     check_output,
@@ -40,8 +43,21 @@ if TYPE_CHECKING:
     from ..runtime.robot import Node
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
+def _on_signal(signum: int, frame: object) -> None:
+    """SIGTERM and SIGINT stop a process as Ctrl-C does, once: a second signal (a terminal's
+    Ctrl-C reaches every process of its group, and the demo forwards its own) must not land in
+    the middle of the shutdown that closes the recording."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+def _stop_on_signals() -> None:
+    """SIGTERM, and SIGINT unless it was inherited ignored (a background job of a script: the
+    terminal's Ctrl-C is not for it), stop the process as Ctrl-C does (:func:`_on_signal`)."""
+    signal.signal(signal.SIGTERM, _on_signal)
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _on_signal)
 
 
 def format_summary(res: WorldResult) -> list[str]:
@@ -80,16 +96,52 @@ def cmd_world(args: argparse.Namespace) -> int:
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     check_output(record or None, args.force)
     check_output(args.summary, args.force)
-    from world.errors import PeerLost
-    from world.node import serve_world
     from world.scenario import load_scenario
 
-    from ..runtime.net import open_router, open_to_its_network, zenoh_config
-    from .episodes import episode_dict
+    from ..runtime.net import zenoh_config
 
     scen = load_scenario(args.scenario)
     conf = zenoh_config(args, router=True)
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    feed = _foxglove_feed(args) if args.foxglove is not None else None
+    if feed is None and args.foxglove is not None:
+        return EXIT_ERROR
+    _stop_on_signals()
+    try:
+        return _serve(args, run_id, record, scen, conf, feed)
+    finally:
+        if feed is not None:
+            feed.close()
+
+
+def _foxglove_feed(args: argparse.Namespace) -> Any:
+    """The live view's server process (``--foxglove``), or None after one line saying why not."""
+    from ..recording.feed import Feed, LiveError, exposure_warning, parse_endpoint
+
+    host, port = parse_endpoint(args.foxglove)  # checked when parsed
+    try:
+        feed = Feed(host, port, say)
+    except LiveError as exn:
+        print(f"commap world: error: {exn}", file=sys.stderr)
+        return None
+    warning = exposure_warning(host, feed.port)
+    if warning:  # said even with --quiet, as the Zenoh one is
+        print(f"commap world: {warning}", file=sys.stderr, flush=True)
+    if not args.quiet:
+        say(
+            f"Foxglove live view on ws://{host}:{feed.port} (Foxglove: Open connection, "
+            "Foxglove WebSocket; layout: docs/foxglove/commap-layout.json)"
+        )
+    return feed
+
+
+def _serve(
+    args: argparse.Namespace, run_id: str, record: str, scen: Any, conf: Any, feed: Any
+) -> int:
+    from world.errors import PeerLost
+    from world.node import serve_world
+
+    from ..runtime.net import open_router, open_to_its_network
+    from .episodes import episode_dict
 
     def listen() -> Any:  # the status line once the port is really ours
         session = open_router(conf, args.listen, args.connect)
@@ -113,6 +165,7 @@ def cmd_world(args: argparse.Namespace) -> int:
             args.peer_timeout,
             say,
             overwrite=args.force,
+            tap=feed,
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)
@@ -132,13 +185,24 @@ def cmd_world(args: argparse.Namespace) -> int:
             **episode_dict(ep),
             "payloads": [p.hex() for p in ep.payloads],
             "tick_seconds": ep.tick_seconds,
+            "world_cpu_seconds": _cpu_seconds(),  # this process's own (benchmarks)
         }
         with open(args.summary, "w" if args.force else "x") as fh:
             json.dump(doc, fh, indent=1)
     return EXIT_THROUGH_WALLS if res.episode.infeasible else EXIT_OK
 
 
+def _cpu_seconds() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def cmd_robot(args: argparse.Namespace) -> int:
+    from ..runtime import kernels
+
+    warm = kernels.start(args.command)  # while it imports, connects and waits for the hello
     from protocol.keys import RunIdError, check_run_id
     from seeker.node import SeekerNode
     from supporter.node import SupporterNode
@@ -154,7 +218,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (ValueError, RunIdError) as exn:
         raise UsageError(f"--run-id: {exn}") from None
     conf = zenoh_config(args, router=False)
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_signals()
     if not args.quiet:
         print(
             f"commap {args.command}: waiting for a world's hello at {args.connect}",
@@ -163,7 +227,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
         )
     try:
         return run_robot(
-            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
+            args.command,
+            make,
+            conf,
+            args.connect,
+            run_id,
+            args.join_timeout,
+            args.peer_timeout,
+            warm,
         )
     except KeyboardInterrupt:
         print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
@@ -174,13 +245,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
     t0 = time.perf_counter()
+    lock = threading.Lock()  # the children's lines come from one thread each: whole lines
+
+    def echo(line: str) -> None:
+        with lock:
+            sys.stderr.write(line + "\n")
+            sys.stderr.flush()
+
     code, text, _ = run_demo(
         args.scenario,
         args.mode,
         args.timeout,
         speculate=not args.no_speculate,
         credentials=args.credentials,
+        echo=None if args.quiet else echo,
+        pace_s=args.pace,
     )
+    if code:  # what went wrong was said as it happened (or is in ``text`` under --quiet)
+        print(text, file=sys.stderr)
+        return code
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
     procs = (
@@ -216,6 +299,7 @@ def register(sub: Any) -> None:
         help="minimum seconds per tick (for people watching)",
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
+    add_foxglove_arg(w, "the run live")
     add_force_arg(w)
     add_network_args(w, router=True)
     add_latency_arg(w)
@@ -236,6 +320,12 @@ def register(sub: Any) -> None:
     add_mode_arg(d)
     d.add_argument(
         "--timeout", type=positive_float, default=600.0, help="seconds before the demo gives up"
+    )
+    d.add_argument(
+        "--pace",
+        type=seconds_float,
+        default=0.0,
+        help="minimum seconds per tick (for people watching)",
     )
     d.add_argument("--credentials", metavar="DIR", help="run in the secure mode (docs/security.md)")
     add_speculate_arg(d)
