@@ -191,7 +191,12 @@ class LiveViews:
             if not isinstance(hello, control.Hello):
                 return
             run = LiveRun(self.run_id, hello.config)
-            stream = ViewStream(run, hello.config, self.truth)
+            try:
+                stream = ViewStream(run, hello.config, self.truth)
+            except RecordingError as exn:
+                self.stopped = True
+                self.say(f"no live view: {exn}; the run goes on")
+                return
             self.views = Views(stream, self.truth, self.place)
         self._send(lambda v: v.add(m))
 

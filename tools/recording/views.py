@@ -14,8 +14,10 @@ not fit is left out and named), and the estimate is the one a fresh Seeker compu
 recorded bytes (:class:`tools.recording.replay.Replayer`, the Seeker alone: the Supporter's
 encoder is not rerun, so a view costs one decode and one replan per tick).
 
-Robots are data: each has a name (``seeker``, ``supporter``) and a role; the run's robots come
-from its config (:func:`robots_of`), their positions from their recorded Senses.
+Robots are data: each has a name (its keys' name: ``seeker``, ``supporter`` in a pair,
+``seeker/0``, ``supporter/1`` in a team) and a role; the run's robots come from its config
+(:func:`robots_of`), their positions from their recorded Senses. The grouping reads a pair's
+recording (teams run in-process only so far): a team's config is refused with one line.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from protocol import keys
 from protocol.config import RunConfig
 from protocol.errors import ProtocolError
 from protocol.grid import MOVES, cell_cost
@@ -83,10 +86,18 @@ class Robot:
 
 
 def robots_of(cfg: RunConfig) -> list[Robot]:
-    """The run's robots, in a fixed order: the Seeker, then the Supporter (not in U mode)."""
-    out = [Robot("seeker", "seeker", cfg.seeker_window)]
+    """The run's robots, named as its keys name them (:func:`protocol.keys.robot`: ``seeker``
+    and ``supporter`` in a pair, ``seeker/0``, ``supporter/1``, ... in a team): the Seekers,
+    then the Supporters (none in U mode)."""
+    out = [
+        Robot(keys.robot("seeker", i, cfg.team), "seeker", s.window)
+        for i, s in enumerate(cfg.seekers)
+    ]
     if cfg.mode != "u":
-        out.append(Robot("supporter", "supporter", cfg.supporter_window))
+        out += [
+            Robot(keys.robot("supporter", j, cfg.team), "supporter", cfg.supporter_window)
+            for j in range(len(cfg.routes))
+        ]
     return out
 
 
@@ -136,6 +147,11 @@ class ViewStream:
     """
 
     def __init__(self, source: FaultLog, config: RunConfig, truth: FloatArray) -> None:
+        if config.team:  # the recording tools group a pair's messages (teams: in-process only)
+            raise RecordingError(
+                f"run {source.run_id} is a team ({len(config.seekers)} Seekers, "
+                f"{len(config.routes)} Supporters); its views are not made yet: view a pair's run"
+            )
         self.cfg = config
         self.grouper = Grouper(source)
         self.replayer = Replayer(config, supporter=False)
