@@ -296,3 +296,35 @@ def test_endpoints_and_the_loopback_rule() -> None:
     assert feed.exposure_warning("localhost", 1) is None
     warning = feed.exposure_warning("0.0.0.0", 8765)
     assert warning is not None and "anyone who reaches that port can watch the run" in warning
+
+
+def test_a_client_that_subscribes_late_is_sent_the_map_and_route(
+    procs: Procs, clients: Clients, tmp_path: Path
+) -> None:
+    """The true map and the Supporter's route go out once, at the start; a client that comes
+    in the middle of a replay is sent them when it subscribes (and the rest from then on)."""
+    from .recording_helpers import make_recording, small_scenario
+
+    make_recording(tmp_path / "run.mcap", small_scenario(tmp_path))
+    rec = open_recording(tmp_path / "run.mcap")
+    seconds = (rec.messages[-1].log_time - rec.messages[0].log_time) / 1e9
+    rate = seconds / 6  # the replay lasts about 6 s, whatever the recording's pace was
+    port = free_port()
+    rep = procs.start(
+        "replay", "replay", str(tmp_path / "run.mcap"), "--foxglove", str(port), "--rate", str(rate)
+    )
+    wait_line(rep, f"on ws://127.0.0.1:{port}")
+    first = clients.start(port)
+    wait_line(first, "subscribed", 30)
+    time.sleep(3)  # about half of the replay
+    late = clients.start(port)
+    code, out = procs.wait("replay", 120)
+    assert code == 0, out
+    got = result(late)
+    assert got["counts"]["/viz/true_map"] == got["counts"]["/viz/supporter_route"] == 1
+    (text,) = got["grids"]["/viz/true_map"]
+    cells = np.frombuffer(base64.b64decode(json.loads(text)["data"]), dtype=CELL)
+    assert np.array_equal(
+        cells["occupancy"].reshape(rec.truth.shape)[::-1], rec.truth.astype(np.float32)
+    )
+    assert 0 < got["counts"]["/viz/estimate"] < result(first)["counts"]["/viz/estimate"]
