@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -159,3 +160,51 @@ def test_a_map_server_map_is_placed_where_its_yaml_says() -> None:
         Placement(),
         "",
     )
+
+
+def test_a_map_server_run_exports_where_its_yaml_places_it(tmp_path: Path) -> None:
+    """A run on a map_server map (made by `commap scenario new`): the bag's grids carry the
+    YAML's resolution, scaled by the resampling, and its origin moved to the crop's corner; the
+    Foxglove views the same placement."""
+    scen = tmp_path / "tb.toml"
+    r = commap(
+        "scenario", "new", str(TURTLEBOT_YAML), "--size", "24", "--crop", "known",
+        "--unknown", "occupied", "--out", str(scen),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    from world.mapsource import load
+    from world.scenario import load_scenario
+
+    s = load_scenario(scen)
+    make_recording(tmp_path / "run.mcap", s)
+    loaded = load(s.map)
+    r0, c0, r1, c1 = loaded.box
+    rows, cols = loaded.truth.shape
+    doc = yaml.safe_load(TURTLEBOT_YAML.read_text())
+    res, (ox, oy, _) = doc["resolution"], doc["origin"]
+    h = loaded.file_shape[0]
+    r = commap("export", str(tmp_path / "run.mcap"), str(tmp_path / "bag"), "--ros2")
+    assert r.returncode == 0, r.stderr
+    sx, sy = res * (c1 - c0) / cols, res * (r1 - r0) / rows
+    if abs(sx - sy) > 1e-9 * sx:  # a crop resampled to whole cells: say the cells are not square
+        assert r.stderr == (
+            f"commap export: the map's cells are {sx:g} x {sy:g} m (resampled unevenly); "
+            f"placed as {sx:g} m squares\n"
+        )
+    _, msgs = read_bag(tmp_path / "bag")
+    for topic in ("/map", "/seeker/estimate"):
+        info = msgs[topic][0][1].info
+        assert (info.width, info.height) == (cols, rows)
+        assert info.resolution == pytest.approx(res * (c1 - c0) / cols)
+        assert (info.origin.position.x, info.origin.position.y) == pytest.approx(
+            (ox + c0 * res, oy + (h - r1) * res)
+        )
+    r = commap("export", str(tmp_path / "run.mcap"), str(tmp_path / "viz.mcap"))
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "viz.mcap", "rb") as fh:
+        grid = next(
+            json.loads(m.data)
+            for _, _, m in make_reader(fh).iter_messages(topics=["/viz/true_map"])
+        )
+    assert grid["cell_size"]["x"] == pytest.approx(res * (c1 - c0) / cols)
+    assert grid["pose"]["position"]["x"] == pytest.approx(ox + c0 * res)
