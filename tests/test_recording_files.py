@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import subprocess
 from pathlib import Path
 
 import jsonschema
@@ -14,15 +15,26 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from PIL import Image
 
-from tools.recording.foxglove import GRID, POSES, SCHEMA_FILES, export, schema
+from tools.recording.foxglove import (
+    BITS,
+    POSES,
+    PUBLISHED,
+    SCHEMA_FILES,
+    TOPICS,
+    export,
+    schema,
+)
 from tools.recording.mcapio import scan
 from tools.recording.model import RecordingError, open_recording
 from tools.recording.recover import recover
 from tools.recording.render import render
 from world.episode import Episode
 
+from .js_tools import JS, node_ready
 from .recording_helpers import make_recording, small_scenario
 from .test_recording_tools import commap
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -126,11 +138,21 @@ def test_a_recovered_run_still_verifies(recorded: tuple[Path, Episode], tmp_path
 # ---- Foxglove ----------------------------------------------------------------------------------
 
 
-def test_packaged_schemas_are_the_published_ones(shared: Path) -> None:
-    for name, file in SCHEMA_FILES.items():
-        published = (shared / "data" / "foxglove" / file).read_bytes()
-        assert schema(name) == published
-        assert json.loads(published)["title"] == name
+def test_packaged_schemas_are_the_published_ones() -> None:
+    """The shipped foxglove.* schemas are @foxglove/schemas' own (the version the lock pins)."""
+    why = node_ready()
+    if why:
+        pytest.skip(why)
+    r = subprocess.run(
+        ["node", str(JS / "foxglove_schemas.mjs")], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0, r.stderr
+    published = json.loads(r.stdout)
+    for name in PUBLISHED:
+        mine = json.loads(schema(name))
+        assert mine == published[name.removeprefix("foxglove.")]
+        assert mine["title"] == name and mine["required"]  # 2.x: every field is required
+    assert json.loads(schema(BITS))["title"] == BITS
 
 
 def test_export_views_validate_against_the_schemas(
@@ -146,17 +168,25 @@ def test_export_views_validate_against_the_schemas(
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes  # indexed: a viewer can seek
         names = {s.name for s in summary.schemas.values()}
-        assert names == {GRID, POSES}
+        assert names == set(SCHEMA_FILES)
         for s in summary.schemas.values():
             assert s.encoding == "jsonschema" and json.loads(s.data)["title"] == s.name
         validators = {n: jsonschema.Draft7Validator(json.loads(schema(n))) for n in names}
         for sch, ch, msg in reader.iter_messages():
             if sch is None:
                 continue
-            assert ch.message_encoding == "json" and sch.name in (GRID, POSES)
+            assert ch.message_encoding == "json" and sch.name == TOPICS[ch.topic]
             validators[sch.name].validate(json.loads(msg.data))
             counts[ch.topic] = counts.get(ch.topic, 0) + 1
     assert counts["/viz/estimate"] == counts["/viz/trail"] == counts["/viz/plan"] == ep.steps
+    assert counts["/viz/robots"] == counts["/viz/bits"] == ep.steps
+    with open(out, "rb") as fh:
+        bits = [
+            json.loads(m.data) for _, _, m in make_reader(fh).iter_messages(topics=["/viz/bits"])
+        ]
+    assert [b["theta"] for b in bits if b["theta"] >= 0] == ep.thetas
+    assert bits[-1]["bits"] == ep.paper_bits and bits[-1]["steps"] == ep.steps
+    assert bits[-1]["cost"] == pytest.approx(ep.cost)
     assert counts["/viz/true_map"] == 1 and counts["/viz/supporter"] == ep.messages
     assert open_recording(out).messages[0].topic.startswith("commap/")  # still a recording
 
@@ -235,3 +265,26 @@ def test_scan_reports_where_it_stopped(recorded: tuple[Path, Episode], tmp_path:
     sc = scan(cut)
     assert not sc.complete and sc.stop is not None and "cut off" in sc.stop
     assert sc.readable_bytes <= 3000 and io.BytesIO(path.read_bytes()).read(8) == b"\x89MCAP0\r\n"
+
+
+def test_the_shipped_foxglove_layout_is_current_and_shows_our_topics() -> None:
+    """docs/foxglove/commap-layout.json is what tools.recording.layout builds with Foxglove's own
+    layout types, and every topic and plotted field it names is one the views carry."""
+    from tools.recording.layout import layout_json
+
+    shipped = json.loads((ROOT / "docs" / "foxglove" / "commap-layout.json").read_text())
+    assert shipped == json.loads(layout_json())
+    panels, stack = [], [shipped["content"]]
+    while stack:
+        node = stack.pop()
+        if node.get("type") == "panel":
+            panels.append(node)
+        stack += [item["content"] for item in node.get("items", [])]
+    assert sorted(p["panelType"] for p in panels) == ["Plot", "ThreeDee", "ThreeDee"]
+    shown = {t for p in panels if p["panelType"] == "ThreeDee" for t in p["config"]["topics"]}
+    assert shown == set(TOPICS) - {"/viz/bits"}  # every map-like view is drawn somewhere
+    (plot,) = (p for p in panels if p["panelType"] == "Plot")
+    fields = json.loads(schema(BITS))["properties"]
+    for series in plot["config"]["paths"]:
+        topic, _, field = series["value"].partition(".")
+        assert topic == "/viz/bits" and field in fields, series

@@ -18,11 +18,13 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from ..cliutil import (
+    EXIT_ERROR,
     EXIT_OK,
     EXIT_PEER_LOST,
     EXIT_THROUGH_WALLS,
     UsageError,
     add_force_arg,
+    add_foxglove_arg,
     add_mode_arg,
     add_scenario_arg,
     check_output,
@@ -94,16 +96,52 @@ def cmd_world(args: argparse.Namespace) -> int:
     record = args.record if args.record is not None else f"runs/{run_id}.mcap"
     check_output(record or None, args.force)
     check_output(args.summary, args.force)
-    from world.errors import PeerLost
-    from world.node import serve_world
     from world.scenario import load_scenario
 
-    from ..runtime.net import open_router, open_to_its_network, zenoh_config
-    from .episodes import episode_dict
+    from ..runtime.net import zenoh_config
 
     scen = load_scenario(args.scenario)
     conf = zenoh_config(args, router=True)
+    feed = _foxglove_feed(args) if args.foxglove is not None else None
+    if feed is None and args.foxglove is not None:
+        return EXIT_ERROR
     _stop_on_signals()
+    try:
+        return _serve(args, run_id, record, scen, conf, feed)
+    finally:
+        if feed is not None:
+            feed.close()
+
+
+def _foxglove_feed(args: argparse.Namespace) -> Any:
+    """The live view's server process (``--foxglove``), or None after one line saying why not."""
+    from ..recording.feed import Feed, LiveError, exposure_warning, parse_endpoint
+
+    host, port = parse_endpoint(args.foxglove)  # checked when parsed
+    try:
+        feed = Feed(host, port, say)
+    except LiveError as exn:
+        print(f"commap world: error: {exn}", file=sys.stderr)
+        return None
+    warning = exposure_warning(host, feed.port)
+    if warning:  # said even with --quiet, as the Zenoh one is
+        print(f"commap world: {warning}", file=sys.stderr, flush=True)
+    if not args.quiet:
+        say(
+            f"Foxglove live view on ws://{host}:{feed.port} (Foxglove: Open connection, "
+            "Foxglove WebSocket; layout: docs/foxglove/commap-layout.json)"
+        )
+    return feed
+
+
+def _serve(
+    args: argparse.Namespace, run_id: str, record: str, scen: Any, conf: Any, feed: Any
+) -> int:
+    from world.errors import PeerLost
+    from world.node import serve_world
+
+    from ..runtime.net import open_router, open_to_its_network
+    from .episodes import episode_dict
 
     def listen() -> Any:  # the status line once the port is really ours
         session = open_router(conf, args.listen, args.connect)
@@ -127,6 +165,7 @@ def cmd_world(args: argparse.Namespace) -> int:
             args.peer_timeout,
             say,
             overwrite=args.force,
+            tap=feed,
         )
     except PeerLost as exn:
         print(f"commap world: peer lost: {exn}", file=sys.stderr)
@@ -146,10 +185,18 @@ def cmd_world(args: argparse.Namespace) -> int:
             **episode_dict(ep),
             "payloads": [p.hex() for p in ep.payloads],
             "tick_seconds": ep.tick_seconds,
+            "world_cpu_seconds": _cpu_seconds(),  # this process's own (benchmarks)
         }
         with open(args.summary, "w" if args.force else "x") as fh:
             json.dump(doc, fh, indent=1)
     return EXIT_THROUGH_WALLS if res.episode.infeasible else EXIT_OK
+
+
+def _cpu_seconds() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
@@ -252,6 +299,7 @@ def register(sub: Any) -> None:
         help="minimum seconds per tick (for people watching)",
     )
     w.add_argument("--summary", metavar="FILE", help="write the run's summary to this JSON file")
+    add_foxglove_arg(w, "the run live")
     add_force_arg(w)
     add_network_args(w, router=True)
     add_latency_arg(w)
