@@ -7,7 +7,10 @@ cannot be checked, which is a problem too), and the summary against the data: th
 record's counts and time range, one chunk index per chunk at its offset, one attachment index
 per attachment. commap level: the file opens as a recording, every tick is whole (it has its
 Move, and while the Supporter flies its Sense, Path and Abstraction), the run has its End, and
-the writer's summary metadata agrees with the figures recomputed from the bytes.
+nothing in the recording contradicts the rest of it (:mod:`tools.recording.evidence`: every
+sensed window against the attached true map, the End against the recorded Moves, the bits
+against the payloads, the summary metadata key by key, the Reports' counters against the
+recorded traffic), each disagreement named by message, tick and field.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from protocol.errors import ProtocolError
 from .grouping import ticks
 from .mcapio import McapFileError, scan, summary_problems
 from .model import RecordingError, open_recording
+from .recover import RECOVERED
 from .selection import FILTER_METADATA
 
 
@@ -54,6 +58,14 @@ def diagnose(path: str | Path) -> Diagnosis:
     if not sc.complete:
         d.problems.append(f"not finished: {sc.stop}")
     d.problems += summary_problems(sc)
+    for m in sc.of(Metadata):
+        if m.name == RECOVERED:
+            damaged = dict(m.metadata).get("damaged", "?")
+            d.problems.append(
+                f"recovered from a damaged file ({dict(m.metadata).get('source', '?')[:80]}): "
+                f"what failed its check there was left out or cannot be vouched for: "
+                f"{damaged[:400]}{'...' if len(damaged) > 400 else ''}"
+            )
     if sc.damaged:  # on bytes that are not the recorded ones the run-level checks mean nothing
         d.problems.append("the commap-level checks were skipped: the file is damaged")
     else:
@@ -70,7 +82,7 @@ def commap_problems(path: Path, into: Diagnosis | None = None) -> list[str]:
     recording when the writer finished the file: its last tick may lack its Move (the abort
     came in the middle of it) and it has no summary metadata (it has no result); ``into``
     gets the tick and the reason (:attr:`Diagnosis.aborted`)."""
-    from .info import info  # the agents' decoding: only once the file itself is sound
+    from .evidence import contradictions  # the agents' decoding: once the file is sound
 
     try:
         rec = open_recording(path, allow_damaged=True)
@@ -90,10 +102,8 @@ def commap_problems(path: Path, into: Diagnosis | None = None) -> list[str]:
         out += [f"{path}: {f}" for f in rec.problems()]  # left out, or lacking
         if run.end is None and run.abort is None:
             out.append(f"{path}: no End or Abort recorded: the run did not finish")
-        i = info(rec)
-        if i.summary_agrees is False:
-            out.append(f"{path}: the writer's summary metadata differs from the recorded bytes")
-        elif i.summary_agrees is None and not aborted:
+        out += [str(c) for c in contradictions(rec, run)]
+        if rec.summary is None and not aborted:
             out.append(f"{path}: no summary metadata (the writer did not finish the run)")
         return out
     except (RecordingError, ProtocolError) as exn:
