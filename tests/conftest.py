@@ -27,9 +27,6 @@ def pytest_configure(config: pytest.Config) -> None:
     incremental.load()
 
 
-SHARED = REPO.parent / "shared"
-
-
 def _listing(d: Path) -> dict[str, tuple[int, int]]:
     if not d.is_dir():
         return {}
@@ -48,13 +45,6 @@ def runs_untouched() -> Iterator[None]:
         new = sorted(set(after) - set(before[d]))
         changed = sorted(k for k in before[d] if after.get(k) != before[d][k])
         assert not new and not changed, f"tests wrote into {d}: new {new}, changed {changed}"
-
-
-@pytest.fixture
-def shared() -> Path:
-    if not (SHARED / "data").is_dir():
-        pytest.skip(f"{SHARED} is not present (real-map fixtures live beside the repository)")
-    return SHARED
 
 
 @pytest.fixture
