@@ -122,4 +122,4 @@ def test_protocol_uses_only_its_libraries() -> None:
 def test_the_graph_sees_lazy_imports() -> None:
     """The checks above would pass vacuously if function-level imports were not read."""
     assert "world.rosmap" in GRAPH["world.maps"]  # imported inside load_ros_map / read_map
-    assert "tools.recording.info" in GRAPH["tools.recording.doctor"]
+    assert "tools.recording.evidence" in GRAPH["tools.recording.doctor"]  # in commap_problems

@@ -203,7 +203,12 @@ class Episode:
 
 def run_config(scen: Scenario, mode: str) -> RunConfig:
     """The shared parameters the robots get for ``scen`` under ``mode`` (validated)."""
-    truth = build_map(scen.map)
+    try:
+        truth = build_map(scen.map)
+    except ScenarioError as exn:  # MapError too: name the scenario file as well as the key
+        if str(exn).startswith(scen.source):
+            raise
+        raise ScenarioError(f"{scen.source}: {exn}") from None
     validate(scen, truth.shape)
     try:
         codebook = load_codebook(scen.codebook)
@@ -254,11 +259,12 @@ def supporter_window(
 ) -> Window | None:
     """What Supporter ``supporter`` senses at ``tick`` (``truth`` flat): its route alone decides
     where it is, so this is known before the tick starts (under the scout route: the cell its
-    ``fly`` named, kept by ``flight``). None in U mode and once its route has ended."""
+    ``fly`` named, kept by ``flight``: Supporter 0's, a scout flies only in a pair). None in U
+    mode and once its route has ended."""
     route = cfg.routes[supporter]
     if cfg.mode == "u" or tick >= len(route):
         return None
-    pos = route[tick] if flight is None else flight.at(tick)
+    pos = flight.at(tick) if flight is not None and supporter == 0 else route[tick]
     return _window_at(cfg, truth, pos)
 
 

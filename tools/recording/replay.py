@@ -14,7 +14,10 @@ from the recorded Hello's config, and checks, in the order the run produced them
 - ``mirror``: while the Supporter flies, its mirror decodes to the Seeker's estimate on every
   cell whose value it knows (the codec contract: the encoder predicts the decoder).
 
-The first difference stops the replay and is reported as a :class:`Divergence`.
+The first difference stops the replay and is reported as a :class:`Divergence`. A replay that
+reproduces every byte then checks what the agents cannot see (:mod:`tools.recording.evidence`):
+a sensed window unlike the attached true map, an End unlike the recorded Moves, bits, summary or
+counters unlike the payloads; each is a :class:`~tools.recording.evidence.Contradiction`.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from seeker.agent import SeekerAgent
 from supporter.agent import SupporterAgent
 from world.flight import expects_fly
 
+from .evidence import Contradiction, contradictions
 from .grouping import ticks
 from .model import Msg, Recording, RecordingError, Run, Tick
 
@@ -73,10 +77,11 @@ class Verification:
     estimates: int  # estimates checked
     divergence: Divergence | None
     ended: bool  # the run's End (or Abort) was recorded: the recording is not cut short
+    contradictions: tuple[Contradiction, ...] = ()  # checked once nothing diverged
 
     @property
     def ok(self) -> bool:
-        return self.divergence is None
+        return self.divergence is None and not self.contradictions
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +94,7 @@ class Step:
     move: bytes | None
     estimate: FloatArray  # the Seeker's estimate after the tick (what it moved on)
     plan: list[tuple[int, int]]  # the Seeker's plan after the tick, from its position
+    known: npt.NDArray[np.bool_]  # the cells it measured or was sent something about (flat)
     fly: bytes | None = None  # the scout route: the Fly to the next tick
 
 
@@ -110,10 +116,12 @@ def _move_text(data: bytes | None) -> str:
 class Replayer:
     """Fresh agents driven by the recorded messages of one tick at a time."""
 
-    def __init__(self, cfg: RunConfig, *, check: bool = False) -> None:
+    def __init__(self, cfg: RunConfig, *, check: bool = False, supporter: bool = True) -> None:
+        """``supporter=False``: the Seeker alone, fed the recorded Abstractions (a viewer needs
+        only its estimate and plan; the Supporter's encoder is the costly half of a tick)."""
         self.cfg = cfg
         self.seeker = SeekerAgent(cfg)
-        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" else None
+        self.supporter = SupporterAgent(cfg) if cfg.mode != "u" and (supporter or check) else None
         self.check = check
         self.model = SeekerModel(cfg)
         self.decoder = Decoder()
@@ -125,12 +133,13 @@ class Replayer:
         """
         path = self.seeker.on_sense(t.tick, t.seeker.pos, t.seeker.values)
         made = fly = None
-        if helped and self.supporter is not None and t.supporter and t.path and t.abstraction:
-            self.supporter.on_sense(t.tick, t.supporter.pos, t.supporter.values)
-            sent = self.supporter.on_path(t.path.data)
-            made = sent.payload
-            if sent.fly is not None:
-                fly = control.encode(control.Fly(t.tick + 1, sent.fly))
+        if helped and t.supporter and t.path and t.abstraction:
+            if self.supporter is not None:
+                self.supporter.on_sense(t.tick, t.supporter.pos, t.supporter.values)
+                sent = self.supporter.on_path(t.path.data)
+                made = sent.payload
+                if sent.fly is not None:
+                    fly = control.encode(control.Fly(t.tick + 1, sent.fly))
             # a verifier stops at the first difference, and a recorded abstraction unlike the
             # one made may not even decode: it is passed on only when it is the same bytes
             if made == t.abstraction.data or not self.check:
@@ -140,8 +149,10 @@ class Replayer:
         except RuntimeError:  # at the goal: the Seeker has no move
             move = None
         plan = list(self.seeker.plan.path) if self.seeker.plan is not None else []
+        known = np.zeros(self.seeker.estimate.size, dtype=bool)
+        known[self.seeker.knowledge.touched] = True  # measured, or in a row it was sent
         estimate = self.seeker.estimate
-        return Step(t.tick, path if helped else None, made, move, estimate, plan, fly)
+        return Step(t.tick, path if helped else None, made, move, estimate, plan, known, fly)
 
     def reference(self, t: Tick, helped: bool) -> FloatArray:
         """An independent decoding of the knowledge the recorded bytes give the Seeker."""
@@ -226,13 +237,14 @@ def verify(
         if d is not None:
             return Verification(done, n_msgs, done, d, ended)
         done += t.move_msg is not None
-    return Verification(done, n_msgs, done, None, ended)
+    return Verification(done, n_msgs, done, None, ended, tuple(contradictions(rec, run)))
 
 
 def replay_steps(rec: Recording, run: Run | None = None) -> Iterator[tuple[Tick, Step]]:
-    """The fresh Seeker's state after every recorded tick (for pictures and viewers)."""
+    """The fresh Seeker's state after every recorded tick (for pictures); the Seeker alone, fed
+    the recorded Abstractions (``Step.abstraction`` is None)."""
     run = run or ticks(rec)
-    rp = Replayer(rec.config)
+    rp = Replayer(rec.config, supporter=False)
     for t in run.ticks:
         try:
             yield t, rp.step(t, run.helped(rec.config, t.tick))
