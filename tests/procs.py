@@ -72,13 +72,11 @@ class Procs:
         self.procs: dict[str, subprocess.Popen[str]] = {}
 
     def start(self, name: str, *args: str, **popen: Any) -> subprocess.Popen[str]:
+        """``popen`` may replace the output (``stdout=`` a file the test reads as it goes)."""
         p = subprocess.Popen(
             [sys.executable, "-m", "tools.cli", *args],
             cwd=self.cwd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            **popen,
+            **{"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True, **popen},
         )
         self.procs[name] = p
         return p

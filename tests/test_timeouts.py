@@ -221,13 +221,23 @@ def test_a_world_frozen_below_the_peer_timeout_ends_as_an_unbroken_run(
     _same_as_in_process(tmp_path / "summary.json", scenario)
 
 
-def test_a_world_that_cannot_record_tells_its_robots(procs: Procs, scenario: Path) -> None:
+def test_a_world_that_cannot_record_tells_its_robots(
+    procs: Procs, scenario: Path, tmp_path: Path
+) -> None:
     """The disk is full as the world starts (here /dev/full): the robots waiting for it stop
-    at once with the world's reason instead of waiting out their 60 s join timeout."""
+    at once with the world's reason instead of waiting out their 60 s join timeout. (A robot
+    that is not trying to connect yet cannot be told: the test starts the world once both
+    have said that they are waiting for it.)"""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    said = {}
     for role in ("seeker", "supporter"):
-        procs.start(role, "-q", role, "--connect", endpoint)
-    time.sleep(2)
+        said[role] = tmp_path / f"{role}.txt"
+        with open(said[role], "w") as fh:
+            procs.start(role, "-q", role, "--connect", endpoint, stdout=fh)
+    give_up = time.monotonic() + 60
+    while not all("no world at" in p.read_text() for p in said.values()):
+        assert time.monotonic() < give_up, {r: p.read_text() for r, p in said.items()}
+        time.sleep(0.2)
     procs.start(
         "world",
         "-q",
@@ -248,7 +258,8 @@ def test_a_world_that_cannot_record_tells_its_robots(procs: Procs, scenario: Pat
     )
     t0 = time.monotonic()
     for role in ("seeker", "supporter"):
-        code, out = procs.wait(role, 60)
+        code, _ = procs.wait(role, 60)
+        out = said[role].read_text()
         assert code == 2, out
         assert re.search(
             rf"commap {role}: run \S+ aborted before it started: world: cannot write the "
