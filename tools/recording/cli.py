@@ -160,6 +160,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
             )
             _problems("replay", rec)
             return EXIT_NOT_AS_HOPED
+        for c in v.contradictions:
+            print(f"commap replay: {c}", file=sys.stderr)
+        if v.contradictions:
+            n = len(v.contradictions)
+            print(
+                f"commap replay: {rec.path}: the agents reproduced every byte of {v.ticks} ticks, "
+                f"but {n} recorded field{'s' if n > 1 else ''} contradict{'s' if n == 1 else ''} "
+                "the rest of the recording (above): it is not evidence of this run",
+                file=sys.stderr,
+            )
+            _problems("replay", rec)
+            return EXIT_NOT_AS_HOPED
         note = (
             "" if v.ended else " (the run was not finished: no End recorded; verified up to there)"
         )
@@ -451,7 +463,7 @@ def register(sub: Any) -> None:
         help="be the router instead, listening here (subscribers connect)",
     )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
-    p.add_argument("--rate", type=positive_float, default=1.0, help="pace × RATE (1: as recorded)")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="play at RATE times the recorded pace")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
