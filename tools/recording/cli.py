@@ -463,7 +463,9 @@ def register(sub: Any) -> None:
         help="be the router instead, listening here (subscribers connect)",
     )
     p.add_argument("--config", help="a Zenoh JSON5 config file, applied before the flags")
-    p.add_argument("--rate", type=positive_float, default=1.0, help="play at RATE times the recorded pace")
+    p.add_argument(
+        "--rate", type=positive_float, default=1.0, help="play at RATE times the recorded pace"
+    )
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--run-id", help="publish under commap/<ID>/ instead of the recorded run id")
     p.add_argument(
