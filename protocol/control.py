@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import numbers
 import operator
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,7 +41,7 @@ from .codebook import (
     codebook_from_dict,
     codebook_to_dict,
 )
-from .config import METHODS, MODES, WALLS, RunConfig
+from .config import MAX_TEAM, METHODS, MODES, WALLS, RunConfig, SeekerSpec
 from .errors import CodebookError, DecodeError, EncodeError
 from .keys import check_run_id
 from .messages import MAX_MAP_SIDE
@@ -60,6 +61,21 @@ MAX_COUNTER = (1 << 64) - 1
 MAX_MAP_FIELDS = 64  # entries of any msgpack map
 MAX_CODEBOOK_CELLS = MAX_TEMPLATES * MAX_WINDOW * MAX_WINDOW
 ROLES = ("seeker", "supporter")
+# a robot's name: its role (a pair), or role/index in a team (protocol.keys.robot)
+_NAME = re.compile(r"^(seeker|supporter)(/(0|[1-9][0-9]?))?$")
+
+
+def check_name(name: Any, what: str) -> str:
+    """``name`` if it names a robot: ``seeker``, ``supporter``, or ``<role>/<index>`` with an
+    index below ``MAX_TEAM``; else ``EncodeError``."""
+    m = _NAME.fullmatch(name) if isinstance(name, str) else None
+    if m is None or (m.group(3) is not None and int(m.group(3)) >= MAX_TEAM):
+        raise EncodeError(
+            f"{what} = {name!r:.40} is not seeker, supporter or <role>/<index below {MAX_TEAM}>"
+        )
+    return name
+
+
 Cell = tuple[int, int]
 
 # ---- construction-time checks (our own misuse: EncodeError) --------------------------------
@@ -132,6 +148,19 @@ def check_config(c: RunConfig) -> None:
         raise EncodeError(f"config.walls = {c.walls!r:.40} is not one of {', '.join(WALLS)}")
     if c.method not in METHODS:
         raise EncodeError(f"config.method = {c.method!r:.40} is not one of {', '.join(METHODS)}")
+    if len(c.more_seekers) >= MAX_TEAM or len(c.more_routes) >= MAX_TEAM:
+        raise EncodeError(
+            f"config: a team has at most {MAX_TEAM} Seekers and {MAX_TEAM} Supporters"
+        )
+    for i, s in enumerate(c.more_seekers, 1):
+        _cell(s.start, f"config.seekers[{i}].start", shape)
+        _cell(s.goal, f"config.seekers[{i}].goal", shape)
+        _window(s.window, f"config.seekers[{i}].window")
+    for j, route in enumerate(c.more_routes, 1):
+        if not 1 <= len(route) <= MAX_ROUTE:
+            raise EncodeError(f"config.routes[{j}] has {len(route)} cells, not 1..{MAX_ROUTE}")
+        for i, p in enumerate(route):
+            _cell(p, f"config.routes[{j}][{i}]", shape)
 
 
 # ---- the messages --------------------------------------------------------------------------
@@ -151,8 +180,7 @@ class Hello:
             raise EncodeError(f"hello.run: {exn}") from None
         if self.run_id.endswith("\n"):  # check_run_id's "$" lets one trailing newline through
             raise EncodeError(f"hello.run: run id {self.run_id!r} must not end with a newline")
-        if self.role not in ROLES:
-            raise EncodeError(f"hello.role = {self.role!r:.40} is not one of {', '.join(ROLES)}")
+        check_name(self.role, "hello.role")
         check_config(self.config)
         object.__setattr__(self, "version", _index(self.version, "hello.v", 0, MAX_VERSION))
 
@@ -224,8 +252,7 @@ class Report:
     tcp: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.role not in ROLES:
-            raise EncodeError(f"report.role = {self.role!r:.40} is not one of {', '.join(ROLES)}")
+        check_name(self.role, "report.role")
         if not isinstance(self.tcp, Mapping) or len(self.tcp) > MAX_COUNTERS:
             raise EncodeError(f"report.tcp must map at most {MAX_COUNTERS} names to counters")
         tcp = {}
@@ -262,6 +289,17 @@ def _config_dict(c: RunConfig) -> dict[str, Any]:
         doc["walls"] = c.walls
     if c.method != "paper":
         doc["method"] = c.method
+    if c.more_seekers:  # a team's robots 1.. (a pair's Hello keeps its bytes)
+        doc["more_seekers"] = [
+            {
+                "start": [int(i) for i in s.start],
+                "goal": [int(i) for i in s.goal],
+                "window": s.window,
+            }
+            for s in c.more_seekers
+        ]
+    if c.more_routes:
+        doc["more_routes"] = [[[int(i) for i in p] for p in r] for r in c.more_routes]
     return doc
 
 
@@ -389,7 +427,29 @@ _CONFIG_FIELDS = (
 
 
 def _config(v: Any) -> RunConfig:
-    d = _fields(v, "hello.config", _CONFIG_FIELDS, ("walls", "method"))
+    d = _fields(
+        v, "hello.config", _CONFIG_FIELDS, ("walls", "method", "more_seekers", "more_routes")
+    )
+    more_seekers = []
+    for i, s in enumerate(_list(d.get("more_seekers", []), "config.more_seekers", 0, MAX_TEAM - 1)):
+        s = _fields(s, f"config.more_seekers[{i}]", ("start", "goal", "window"))
+        where = f"config.more_seekers[{i}]"
+        more_seekers.append(
+            SeekerSpec(
+                _pair(s["start"], f"{where}.start"),
+                _pair(s["goal"], f"{where}.goal"),
+                _int(s["window"], f"{where}.window"),
+            )
+        )
+    more_routes = tuple(
+        tuple(
+            _pair(p, f"config.more_routes[{j}][{i}]")
+            for i, p in enumerate(_list(r, f"config.more_routes[{j}]", 1, MAX_ROUTE))
+        )
+        for j, r in enumerate(
+            _list(d.get("more_routes", []), "config.more_routes", 0, MAX_TEAM - 1)
+        )
+    )
     walls = _text(d.get("walls", "measured"), "config.walls")
     method = _text(d.get("method", "paper"), "config.method")
     if walls not in WALLS:
@@ -418,6 +478,8 @@ def _config(v: Any) -> RunConfig:
         codebook=_codebook(d["codebook"]),
         walls=walls,
         method=method,
+        more_seekers=tuple(more_seekers),
+        more_routes=more_routes,
     )
 
 

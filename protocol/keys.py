@@ -87,6 +87,21 @@ def move(run: str, seeker: str | None = None) -> str:
     return f"{ROOT}/{run}/move" + (f"/{seeker}" if seeker else "")
 
 
+def kind_path(seeker: str | None = None) -> str:
+    """The key suffix of :func:`path` (what a robot publishes under ``commap/<run>/``)."""
+    return "path" + (f"/{seeker}" if seeker else "")
+
+
+def kind_abstraction(supporter: str | None = None, seeker: str | None = None) -> str:
+    """The key suffix of :func:`abstraction`."""
+    return "abstraction" + (f"/{supporter}/{seeker}" if supporter else "")
+
+
+def kind_move(seeker: str | None = None) -> str:
+    """The key suffix of :func:`move`."""
+    return "move" + (f"/{seeker}" if seeker else "")
+
+
 def kind_of(key: str) -> str:
     """What a key carries: the segment after ``commap/<run>/`` (``path``, ``abstraction``, ...);
     a key suffix (``abstraction/supporter/1/seeker/0``) is read the same way."""

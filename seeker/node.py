@@ -15,7 +15,7 @@ nothing; one of an earlier tick is dropped.
 
 from __future__ import annotations
 
-from protocol import control
+from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
@@ -25,24 +25,37 @@ Output = list[tuple[str, bytes]]
 
 
 class SeekerNode:
-    role: str = "seeker"
-    inputs: tuple[str, ...] = ("sense/seeker", "abstraction")
+    """Seeker ``index``'s node. In a team its keys carry its name (``sense/seeker/1``,
+    ``path/seeker/1``, ``move/seeker/1``) and it hears one abstraction per Supporter flying this
+    tick (``abstraction/supporter/<j>/seeker/1``); it moves once it has them all, adding them
+    in Supporter index order (``SeekerAgent.on_abstractions``)."""
 
-    def __init__(self, cfg: RunConfig) -> None:
+    def __init__(self, cfg: RunConfig, index: int = 0) -> None:
         self.cfg = cfg
-        self.agent = SeekerAgent(cfg)
+        self.index = index
+        self.role = keys.robot("seeker", index, cfg.team)
+        me = self.role if cfg.team else None
+        self.sense_key = f"sense/{self.role}"
+        self.path_key = keys.kind_path(me)
+        self.move_key = keys.kind_move(me)
+        # the link keys from every Supporter, by Supporter index
+        self.links = {
+            keys.kind_abstraction(keys.robot("supporter", j, True) if cfg.team else None, me): j
+            for j in range(cfg.supporters)
+        }
+        self.inputs: tuple[str, ...] = (self.sense_key, *self.links)
+        self.outputs: tuple[str, ...] = (self.path_key, self.move_key)
+        self.agent = SeekerAgent(cfg, index)
         self.tick = -1
         self.out_tick = -1  # the tick of what the last call returned
         self.sent: dict[str, bytes] = {}  # what this tick sent so far (path, move)
-        self.abstraction: bytes | None = None  # this tick's abstraction, once applied
+        self.got: dict[int, bytes] = {}  # this tick's abstractions, by Supporter index
+        self.applied = False  # this tick's abstractions are in the agent
         self.repeats = 0
-
-    def _helped(self, tick: int) -> bool:
-        return self.cfg.mode != "u" and tick < self.cfg.t_max
 
     def _move(self) -> Output:
         self.sent["move"] = control.encode(control.Move(self.tick, self.agent.next_move()))
-        return [("move", self.sent["move"])]
+        return [(self.move_key, self.sent["move"])]
 
     def idle(self) -> bool:
         """The Seeker has no work to do ahead of its messages (see ``tools.runtime.robot.Inbox``)."""
@@ -50,37 +63,46 @@ class SeekerNode:
 
     def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
         self.out_tick = self.tick
-        if topic == "sense/seeker":
+        if topic == self.sense_key:
             m = control.decode(payload)
             if isinstance(m, control.Sense) and m.tick <= self.tick:
                 return self._repeat(m.tick)
             if not isinstance(m, control.Sense) or m.tick != self.tick + 1:
                 raise DecodeError(f"expected the Sense of tick {self.tick + 1} on {topic}, got {m}")
             self.tick = self.out_tick = m.tick
-            self.sent, self.abstraction = {}, None
+            self.sent, self.got, self.applied = {}, {}, False
             path = self.agent.on_sense(m.tick, m.pos, m.values)
-            if self._helped(m.tick):
+            if self.cfg.helpers(m.tick):
                 self.sent["path"] = path
-                return [("path", path)]
+                return [(self.path_key, path)]
             return self._move()
-        if topic == "abstraction":
+        if topic in self.links:
+            j = self.links[topic]
             if tick is not None and tick < self.tick:
                 self.repeats += 1
                 return []  # an earlier tick's, sent again: long applied
-            if not self._helped(self.tick):
+            if j not in self.cfg.helpers(self.tick):
                 raise DecodeError(
-                    f"tick {self.tick}: an abstraction arrived after the Supporter's route ended"
+                    f"tick {self.tick}: an abstraction from supporter {j} after its route ended"
                 )
-            if self.abstraction is not None:
-                if payload != self.abstraction:
+            if j in self.got:
+                if payload != self.got[j]:
                     raise DecodeError(
-                        f"tick {self.tick}: a second, different abstraction ({len(payload)} bytes)"
+                        f"tick {self.tick}: a second, different abstraction from supporter {j} "
+                        f"({len(payload)} bytes)"
                     )
-                return self._repeat(self.tick, ("move",))
-            self.abstraction = payload
-            self.agent.on_abstraction(payload)
+                return self._repeat(self.tick, ("move",)) if self.applied else self._count()
+            self.got[j] = payload
+            if len(self.got) < len(self.cfg.helpers(self.tick)):
+                return []
+            self.agent.on_abstractions(sorted(self.got.items()))
+            self.applied = True
             return self._move()
         raise DecodeError(f"the Seeker does not listen to {topic}")
+
+    def _count(self) -> Output:
+        self.repeats += 1
+        return []
 
     def _repeat(self, tick: int, what: tuple[str, ...] = ("path", "move")) -> Output:
         """A message that came before: this tick's answers again, the same bytes; else nothing.
@@ -90,4 +112,5 @@ class SeekerNode:
         self.repeats += 1
         if tick != self.tick:
             return []
-        return [(k, self.sent[k]) for k in what if k in self.sent]
+        key = {"path": self.path_key, "move": self.move_key}
+        return [(key[k], self.sent[k]) for k in what if k in self.sent]

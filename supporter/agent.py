@@ -109,13 +109,14 @@ class SupporterAgent:
             link.ready = None  # speculation is over the previous window
             link.mirror.fill_values(self.sensed, new)
 
-    def speculate(self) -> Iterator[None]:
+    def speculate(self, seekers: list[int] | None = None) -> Iterator[None]:
         """Work for the time the Seekers' paths are on their way, one unit per step, link by
-        link in Seeker order (:meth:`_speculate`)."""
+        link in Seeker order (:meth:`_speculate`); ``seekers``: the links whose path has not
+        come yet (default every link still going)."""
         if self.position is None:
             raise RuntimeError("speculate before on_sense: the Supporter has not sensed yet")
         for link in self.links:
-            if not link.done and link.sent is None:
+            if not link.done and link.sent is None and (seekers is None or link.seeker in seekers):
                 yield from self._speculate(link)
 
     def _speculate(self, link: Link) -> Iterator[None]:

@@ -11,6 +11,13 @@ the Supporter's Sense as early as it can) is applied at once, and the agent's sp
 one bounded unit at a time, whenever its inbox is empty. Speculating only fills caches, so the
 bytes sent are the same however much of it is done (in-process runs do none).
 
+In a team (docs/protocol.md, "Teams") it hears every Seeker's Path (``path/seeker/<i>``) and,
+for its mirrors, every other flying Supporter's abstraction to every Seeker
+(``abstraction/supporter/<k>/seeker/<i>``, tick-tagged). It answers each Seeker as soon as that
+Seeker's Path is there (so the links are worked on one after another, while the other Seekers'
+Paths are on their way), and a tick is over when every Seeker still going has its abstraction
+and every link's mirror has the tick's rows of all Supporters (``SupporterAgent.on_peers``).
+
 Outages (docs/protocol.md, "Outages"): the runtime passes the tick the Seeker tagged its Path
 with, and tags each abstraction with :attr:`SupporterNode.out_tick`. A Sense or a Path that came
 before is never applied twice: one of the tick last answered gets that abstraction again (the very
@@ -21,7 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from protocol import control
+from protocol import control, keys
 from protocol.config import RunConfig
 from protocol.errors import DecodeError
 
@@ -32,70 +39,139 @@ MAX_PENDING = 4  # lockstep: at most one tick ahead; more is a broken peer
 
 
 class SupporterNode:
-    role: str = "supporter"
-    inputs: tuple[str, ...] = ("sense/supporter", "path")
+    def __init__(self, cfg: RunConfig, speculate: bool = True, index: int = 0) -> None:
+        self.cfg, self.speculate, self.index = cfg, speculate, index
+        self.role = keys.robot("supporter", index, cfg.team)
+        me = self.role if cfg.team else None
 
-    def __init__(self, cfg: RunConfig, speculate: bool = True) -> None:
-        self.cfg, self.speculate = cfg, speculate
-        self.agent = SupporterAgent(cfg)
+        def seeker(i: int) -> str | None:
+            return keys.robot("seeker", i, True) if cfg.team else None
+
+        m = len(cfg.seekers)
+        self.sense_key = f"sense/{self.role}"
+        self.path_keys = {keys.kind_path(seeker(i)): i for i in range(m)}
+        self.out_keys = {i: keys.kind_abstraction(me, seeker(i)) for i in range(m)}
+        self.peer_keys = {
+            keys.kind_abstraction(keys.robot("supporter", k, True), seeker(i)): (k, i)
+            for k in range(cfg.supporters)
+            if k != index
+            for i in range(m)
+        }
+        self.inputs: tuple[str, ...] = (self.sense_key, *self.path_keys, *self.peer_keys)
+        self.outputs: tuple[str, ...] = tuple(self.out_keys.values())
+        self.agent = SupporterAgent(cfg, index)
         self.senses: list[control.Sense] = []
-        self.paths: list[bytes] = []
+        self.paths: dict[int, list[bytes]] = {i: [] for i in range(m)}
+        self.peers: dict[tuple[int, int], dict[int, bytes]] = {}  # (tick, seeker) -> k -> bytes
         self.tick = 0
         self.applied = False  # the first queued Sense is already in the agent
-        self.work: Iterator[None] | None = None  # speculation while its Path is on its way
+        self.going = list(range(m))  # the Seekers this tick serves
+        self.answered: dict[int, bytes] = {}  # this tick's abstractions, by Seeker
+        self.settled: set[int] = set()  # the Seekers whose mirror has this tick's rows
+        self.work: Iterator[None] | None = None  # speculation while Paths are on their way
         self.out_tick = -1  # the tick of the abstraction the last call returned
-        self.last: bytes | None = None  # the abstraction of tick self.tick - 1
+        self.last: dict[int, bytes] = {}  # the abstractions of tick self.tick - 1
         self.repeats = 0
 
-    def _again(self, tick: int) -> Output:
-        """A message of tick ``tick`` that came before: the abstraction again if it answered it."""
+    def _again(self, tick: int, seekers: list[int] | None = None) -> Output:
+        """A message of tick ``tick`` that came before: what this robot answered then, again."""
         self.repeats += 1
-        if tick == self.tick - 1 and self.last is not None:
+        sent = self.answered if tick == self.tick else self.last if tick == self.tick - 1 else {}
+        out = [
+            (self.out_keys[i], p)
+            for i, p in sorted(sent.items())
+            if seekers is None or i in seekers
+        ]
+        if out:
             self.out_tick = tick
-            return [("abstraction", self.last)]
-        return []
+        return out
+
+    def _path_tick(self, i: int) -> int:
+        """The tick of the next Path from Seeker ``i`` (the k-th Path it sends is tick k)."""
+        return self.tick + (i in self.answered) + len(self.paths[i])
 
     def on_message(self, topic: str, payload: bytes, tick: int | None = None) -> Output:
-        if topic == "sense/supporter":
+        if topic == self.sense_key:
             m = control.decode(payload)
-            if isinstance(m, control.Sense) and m.tick < self.tick:
-                return self._again(m.tick)
             if isinstance(m, control.Sense) and m.tick < self.tick + len(self.senses):
-                return self._again(m.tick)  # already waiting for its Path
+                return self._again(m.tick)  # answered, or already waiting for its Paths
             if not isinstance(m, control.Sense) or m.tick != self.tick + len(self.senses):
                 raise DecodeError(
                     f"expected the Sense of tick {self.tick + len(self.senses)} on {topic}, got {m}"
                 )
+            if m.tick >= len(self.agent.route):
+                raise DecodeError(
+                    f"tick {m.tick}: a Sense arrived after the route ended "
+                    f"(T_B,max = {len(self.agent.route)})"
+                )
             self.senses.append(m)
-        elif topic == "path":
-            if tick is not None and tick < self.tick + len(self.paths):
-                return self._again(tick)
-            self.paths.append(payload)
+        elif topic in self.path_keys:
+            i = self.path_keys[topic]
+            if tick is not None and tick < self._path_tick(i):
+                return self._again(tick, [i])
+            if (tick if tick is not None else self._path_tick(i)) >= len(self.agent.route):
+                return []  # its route has ended: the other Supporters still serve this Seeker
+            self.paths[i].append(payload)
+        elif topic in self.peer_keys:
+            k, i = self.peer_keys[topic]
+            if tick is None:
+                raise DecodeError(f"{topic}: an abstraction without its tick tag")
+            if tick >= len(self.agent.route):
+                return []  # its route has ended: it mirrors nothing any more
+            if tick < self.tick or (tick == self.tick and i in self.settled):
+                self.repeats += 1
+                return []  # applied already
+            got = self.peers.setdefault((tick, i), {})
+            if k in got:
+                if got[k] != payload:
+                    raise DecodeError(f"tick {tick}: two different abstractions on {topic}")
+                self.repeats += 1
+                return []
+            got[k] = payload
         else:
             raise DecodeError(f"the Supporter does not listen to {topic}")
-        if len(self.senses) > MAX_PENDING or len(self.paths) > MAX_PENDING:
+        if (
+            len(self.senses) > MAX_PENDING
+            or any(len(q) > MAX_PENDING for q in self.paths.values())
+            or len(self.peers) > MAX_PENDING * len(self.paths)
+        ):
             raise DecodeError(
                 f"tick {self.tick}: more than {MAX_PENDING} messages ahead of the lockstep"
             )
+        return self._advance()
+
+    def _advance(self) -> Output:
+        """Answer every Path it can, settle every link it can, finish ticks while it can."""
         out: Output = []
-        while self.senses and self.paths:
-            s, p = self.senses.pop(0), self.paths.pop(0)
-            if s.tick >= self.cfg.t_max:
-                raise DecodeError(
-                    f"tick {s.tick}: a Sense arrived after the route ended (T_B,max = {self.cfg.t_max})"
-                )
+        while self.senses:
+            s = self.senses[0]
             if not self.applied:
                 self.agent.on_sense(s.tick, s.pos, s.values)
-            self.applied, self.work = False, None
-            self.last = self.agent.on_path(p).payload
-            out.append(("abstraction", self.last))
-            self.tick, self.out_tick = s.tick + 1, s.tick
-        if self.senses and not self.paths and not self.applied:
-            s = self.senses[0]
-            if s.tick < self.cfg.t_max:  # past the route the Path's arrival raises, above
-                self.agent.on_sense(s.tick, s.pos, s.values)
-                self.applied = True
-                self.work = self.agent.speculate() if self.speculate else None
+                self.applied, self.work = True, None
+            for i in self.going:
+                if i not in self.answered and self.paths[i]:
+                    self.work = None
+                    self.answered[i] = self.agent.on_path(self.paths[i].pop(0), i).payload
+                    out.append((self.out_keys[i], self.answered[i]))
+                    self.out_tick = s.tick
+                if i in self.answered and i not in self.settled:
+                    want = self.agent.peers()
+                    got = self.peers.get((s.tick, i), {})
+                    if want and not set(want) <= set(got):
+                        continue
+                    if want:
+                        self.agent.on_peers(i, {k: got[k] for k in want})
+                        self.peers.pop((s.tick, i), None)
+                    self.settled.add(i)
+            if len(self.settled) < len(self.going):
+                break
+            self.last, self.answered, self.settled = self.answered, {}, set()
+            self.going = [i for i in self.going if not self.agent.links[i].done]
+            self.senses.pop(0)
+            self.tick, self.applied, self.work = s.tick + 1, False, None
+        waiting = [i for i in self.going if i not in self.answered]
+        if self.applied and self.work is None and self.speculate and waiting:
+            self.work = self.agent.speculate(waiting)
         return out
 
     def idle(self) -> bool:

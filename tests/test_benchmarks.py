@@ -27,6 +27,7 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
     ),
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
+    ("team_tick.py", (), r"(?s)in-process:\s+K=1: .*K=3: .*distributed:\s+K=1: .*K=3: "),
     ("supporter_view.py", (), r"(?s)realistic\s+3\s+[0-3]\s+[0-9.]+ \(lowest.*maze\s+3\s+[0-3]\s+"),
 ]
 

@@ -193,3 +193,26 @@ def test_the_builtin_team_loads() -> None:
     scen = load_scenario("team")
     assert len(scen.seekers) == 2 and len(scen.routes) == 3
     run_config(scen, "as")
+
+
+def test_team_sizes_share_their_simulations() -> None:
+    """The K = M = 1 row is the pair's experiment; adding a Supporter changes only what it
+    brings (U, which has none, is the same for every K); Seeker 1 is drawn apart."""
+    from tools.experiments.experiment import run_experiment, tables, variant
+    from tools.experiments.teams import team_table, with_team
+
+    maze = load_scenario("maze").replace(max_steps=80)
+    assert with_team(maze, 1, 1) == maze
+    two, _ = variant(with_team(maze, 2, 2), 0, 1)
+    pair, _ = variant(maze, 0, 1)
+    assert two.seekers[0] == pair.seekers[0] and two.routes[0] == pair.routes[0]
+    assert len(two.routes) == len(two.seekers) == 2 and two.seekers[1] != two.seekers[0]
+    rows = team_table(maze, 2, sizes=((1, 1), (2, 1)))
+    ref = tables(run_experiment(maze, 2))["frameworks"]
+    for f in ("FI", "AS", "U"):
+        assert rows[0][f]["r_oracle"] == ref[f]["r_oracle"]
+    same = ("r_oracle", "reached", "bits")  # r_time and failures are relative to the others
+    assert [rows[1]["U"][k] for k in same] == [rows[0]["U"][k] for k in same]
+    assert rows[1]["AS"]["bits"] > rows[0]["AS"]["bits"]  # a second link carries bits
+    with pytest.raises(ScenarioError, match="varies between simulations"):
+        with_team(load_scenario("team"), 2, 1)

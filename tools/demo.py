@@ -1,4 +1,5 @@
-"""``commap demo``: the world, the Seeker and the Supporter as three processes on loopback."""
+"""``commap demo``: the world and every robot of the scenario as processes on loopback (three
+for a pair; a team's 2 Seekers and 3 Supporters are six)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+
+from protocol.keys import robot
+from world.scenario import load_scenario
 
 from .cliutil import new_run_id
 from .runtime.net import free_port
@@ -33,7 +37,7 @@ def run_demo(
     credentials: str | None = None,
     record_dir: str = "runs",
 ) -> tuple[int, str, dict]:
-    """Start the three processes, wait for them (bounded), return (exit code, output, summary).
+    """Start the processes, wait for them (bounded), return (exit code, output, summary).
 
     ``prefix`` may put a command before a role's (e.g. ``taskset -c 1`` for the benchmark);
     ``speculate=False`` runs the Supporter with ``--no-speculate``; ``credentials`` runs all
@@ -62,26 +66,24 @@ def run_demo(
                 *secure,
                 prefix=pre.get("world", ()),
             ),
-            "seeker": launch(
-                "seeker",
-                "--connect",
-                endpoint,
-                "--run-id",
-                run_id,
-                *secure,
-                prefix=pre.get("seeker", ()),
-            ),
         }
+        scen = load_scenario(scenario)
+        robots = [("seeker", i) for i in range(len(scen.seekers))]
         if mode != "u":
-            procs["supporter"] = launch(
-                "supporter",
+            robots += [("supporter", j) for j in range(len(scen.routes))]
+        for role, i in robots:
+            extra = ("--no-speculate",) if role == "supporter" and not speculate else ()
+            procs[robot(role, i, scen.team)] = launch(
+                role,
                 "--connect",
                 endpoint,
                 "--run-id",
                 run_id,
-                *(() if speculate else ("--no-speculate",)),
+                "--index",
+                str(i),
+                *extra,
                 *secure,
-                prefix=pre.get("supporter", ()),
+                prefix=pre.get(role, ()),
             )
         deadline = time.monotonic() + timeout_s
         outputs: dict[str, str] = {}

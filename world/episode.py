@@ -361,15 +361,28 @@ def _account(
         ep.payloads.append(p)
 
 
-def fi_equivalent_bits(cfg: RunConfig, trail: list[Cell], ticks: int) -> int:
-    """Bits FI would have sent along this trail: ``n_m`` per cell of the Supporter's windows
-    that the Seeker had neither measured nor been sent, over the first ``ticks`` ticks."""
+def fi_equivalent_bits(cfg: RunConfig, trail: list[Cell], ticks: int, seeker: int = 0) -> int:
+    """Bits FI would have sent to Seeker ``seeker`` along this trail: ``n_m`` per cell of each
+    flying Supporter's window that the Seeker had neither measured nor been sent at the tick's
+    start (every FI Supporter sends those, in parallel), over the first ``ticks`` ticks."""
     known = np.zeros(cfg.shape[0] * cfg.shape[1], dtype=bool)
+    window = cfg.seekers[seeker].window
     total = 0
-    for tick in range(min(ticks, cfg.t_max, len(trail))):
-        known[window_cells(trail[tick], cfg.seeker_window, cfg.shape)] = True
-        window = window_cells(cfg.supporter_route[tick], cfg.supporter_window, cfg.shape)
-        new = window[~known[window]]
-        total += new.size
-        known[new] = True
+    for tick in range(min(ticks, len(trail))):
+        known[window_cells(trail[tick], window, cfg.shape)] = True
+        sent = []
+        for j in cfg.helpers(tick):
+            cells = window_cells(cfg.routes[j][tick], cfg.supporter_window, cfg.shape)
+            new = cells[~known[cells]]
+            total += new.size
+            sent.append(new)
+        for new in sent:
+            known[new] = True
     return total * cfg.n_m
+
+
+def fi_team_bits(cfg: RunConfig, ep: Episode) -> int:
+    """:func:`fi_equivalent_bits` over every Seeker of ``ep`` (a pair's: its one Seeker's)."""
+    if len(ep.seekers) == 1:
+        return fi_equivalent_bits(cfg, ep.trail, ep.messages if len(ep.links) < 2 else ep.steps)
+    return sum(fi_equivalent_bits(cfg, r.trail, r.steps, i) for i, r in enumerate(ep.seekers))

@@ -25,3 +25,8 @@ class JoinTimeout(WorldError):
 
 class RecordingFailed(WorldError):
     """The recording cannot be created or written (a directory, no permission, a full disk)."""
+
+
+class DuplicateRobot(JoinTimeout):
+    """Two robots answered as the same robot of a team (the same role and index); the run does
+    not start (exit code 1, as for a robot that does not join)."""

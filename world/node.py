@@ -41,13 +41,12 @@ from protocol.errors import DecodeError
 from .episode import (
     Episode,
     Exchange,
-    PairRobots,
     Window,
-    fi_equivalent_bits,
+    fi_team_bits,
     lockstep,
     run_config,
 )
-from .errors import JoinTimeout, PeerLost, RecordingFailed
+from .errors import DuplicateRobot, JoinTimeout, PeerLost, RecordingFailed
 from .mapsource import build_map
 from .recorder import Recorder
 from .scenario import Scenario
@@ -79,7 +78,7 @@ def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
     return put
 
 
-class ZenohRobots(PairRobots):
+class ZenohRobots:
     """The :class:`world.episode.Robots` of a distributed run."""
 
     def __init__(
@@ -99,9 +98,20 @@ class ZenohRobots(PairRobots):
             pace_s,
         )
         self.peer_timeout_s = peer_timeout_s
-        self.sensed_ahead = -1  # the tick whose Supporter Sense is already out
-        self.ahead = b""  # its bytes
-        self.roles = ("seeker",) if cfg.mode == "u" else ("seeker", "supporter")
+        team = cfg.team
+        self.seekers = [keys.robot("seeker", i, team) for i in range(len(cfg.seekers))]
+        self.supporters = [keys.robot("supporter", j, team) for j in range(cfg.supporters)]
+        self.roles = (*self.seekers, *self.supporters)  # every robot's name
+        link = (lambda name: name) if team else (lambda name: None)
+        self.path_keys = {i: keys.path(run_id, link(n)) for i, n in enumerate(self.seekers)}
+        self.move_keys = {i: keys.move(run_id, link(n)) for i, n in enumerate(self.seekers)}
+        self.link_keys = {
+            (j, i): keys.abstraction(run_id, link(sup), link(sk))
+            for j, sup in enumerate(self.supporters)
+            for i, sk in enumerate(self.seekers)
+        }
+        self.sensed_ahead: dict[int, int] = {}  # Supporter -> the tick whose Sense is out
+        self.ahead: dict[int, bytes] = {}  # its bytes
         self.inbox = _Inbox()
         self.alive: set[str] = set()
         self.gone: dict[str, tuple[float, int]] = {}  # role -> (since, tick) while away
@@ -118,19 +128,23 @@ class ZenohRobots(PairRobots):
             + [keys.end(run_id), keys.abort(run_id)]
         }
         listen = [
-            keys.path(run_id),
-            keys.abstraction(run_id),
-            keys.move(run_id),
+            *self.path_keys.values(),
+            *self.link_keys.values(),
+            *self.move_keys.values(),
             keys.abort(run_id),
         ]
         listen += [keys.report(run_id, r) for r in self.roles]
         self._subs = [session.declare_subscriber(k, _on_sample(self.inbox)) for k in listen]
         self._live = session.liveliness().declare_subscriber(
-            f"{keys.ROOT}/{run_id}/alive/*", self._on_liveliness, history=True
+            f"{keys.ROOT}/{run_id}/alive/**", self._on_liveliness, history=True
         )
+        # who sends what (the robot a missing message waits on)
+        self._owner = {k: self.seekers[i] for i, k in self.path_keys.items()}
+        self._owner |= {k: self.seekers[i] for i, k in self.move_keys.items()}
+        self._owner |= {k: self.supporters[j] for (j, _), k in self.link_keys.items()}
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        role = str(sample.key_expr).rsplit("/", 1)[-1]
+        role = str(sample.key_expr).removeprefix(f"{keys.ROOT}/{self.run}/alive/")
         kind = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
         self.inbox.put(f"liveliness{kind}", role.encode())
 
@@ -165,20 +179,35 @@ class ZenohRobots(PairRobots):
                 if role in answered:
                     continue
                 hello = control.encode(control.Hello(self.run, role, self.cfg))
-                for reply in self.session.get(
-                    keys.hello(self.run, role), payload=hello, timeout=0.5
-                ):
-                    if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok":
-                        answered.add(role)
-                        log.info("run %s: the %s joined", self.run, role)
-                        self._record(keys.hello(self.run, role), hello)
+                oks = [
+                    reply
+                    for reply in self.session.get(
+                        keys.hello(self.run, role),
+                        payload=hello,
+                        timeout=0.5,
+                        # every robot answering as ``role``, each reply kept (not merged)
+                        target=zenoh.QueryTarget.ALL,
+                        consolidation=zenoh.ConsolidationMode.NONE,
+                    )
+                    if reply.ok is not None and reply.ok.payload.to_bytes() == b"ok"
+                ]
+                if len(oks) > 1:
+                    raise DuplicateRobot(
+                        f"{len(oks)} robots answered as {role} of run {self.run!r}; start each "
+                        f"robot once, with its own --index"
+                    )
+                if oks:
+                    answered.add(role)
+                    log.info("run %s: the %s joined", self.run, role)
+                    self._record(keys.hello(self.run, role), hello)
             self._drain_liveliness(0.05)
             if time.monotonic() > deadline:
                 missing = sorted(set(self.roles) - self.alive)
                 raise JoinTimeout(
                     f"{', '.join(missing)} did not join run {self.run!r} within {join_timeout_s:.0f} s; start "
                     + " and ".join(
-                        f"`commap {m} --connect <this world's endpoint>`" for m in missing
+                        f"`commap {m.replace('/', ' --index ')} --connect <this world's endpoint>`"
+                        for m in missing
                     )
                 )
 
@@ -242,16 +271,13 @@ class ZenohRobots(PairRobots):
 
     # ---- the lockstep exchange -----------------------------------------------------------
 
-    _NEEDS = {"path": "seeker", "abstraction": "supporter", "move": "seeker"}
-    _ORDER = ("path", "abstraction", "move")
-
     def _repeat(self, key: str, payload: bytes, tag: int | None, got: dict[str, bytes]) -> bool:
         """True for a message that came again after an outage: one of an earlier tick (a Move
         names its tick, paths and abstractions are tagged), or this tick's a second time."""
-        suffix = key.rsplit("/", 1)[-1]
-        if suffix not in self._NEEDS:
+        kind = keys.kind_of(key)
+        if key not in self._owner:
             return False
-        if suffix == "move":
+        if kind == "move":
             try:
                 mv = control.decode(payload)
             except DecodeError:
@@ -269,16 +295,30 @@ class ZenohRobots(PairRobots):
             return True
         return False
 
-    def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
+    def _needed(self, missing: set[str]) -> set[str]:
+        """The robots the tick waits on: per Seeker, the first of its chain path → the
+        abstractions → move that is missing (whoever owes it)."""
+        needed = set()
+        for i in self.move_keys:
+            chain = [[self.path_keys[i]], [k for (_, s), k in self.link_keys.items() if s == i]]
+            chain.append([self.move_keys[i]])
+            for step in chain:
+                owed = [k for k in step if k in missing]
+                if owed:
+                    needed |= {self._owner[k] for k in owed}
+                    break
+        return needed
+
+    def _wait(self, want: set[str], ahead: dict[int, Window]) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
         heard = time.monotonic()  # the last wanted message (or the tick's start)
         resent = heard
+        owed = {
+            j: {k for (s, _), k in self.link_keys.items() if s == j and k in want} for j in ahead
+        }
         while want - set(got):
-            # who owes the next message of the chain path -> abstraction -> move
-            missing = [k for k in self._ORDER if f"{keys.ROOT}/{self.run}/{k}" in want - set(got)]
-            needed = {self._NEEDS[missing[0]]}
             now = time.monotonic()
-            self._check_peers(needed, now - heard)
+            self._check_peers(self._needed(want - set(got)), now - heard)
             if self.back or now - resent > RESEND_S:
                 self.back, resent = False, now
                 self._resend()
@@ -298,57 +338,73 @@ class ZenohRobots(PairRobots):
                 )
             got[key] = payload
             heard = time.monotonic()
-            if key == keys.abstraction(self.run) and ahead is not None:
-                self._sense_ahead(ahead)
+            for j, mine in owed.items():
+                if key in mine and mine <= set(got):
+                    self._sense_ahead(j, ahead[j])
         return got
 
-    def _sense_ahead(self, ahead: Window) -> None:
-        """Send the Supporter its Sense of the next tick now that it has answered this one.
+    def _sense_ahead(self, j: int, ahead: Window) -> None:
+        """Send Supporter ``j`` its Sense of the next tick now that it has answered this one.
 
-        Its window depends on its route alone, so sending it now instead of after the Seeker's
-        move changes no result, and gives the Supporter the Seeker's decode, move and planning
+        Its window depends on its route alone, so sending it now instead of after the Seekers'
+        moves changes no result, and gives the Supporter the Seekers' decode, move and planning
         time to speculate on the next tick (``SupporterAgent.speculate``). The loop offers it
         only for a tick that surely comes (:func:`world.episode.sense_ahead`).
         """
         nxt = self.tick + 1
         sense = control.encode(control.Sense(nxt, ahead.pos, tuple(ahead.values)))
-        self._publish(keys.sense(self.run, "supporter"), sense)
-        self.sensed_ahead, self.ahead = nxt, sense
+        self._publish(keys.sense(self.run, self.supporters[j]), sense)
+        self.sensed_ahead[j], self.ahead[j] = nxt, sense
 
-    def pair_step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    def step(
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window],
     ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
         if t0 >= self._status_at:
             self._status_at = t0 + STATUS_PERIOD_S
             log.info("run %s: tick %d", self.run, tick)
-        mine = keys.sense(self.run, "seeker")
-        self.senses = {mine: control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))}
-        self._publish(mine, self.senses[mine])
-        want = {keys.move(self.run)}
-        if supporter is not None:
-            theirs = keys.sense(self.run, "supporter")
-            if self.sensed_ahead != tick:
-                sense = control.encode(control.Sense(tick, supporter.pos, tuple(supporter.values)))
-                self._publish(theirs, sense)
+        self.senses = {}
+        want: set[str] = set()
+        for i, w in sorted(seekers.items()):
+            key = keys.sense(self.run, self.seekers[i])
+            self.senses[key] = control.encode(control.Sense(tick, w.pos, tuple(w.values)))
+            self._publish(key, self.senses[key])
+            want.add(self.move_keys[i])
+        for j, w in sorted(supporters.items()):
+            key = keys.sense(self.run, self.supporters[j])
+            if self.sensed_ahead.get(j) != tick:
+                sense = control.encode(control.Sense(tick, w.pos, tuple(w.values)))
+                self._publish(key, sense)
             else:
-                sense = self.ahead
-            self.senses[theirs] = sense
-            want |= {keys.path(self.run), keys.abstraction(self.run)}
+                sense = self.ahead[j]
+            self.senses[key] = sense
+            want |= {self.link_keys[(j, i)] for i in seekers}
+        if supporters:
+            want |= {self.path_keys[i] for i in seekers}
         got = self._wait(want, ahead)
-        try:
-            mv = control.decode(got[keys.move(self.run)])
-        except DecodeError as exn:
-            raise DecodeError(f"tick {tick}: {keys.move(self.run)}: {exn}") from None
-        if not isinstance(mv, control.Move) or mv.tick != tick:
-            raise DecodeError(
-                f"tick {tick}: expected the Move of tick {tick} on {keys.move(self.run)}, got {mv}"
-            )
+        moves = {}
+        for i in sorted(seekers):
+            key = self.move_keys[i]
+            try:
+                mv = control.decode(got[key])
+            except DecodeError as exn:
+                raise DecodeError(f"tick {tick}: {key}: {exn}") from None
+            if not isinstance(mv, control.Move) or mv.tick != tick:
+                raise DecodeError(
+                    f"tick {tick}: expected the Move of tick {tick} on {key}, got {mv}"
+                )
+            moves[i] = mv.move
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange.of_pair(
-            got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move
+        return Exchange(
+            {i: got[k] for i, k in self.path_keys.items() if k in got},
+            {link: got[k] for link, k in self.link_keys.items() if k in got},
+            moves,
         )
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
@@ -410,6 +466,14 @@ def summary_metadata(ep: Episode, reports: dict[str, dict[str, int]]) -> dict[st
         "path_bytes": ep.path_bytes,
         "messages": ep.messages,
     }
+    if len(ep.seekers) > 1 or len(ep.links) > 1:  # a team: each robot's and each link's part
+        for i, r in enumerate(ep.seekers):
+            out |= {f"seeker/{i}.{k}": getattr(r, k) for k in ("reached", "steps", "cost")}
+        for (j, i), link in sorted(ep.links.items()):
+            name = f"supporter/{j}->seeker/{i}"
+            out |= {
+                f"{name}.{k}": getattr(link, k) for k in ("paper_bits", "payload_bytes", "messages")
+            }
     for role, tcp in reports.items():
         for k, v in tcp.items():
             out[f"tcp.{role}.{k}"] = v
@@ -468,7 +532,7 @@ def serve_world(
                 raise
             finally:
                 token.undeclare()
-            fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+            fi_bits = fi_team_bits(cfg, ep)
             if rec:
                 rec.add_metadata(
                     "summary",

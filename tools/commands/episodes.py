@@ -51,7 +51,50 @@ def episode_dict(ep: Episode) -> dict[str, Any]:
         "messages": ep.messages,
         "thetas": ep.thetas,
         "trail": [list(c) for c in ep.trail],
+        **(team_dict(ep) if len(ep.seekers) > 1 or len(ep.links) > 1 else {}),
     }
+
+
+def team_dict(ep: Episode) -> dict[str, Any]:
+    """A team's parts: each Seeker's outcome and trail, each link's bits (``supporter/j->seeker/i``)."""
+    return {
+        "seekers": [
+            {
+                "reached": r.reached,
+                "steps": r.steps,
+                "cost": r.cost,
+                "oracle_cost": r.oracle_cost,
+                "trail": [list(c) for c in r.trail],
+            }
+            for r in ep.seekers
+        ],
+        "links": {
+            f"supporter/{j}->seeker/{i}": {
+                "paper_bits": v.paper_bits,
+                "payload_bytes": v.payload_bytes,
+                "messages": v.messages,
+                "thetas": v.thetas,
+            }
+            for (j, i), v in sorted(ep.links.items())
+        },
+    }
+
+
+def team_lines(ep: Episode) -> list[str]:
+    """Per Seeker and per link, one line each (nothing for a pair)."""
+    if len(ep.seekers) < 2 and len(ep.links) < 2:
+        return []
+    lines = [
+        f"seeker/{i}: {'reached its goal' if r.reached else 'stopped'} in {r.steps} steps, "
+        f"cost {r.cost:.3f}"
+        for i, r in enumerate(ep.seekers)
+    ]
+    lines += [
+        f"supporter/{j} → seeker/{i}: {v.messages} abstractions, {v.paper_bits} paper bits, "
+        f"{v.payload_bytes} payload bytes"
+        for (j, i), v in sorted(ep.links.items())
+    ]
+    return lines
 
 
 def _write_json(path: str, doc: Any, force: bool) -> None:
@@ -81,6 +124,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{ep.payload_bytes} payload bytes"
     )
     print(f"  seeker → supporter: {ep.path_bits} path bits, {ep.path_bytes} payload bytes")
+    for line in team_lines(ep):
+        print(f"  {line}")
     if args.json:
         _write_json(args.json, episode_dict(ep), args.force)
     if ep.reached and ep.infeasible:

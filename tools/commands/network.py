@@ -58,6 +58,9 @@ def format_summary(res: WorldResult) -> list[str]:
         ep.steps,
         res.reports,
     )
+    from .episodes import team_lines
+
+    lines += team_lines(ep)
     if res.record:
         lines.append(f"recording: {res.record}")
     return lines
@@ -136,6 +139,15 @@ def cmd_world(args: argparse.Namespace) -> int:
     return EXIT_THROUGH_WALLS if res.episode.infeasible else EXIT_OK
 
 
+def _index(text: str) -> int:
+    """A robot's --index: 0 to MAX_TEAM - 1 (argparse reports anything else, exit 64)."""
+    from protocol.config import MAX_TEAM
+
+    if not text.isdigit() or int(text) >= MAX_TEAM:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an index from 0 to {MAX_TEAM - 1}")
+    return int(text)
+
+
 def cmd_robot(args: argparse.Namespace) -> int:
     from protocol.keys import RunIdError, check_run_id
     from seeker.node import SeekerNode
@@ -144,9 +156,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
     from ..runtime.net import zenoh_config
     from ..runtime.robot import run_robot
 
-    make: Callable[[RunConfig], Node] = SeekerNode
+    make: Callable[[RunConfig], Node] = functools.partial(SeekerNode, index=args.index)
     if args.command == "supporter":
-        make = functools.partial(SupporterNode, speculate=not args.no_speculate)
+        make = functools.partial(SupporterNode, speculate=not args.no_speculate, index=args.index)
     try:
         run_id = check_run_id(args.run_id) if args.run_id is not None else None
     except (ValueError, RunIdError) as exn:
@@ -161,7 +173,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
         )
     try:
         return run_robot(
-            args.command, make, conf, args.connect, run_id, args.join_timeout, args.peer_timeout
+            args.command,
+            make,
+            conf,
+            args.connect,
+            run_id,
+            args.join_timeout,
+            args.peer_timeout,
+            args.index,
         )
     except KeyboardInterrupt:
         print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
@@ -182,7 +201,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
     print(
-        f"demo: three processes over Zenoh on loopback{how}, {time.perf_counter() - t0:.1f} s in all"
+        f"demo: the world and every robot as processes over Zenoh on loopback{how}, "
+        f"{time.perf_counter() - t0:.1f} s in all"
     )
     return code
 
@@ -214,6 +234,12 @@ def register(sub: Any) -> None:
     w.set_defaults(func=cmd_world)
     for role in ("seeker", "supporter"):
         r = command(sub, role, f"the {role} robot (needs only the world's endpoint)")
+        r.add_argument(
+            "--index",
+            type=_index,
+            default=0,
+            help=f"which {role} of the scenario's team this is (from 0; a pair's is 0)",
+        )
         if role == "supporter":
             add_speculate_arg(r)
         add_network_args(r, router=False)

@@ -98,7 +98,45 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_teams(args: argparse.Namespace) -> int:
+    _check_counts(args)
+    check_output(args.json, args.force)
+    from tools.experiments.experiment import default_jobs
+    from tools.experiments.teams import SIZES, markdown_team_table, team_table
+    from world.scenario import load_scenario
+
+    t0 = time.perf_counter()
+    out = {}
+    for source in args.scenarios:
+        base = load_scenario(source)
+        if args.quick:  # short episodes: a check that the table is made, not a result
+            base = base.replace(max_steps=40, supporter_route=base.supporter_route[:10])
+        sims = 2 if args.quick else args.sims
+        sizes = SIZES[:2] + SIZES[3:4] if args.quick else SIZES
+        rows = team_table(base, sims, args.seed, args.jobs or default_jobs(), sizes)
+        print(f"{base.name}: {sims} simulations per team size ({time.perf_counter() - t0:.1f} s)")
+        print(markdown_team_table(rows, base.name))
+        out[base.name] = rows
+    if args.json:
+        _write_json(args.json, out, args.force)
+    return EXIT_OK
+
+
 def register(sub: Any) -> None:
+    te = command(
+        sub, "teams", "what a team buys: FI, AS, U over K = 1, 2, 3 Supporters and M = 1, 2 Seekers"
+    )
+    te.add_argument(
+        "scenarios", nargs="*", default=["realistic", "maze"], help="scenarios (default: both)"
+    )
+    te.add_argument("--sims", type=int, default=20, help="simulations per team size")
+    te.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
+    te.add_argument("--seed", type=int, default=0, help="the experiment seed")
+    te.add_argument("--json", metavar="PATH", help="write the rows to this JSON file")
+    te.add_argument("--quick", action="store_true", help="2 short simulations, 3 team sizes")
+    add_force_arg(te)
+    te.set_defaults(func=cmd_teams)
+
     su = command(
         sub, "suite", "the map suite: FI, the paper's and the guarded AS encoder and U, one table"
     )

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol.config import METHODS
+from protocol.config import METHODS, SeekerSpec
 from seeker.planner import cell_cost, plan
 from tools.experiments.inprocess import run_episode
 from world.episode import Episode
@@ -44,13 +44,53 @@ from world.routes import family_route, route_family
 from world.scenario import Scenario
 
 FRAMEWORKS = ("FI", "AS", "U")
+Cell = tuple[int, int]
 _MODE = {"FI": "fi", "AS": "as", "U": "u"}
 MIN_MAZE_DISTANCE = 10
 TIE = 1e-9
 
 
 def variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]]:
-    """Simulation ``s`` of an experiment on ``scen``: the scenario it runs and what was drawn."""
+    """Simulation ``s`` of an experiment on ``scen``: the scenario it runs and what was drawn.
+
+    A team's robots 1.. are drawn too (unless ``vary = "none"``), each from its own stream, so
+    robot 0's draw is the pair's: Supporter j ≥ 1 a uniform start and the family route it
+    selects (``numpy.random.default_rng([seed, s, 1, j])``), Seeker i ≥ 1 a reachable start and
+    goal at least ``MIN_MAZE_DISTANCE`` apart (``default_rng([seed, s, 2, i])``)."""
+    v, drawn = _variant(scen, seed, s)
+    if not scen.team or scen.vary == "none":
+        return v, drawn
+    truth = np.asarray(build_map(scen.map))
+    routes = []
+    for j, route in enumerate(scen.more_routes, 1):
+        rng = np.random.default_rng([seed, s, 1, j])
+        start = (int(rng.integers(0, truth.shape[0])), int(rng.integers(0, truth.shape[1])))
+        routes.append(tuple(family_route(start, (truth.shape[0], truth.shape[1]), len(route))))
+        drawn[f"supporter/{j}.start"] = list(start)
+    seekers = []
+    for i, sk in enumerate(scen.more_seekers, 1):
+        start, goal = _endpoints(scen, truth, np.random.default_rng([seed, s, 2, i]))
+        seekers.append(SeekerSpec(start, goal, sk.window))
+        drawn[f"seeker/{i}.start"], drawn[f"seeker/{i}.goal"] = list(start), list(goal)
+    return v.replace(more_routes=tuple(routes), more_seekers=tuple(seekers)), drawn
+
+
+def _endpoints(scen: Scenario, truth: np.ndarray, rng: np.random.Generator) -> tuple[Cell, Cell]:
+    """A reachable (start, goal) pair on free cells, at least ``MIN_MAZE_DISTANCE`` apart."""
+    free = np.argwhere(truth <= scen.epsilon)
+    cost = cell_cost(truth, scen.a, scen.epsilon)
+    bound = truth.size * (scen.epsilon + scen.a)
+    for _ in range(1000):
+        a, b = free[rng.integers(0, len(free), size=2)]
+        start, goal = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+        if abs(start[0] - goal[0]) + abs(start[1] - goal[1]) < MIN_MAZE_DISTANCE:
+            continue
+        if plan(cost, start, goal).cost < bound:  # reachable through feasible cells only
+            return start, goal
+    raise ScenarioError(f"{scen.source}: found no reachable start/goal pair in 1000 draws")
+
+
+def _variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]]:
     rng = np.random.default_rng([seed, s])
     truth = np.asarray(build_map(scen.map))
     shape = truth.shape
@@ -62,20 +102,11 @@ def variant(scen: Scenario, seed: int, s: int) -> tuple[Scenario, dict[str, Any]
             "family": route_family(start, (shape[0], shape[1])),
         }
     if scen.vary == "seeker_endpoints":
-        free = np.argwhere(truth <= scen.epsilon)
-        cost = cell_cost(truth, scen.a, scen.epsilon)
-        bound = truth.size * (scen.epsilon + scen.a)
-        for _ in range(1000):
-            a, b = free[rng.integers(0, len(free), size=2)]
-            start, goal = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
-            if abs(start[0] - goal[0]) + abs(start[1] - goal[1]) < MIN_MAZE_DISTANCE:
-                continue
-            if plan(cost, start, goal).cost < bound:  # reachable through feasible cells only
-                return scen.replace(seeker_start=start, goal=goal), {
-                    "start": list(start),
-                    "goal": list(goal),
-                }
-        raise ScenarioError(f"{scen.source}: found no reachable start/goal pair in 1000 draws")
+        start, goal = _endpoints(scen, truth, rng)
+        return scen.replace(seeker_start=start, goal=goal), {
+            "start": list(start),
+            "goal": list(goal),
+        }
     if scen.vary == "scen":
         pairs = scen_pairs(scen.map, scen.epsilon)
         if s >= len(pairs):
@@ -155,7 +186,14 @@ def _run(v: Scenario, fw: str) -> Episode:
     # only the route) needs one U episode, not one per simulation; the memo is exact. The key
     # leaves the whole route out (a constant in its place): the route's start differs per run
     key = repr(
-        v.replace(supporter_route=((0, 0),), sigma=0.0, lambda0=0.0, codebook="", method="paper")
+        v.replace(
+            supporter_route=((0, 0),),
+            more_routes=(),
+            sigma=0.0,
+            lambda0=0.0,
+            codebook="",
+            method="paper",
+        )
     )
     if key not in _uninformed:
         _uninformed[key] = run_episode(v, "u")

@@ -112,17 +112,25 @@ def run_robot(
     run_id: str | None,
     join_timeout_s: float,
     peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
+    index: int = 0,
 ) -> int:
-    """Serve one run as ``role``; returns the process exit code (raises NetError at start-up)."""
+    """Serve one run as robot ``index`` of ``role``; returns the process exit code (raises
+    NetError at start-up).
+
+    Robot 0 answers the Hello of a pair (``hello/<role>``) and of a team (``hello/<role>/0``);
+    robot I > 0 only a team's (``hello/<role>/I``). The Hello names the robot it is for, so the
+    name the robot then uses everywhere (keys, reports, its token) is the world's."""
     events: queue.Queue[tuple[str, object]] = queue.Queue()
     inbox = Inbox(events)
     taken = threading.Event()  # a world's hello was accepted: any other world is refused
+    names = (role, f"{role}/0") if index == 0 else (f"{role}/{index}",)
+    label = f"{role} {index}" if index else role
 
     def on_hello(query: zenoh.Query) -> None:
         try:
             hello = control.decode(query.payload.to_bytes() if query.payload is not None else b"")
-            if not isinstance(hello, control.Hello) or hello.role != role:
-                raise DecodeError(f"expected a Hello for the {role}, got {hello}")
+            if not isinstance(hello, control.Hello) or hello.role not in names:
+                raise DecodeError(f"expected a Hello for {' or '.join(names)}, got {hello}")
         except DecodeError as exn:
             query.reply_err(str(exn).encode())
             log.warning("refused a hello: %s", exn)
@@ -136,20 +144,23 @@ def run_robot(
 
     deadline = time.monotonic() + join_timeout_s
     with connect_client(conf, role, endpoint, join_timeout_s) as session:
-        selector = keys.hello(run_id or "*", role)
-        queryable = session.declare_queryable(selector, on_hello)
+        queryables = [
+            session.declare_queryable(keys.hello(run_id or "*", n), on_hello) for n in names
+        ]
         try:
             _, hello = events.get(timeout=max(0.1, deadline - time.monotonic()))
         except queue.Empty:
             _say(
-                f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
+                f"commap {label}: no world said hello within {join_timeout_s:.0f} s; start "
                 f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
+                + (f" (and that the world's scenario has a {role} {index})" if index else "")
             )
             return EXIT_ERROR
         finally:
-            queryable.undeclare()
+            for q in queryables:
+                q.undeclare()
         assert isinstance(hello, control.Hello)
-        run = hello.run_id
+        run, role = hello.run_id, hello.role  # the robot's name in this run
         log.info("joined run %s (mode %s)", run, hello.config.mode.upper())
         if (why := bit_identity_warning()) is not None:
             log.warning("%s", why)
@@ -167,7 +178,7 @@ def run_robot(
             else:
                 pubs[key].put(payload, attachment=keys.tick_tag(tick))
 
-        for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
+        for suffix in ("abort", f"report/{role}", *getattr(node, "outputs", ())):
             key = f"{keys.ROOT}/{run}/{suffix}"
             pubs[key] = session.declare_publisher(
                 key, congestion_control=zenoh.CongestionControl.BLOCK

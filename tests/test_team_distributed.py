@@ -1,0 +1,108 @@
+"""A team as real processes over Zenoh on loopback: 2 Seekers and 3 Supporters, six processes
+with the world, give the in-process bytes; robots that answer wrongly are refused in one line."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from tools.experiments.inprocess import run_episode
+from tools.runtime.net import free_port
+from world.scenario import load_scenario
+
+from .procs import TEAM_SCENARIO, Procs
+
+pytestmark = pytest.mark.integration
+ROBOTS = [("seeker", 0), ("seeker", 1), ("supporter", 0), ("supporter", 1), ("supporter", 2)]
+
+
+@pytest.fixture
+def team(tmp_path: Path) -> Path:
+    p = tmp_path / "team.toml"
+    p.write_text(TEAM_SCENARIO)
+    return p
+
+
+def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
+    procs.start(
+        "world",
+        "world",
+        "--scenario",
+        str(scenario),
+        "--listen",
+        endpoint,
+        "--run-id",
+        "t2",
+        "--record",
+        str(tmp / "run.mcap"),
+        "--summary",
+        str(tmp / "summary.json"),
+        *extra,
+    )
+
+
+def test_six_processes_equal_one(procs: Procs, team: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    # in any order: two robots before the world, the others after it
+    for role, i in ROBOTS[3:]:
+        procs.start(f"{role}/{i}", role, "--connect", endpoint, "--index", str(i))
+    time.sleep(0.5)
+    _world(procs, team, endpoint, tmp_path)
+    for role, i in ROBOTS[:3]:
+        procs.start(f"{role}/{i}", role, "--connect", endpoint, "--index", str(i))
+    outs = {}
+    for name in ["world", *(f"{r}/{i}" for r, i in ROBOTS)]:
+        code, outs[name] = procs.wait(name, timeout=300)
+        assert code == 0, f"{name}: {outs[name]}"
+    for r, i in ROBOTS:
+        assert f"the {r}/{i} joined" in outs["world"]
+        assert f"commap {r}: joined run t2 (mode AS)" in outs[f"{r}/{i}"]
+    got = json.loads((tmp_path / "summary.json").read_text())
+    ref = run_episode(load_scenario(team), "as")
+    assert got["payloads"] == [p.hex() for p in ref.payloads]
+    assert got["thetas"] == ref.thetas and got["cost"] == ref.cost
+    assert [[tuple(c) for c in s["trail"]] for s in got["seekers"]] == [
+        r.trail for r in ref.seekers
+    ]
+    for (j, i), link in ref.links.items():
+        mine = got["links"][f"supporter/{j}->seeker/{i}"]
+        assert mine["paper_bits"] == link.paper_bits and mine["thetas"] == link.thetas
+    assert set(got["reports"]) == {f"{r}/{i}" for r, i in ROBOTS}
+    with open(tmp_path / "run.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        topics = [c.topic for _, c, _ in reader.iter_messages()]
+    for (j, i), link in ref.links.items():
+        key = f"commap/t2/abstraction/supporter/{j}/seeker/{i}"
+        assert topics.count(key) == link.messages, key
+    for i, r in enumerate(ref.seekers):
+        assert topics.count(f"commap/t2/move/seeker/{i}") == r.steps
+    assert topics.count("commap/t2/sense/supporter/2") == len(load_scenario(team).routes[2])
+
+
+def test_two_robots_answering_as_one_are_refused(procs: Procs, team: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for name in ("a", "b"):
+        procs.start(name, "seeker", "--connect", endpoint, "--index", "1", "--peer-timeout", "5")
+    time.sleep(1.0)
+    _world(procs, team, endpoint, tmp_path, "--join-timeout", "20")
+    code, out = procs.wait("world", timeout=120)
+    assert code == 1, out
+    lines = [x for x in out.splitlines() if "answered as seeker/1" in x]
+    assert len(lines) == 1 and "Traceback" not in out, out
+
+
+def test_an_index_the_world_does_not_expect(procs: Procs, team: Path, tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    procs.start("stray", "supporter", "--connect", endpoint, "--index", "7", "--join-timeout", "3")
+    _world(procs, team, endpoint, tmp_path, "--join-timeout", "3")
+    code, out = procs.wait("stray", timeout=60)
+    assert code == 1 and "has a supporter 7" in out and "Traceback" not in out, out
+    code, out = procs.wait("world", timeout=60)
+    assert code == 1 and "did not join" in out, out
+    procs.start("bad", "seeker", "--connect", endpoint, "--index", "99")
+    code, out = procs.wait("bad", timeout=60)
+    assert code == 64 and "--index" in out, out
