@@ -3,14 +3,20 @@ with the world, give the in-process bytes; robots that answer wrongly are refuse
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
 
 from tools.experiments.inprocess import run_episode
+from tools.recording.model import open_recording
+from tools.recording.team import verify
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
@@ -81,6 +87,48 @@ def test_six_processes_equal_one(procs: Procs, team: Path, tmp_path: Path) -> No
     for i, r in enumerate(ref.seekers):
         assert topics.count(f"commap/t2/move/seeker/{i}") == r.steps
     assert topics.count("commap/t2/sense/supporter/2") == len(load_scenario(team).routes[2])
+    _tools_read_the_team(tmp_path / "run.mcap", ref)
+
+
+def _tools_read_the_team(path: Path, ref: Any) -> None:
+    """info accounts every link as the run did; doctor finds nothing; replay --verify
+    reproduces every robot's bytes, and finds a changed one."""
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "info", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    for (j, i), link in ref.links.items():
+        mine = doc["links"][f"supporter/{j}->seeker/{i}"]
+        assert (mine["paper_bits"], mine["abstractions"]) == (link.paper_bits, link.messages)
+    assert doc["summary_agrees"] is True and doc["paper_bits"] == ref.paper_bits
+    for cmd in (["doctor", str(path)], ["replay", "--verify", str(path)]):
+        out = subprocess.run(
+            [sys.executable, "-m", "tools.cli", *cmd],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+        )
+        assert out.returncode == 0, out.stdout + out.stderr
+    rec = open_recording(path)
+    assert verify(rec).messages == sum(r.steps for r in ref.seekers) + ref.messages + sum(
+        1
+        for t in range(ref.steps)
+        for i, r in enumerate(ref.seekers)
+        if t < r.steps and rec.config.helpers(t)
+    )
+    k = next(
+        n for n, m in enumerate(rec.messages) if m.suffix == "abstraction/supporter/1/seeker/0"
+    )
+    rec.messages[k] = dataclasses.replace(
+        rec.messages[k], data=bytes([rec.messages[k].data[0] ^ 0x80]) + rec.messages[k].data[1:]
+    )
+    assert verify(rec).divergence is not None
 
 
 def test_two_robots_answering_as_one_are_refused(procs: Procs, team: Path, tmp_path: Path) -> None:

@@ -98,6 +98,17 @@ def cmd_seeds(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sizes(text: str) -> tuple[tuple[int, int], ...]:
+    """``--sizes 1x1,2x1``: (K Supporters, M Seekers) pairs, each 1 to 16."""
+    out = []
+    for part in text.split(","):
+        k, _, m = part.strip().partition("x")
+        if not (k.isdigit() and m.isdigit() and 1 <= int(k) <= 16 and 1 <= int(m) <= 16):
+            raise UsageError(f"--sizes {text!r}: give KxM pairs, e.g. 1x1,2x1,3x1 (1 to 16 each)")
+        out.append((int(k), int(m)))
+    return tuple(out)
+
+
 def cmd_teams(args: argparse.Namespace) -> int:
     _check_counts(args)
     check_output(args.json, args.force)
@@ -112,7 +123,9 @@ def cmd_teams(args: argparse.Namespace) -> int:
         if args.quick:  # short episodes: a check that the table is made, not a result
             base = base.replace(max_steps=40, supporter_route=base.supporter_route[:10])
         sims = 2 if args.quick else args.sims
-        sizes = SIZES[:2] + SIZES[3:4] if args.quick else SIZES
+        sizes = (
+            SIZES[:2] + SIZES[3:4] if args.quick else _sizes(args.sizes) if args.sizes else SIZES
+        )
         rows = team_table(base, sims, args.seed, args.jobs or default_jobs(), sizes)
         print(f"{base.name}: {sims} simulations per team size ({time.perf_counter() - t0:.1f} s)")
         print(markdown_team_table(rows, base.name))
@@ -130,6 +143,9 @@ def register(sub: Any) -> None:
         "scenarios", nargs="*", default=["realistic", "maze"], help="scenarios (default: both)"
     )
     te.add_argument("--sims", type=int, default=20, help="simulations per team size")
+    te.add_argument(
+        "--sizes", help="team sizes KxM, comma-separated (default 1x1,2x1,3x1,1x2,2x2,3x2)"
+    )
     te.add_argument("--jobs", type=int, default=0, help="worker processes (0: all cores)")
     te.add_argument("--seed", type=int, default=0, help="the experiment seed")
     te.add_argument("--json", metavar="PATH", help="write the rows to this JSON file")

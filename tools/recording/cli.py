@@ -74,6 +74,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     from .show import format_info
 
     rec = open_recording(args.recording)
+    if rec.config.team:
+        return _team_info(args, rec)
     i = info(rec)
     if args.json:
         print(json.dumps(i.to_dict(), indent=1))
@@ -82,6 +84,32 @@ def cmd_info(args: argparse.Namespace) -> int:
         for w in i.warnings:
             print(f"commap info: warning: {w} (see `commap doctor`)", file=sys.stderr)
     return _problems("info", rec)
+
+
+def _team_info(args: argparse.Namespace, rec: Recording) -> int:
+    """A team's recording: the bits per link and in total (tools.recording.team)."""
+    from .team import accounting
+
+    t = accounting(rec)
+    if args.json:
+        print(json.dumps(t.to_dict(), indent=1))
+        return EXIT_OK
+    cfg = rec.config
+    print(
+        f"{rec.path}: run {rec.run_id}, a team of {len(cfg.seekers)} Seekers and "
+        f"{cfg.supporters} Supporters, mode {cfg.mode.upper()}"
+    )
+    for i, n in sorted(t.seekers.items()):
+        print(f"  seeker/{i}: {n} ticks")
+    for (j, i), v in sorted(t.links.items()):
+        print(
+            f"  supporter/{j} → seeker/{i}: {v['abstractions']} abstractions, "
+            f"{v['paper_bits']} paper bits (Σ n_θ), {v['payload_bytes']} payload bytes"
+        )
+    print(f"  all links: {t.paper_bits} paper bits, {t.payload_bytes} payload bytes")
+    if t.summary_agrees is not None:
+        print(f"  the writer's summary {'agrees' if t.summary_agrees else 'DIFFERS'}")
+    return EXIT_OK if t.summary_agrees is not False else EXIT_NOT_AS_HOPED
 
 
 def _problems(name: str, rec: Recording, code: int = EXIT_OK) -> int:
@@ -121,6 +149,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from .replay import republish, verify
 
     rec = open_recording(args.recording)
+    if args.verify and rec.config.team:
+        from .team import verify as verify_team
+
+        t = verify_team(rec)
+        if t.divergence is not None:
+            print(f"commap replay: {rec.path}: DIVERGED at {t.divergence}", file=sys.stderr)
+            return EXIT_NOT_AS_HOPED
+        print(f"{rec.path}: verified a team: {t.messages} robot messages byte for byte")
+        return EXIT_OK
     if args.verify:
         v = verify(rec, _bar(args, "tick", "verify"))
         if v.divergence is not None:

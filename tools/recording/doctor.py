@@ -21,7 +21,7 @@ from protocol.errors import ProtocolError
 
 from .grouping import ticks
 from .mcapio import McapFileError, scan, summary_problems
-from .model import RecordingError, open_recording
+from .model import Recording, RecordingError, open_recording
 
 
 @dataclass
@@ -58,12 +58,34 @@ def diagnose(path: str | Path) -> Diagnosis:
     return d
 
 
+def _team_problems(rec: Recording) -> list[str]:
+    """A team's checks: an End or Abort, every robot reproduces its recorded bytes, the
+    summary's per-link bits are the recorded ones (tools.recording.team)."""
+    from .team import accounting, verify
+
+    out = []
+    kinds = {m.suffix for m in rec.messages}
+    if "end" not in kinds and "abort" not in kinds:
+        out.append(f"{rec.path}: no End or Abort recorded: the run did not finish")
+    v = verify(rec)
+    if v.divergence is not None:
+        out.append(f"{rec.path}: a robot's bytes differ from its replay at {v.divergence}")
+    agrees = accounting(rec).summary_agrees
+    if agrees is False:
+        out.append(f"{rec.path}: the writer's summary metadata differs from the recorded bytes")
+    elif agrees is None:
+        out.append(f"{rec.path}: no summary metadata (the writer did not finish the run)")
+    return out
+
+
 def commap_problems(path: Path) -> list[str]:
     """The commap-level checks; the lines name the record (see :class:`RecordingError`)."""
     from .info import info  # the agents' decoding: only once the file itself is sound
 
     try:
         rec = open_recording(path, allow_damaged=True)
+        if rec.config.team:
+            return _team_problems(rec)
         run = ticks(rec)
         out = []
         last = run.ticks[-1] if run.ticks else None
