@@ -154,3 +154,87 @@ def test_an_index_the_world_does_not_expect(procs: Procs, team: Path, tmp_path: 
     procs.start("bad", "seeker", "--connect", endpoint, "--index", "99")
     code, out = procs.wait("bad", timeout=60)
     assert code == 64 and "--index" in out, out
+
+
+def test_each_robot_of_a_team_holds_only_its_own_keys() -> None:
+    from tools.runtime.credentials import access_control
+
+    acl = access_control(2, 3)
+    by = {
+        r["id"].rsplit("-", 1)[0]: r["key_exprs"]
+        for r in acl["rules"]
+        if r["flows"] == ["ingress"] and r["messages"] == ["put"]
+    }
+    assert by["supporter-1"] == [
+        "commap/*/abstraction/supporter/1/seeker/0",
+        "commap/*/abstraction/supporter/1/seeker/1",
+        "commap/*/abort",
+        "commap/*/report/supporter/1",
+    ]
+    senses = {
+        r["id"].rsplit("-", 1)[0]: [k for k in r["key_exprs"] if "/sense/" in k]
+        for r in acl["rules"]
+        if r["flows"] == ["egress"] and r["messages"] == ["put"]
+    }
+    assert senses["seeker-1"] == ["commap/*/sense/seeker/1"]  # each window to its robot only
+    assert senses["supporter"] == ["commap/*/sense/supporter/0"]
+    assert {s["id"]: s["cert_common_names"] for s in acl["subjects"]}["supporter-2"] == [
+        "commap-supporter-2"
+    ]
+
+
+def test_a_secure_team_and_a_certificate_for_another_index(
+    procs: Procs, team: Path, tmp_path: Path
+) -> None:
+    from tools.demo import run_demo
+    from tools.runtime.credentials import create
+
+    creds = tmp_path / "creds"
+    names = {p.name for p in create(creds, ["localhost", "127.0.0.1"], 2, 3)}
+    assert {"seeker-1.pem", "supporter-2.key", "supporter.pem"} <= names
+    code, text, summary = run_demo(
+        str(team), "as", 600, credentials=str(creds), record_dir=str(tmp_path)
+    )
+    assert code == 0, text
+    ref = run_episode(load_scenario(team), "as")
+    assert summary["payloads"] == [p.hex() for p in ref.payloads]
+    # supporter 1 holding supporter 0's certificate: the router lets it answer no hello of its
+    # own index, so it never joins; the world names the robot missing
+    stolen = tmp_path / "stolen"
+    stolen.mkdir()
+    for n in ("ca.pem", "world.pem", "world.key"):
+        (stolen / n).write_bytes((creds / n).read_bytes())
+    for role, i in ROBOTS:
+        s = role if i == 0 else f"{role}-{i}"
+        src = "supporter" if s == "supporter-1" else s
+        for e in ("pem", "key"):
+            (stolen / f"{s}.{e}").write_bytes((creds / f"{src}.{e}").read_bytes())
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _world(
+        procs,
+        team,
+        endpoint,
+        tmp_path,
+        "--join-timeout",
+        "15",
+        "--credentials",
+        str(stolen),
+        "--force",
+    )
+    for role, i in ROBOTS:
+        procs.start(
+            f"{role}/{i}",
+            role,
+            "--connect",
+            endpoint,
+            "--index",
+            str(i),
+            "--credentials",
+            str(stolen),
+            "--join-timeout",
+            "15",
+        )
+    code, out = procs.wait("world", timeout=120)
+    assert code == 1 and "supporter/1 did not join" in out and "Traceback" not in out, out
+    code, out = procs.wait("supporter/1", timeout=120)
+    assert code == 1 and "no world said hello" in out, out

@@ -89,6 +89,7 @@ def cmd_world(args: argparse.Namespace) -> int:
     from .episodes import episode_dict
 
     scen = load_scenario(args.scenario)
+    args.team = (len(scen.seekers), 0 if args.mode == "u" else len(scen.routes), scen.team)
     conf = zenoh_config(args, router=True)
     signal.signal(signal.SIGTERM, _on_sigterm)
 

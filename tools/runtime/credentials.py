@@ -1,5 +1,5 @@
 """``commap credentials DIR`` and the secure mode (``--credentials DIR``): mutual TLS and
-Zenoh access control, one certificate and one rule set per role (docs/security.md).
+Zenoh access control, one certificate and one rule set per robot (docs/security.md).
 
 ``DIR`` holds a certificate authority (``ca.pem``; its key ``ca.key`` signs the others and
 belongs on no robot) and, per role, ``<role>.pem`` / ``<role>.key`` whose common name is
@@ -7,6 +7,12 @@ belongs on no robot) and, per role, ``<role>.pem`` / ``<role>.key`` whose common
 certificate (mTLS), and its access-control rules, whose subjects are the common names, let each
 role publish, subscribe, answer and declare tokens on its own keys only. The world's certificate
 names the hosts robots may reach it by (``--host``), and robots check that name.
+
+A team (``--seekers M --supporters K``) has one certificate per robot: robot 0 of a role keeps
+the pair's files (``seeker.pem``, common name ``commap-seeker``), robot I > 0 has its own
+(``seeker-1.pem``, ``commap-seeker-1``), and the router's rules let each publish only its own
+keys and receive only its own Senses (:func:`access_control` of the run's team): supporter/1
+cannot publish as supporter/0 or as a Seeker, and each true-map window reaches only its robot.
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from typing import Any
 
 import zenoh
 
+from protocol import keys
+
 from .errors import NetError
 
 ROLES = ("world", "seeker", "supporter")
@@ -32,15 +40,23 @@ def common_name(role: str) -> str:
     return f"commap-{role}"
 
 
-def create(directory: Path, hosts: list[str]) -> list[Path]:
-    """Write a CA and one key pair per role into ``directory`` (refusing to overwrite)."""
+def stem(role: str, index: int = 0) -> str:
+    """The file stem (and common-name suffix) of robot ``index`` of ``role``."""
+    return role if index == 0 else f"{role}-{index}"
+
+
+def create(directory: Path, hosts: list[str], seekers: int = 1, supporters: int = 1) -> list[Path]:
+    """Write a CA and one key pair per robot (and the world's) into ``directory``, refusing
+    to overwrite."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
     directory.mkdir(parents=True, exist_ok=True)
-    names = ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in ROLES for e in ("pem", "key")]
+    robots = ["world"] + [stem("seeker", i) for i in range(seekers)]
+    robots += [stem("supporter", j) for j in range(supporters)]
+    names = ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in robots for e in ("pem", "key")]
     taken = [n for n in names if (directory / n).exists()]
     if taken:
         raise NetError(
@@ -71,7 +87,7 @@ def create(directory: Path, hosts: list[str]) -> list[Path]:
     )
     files: dict[str, bytes] = {"ca.pem": ca.public_bytes(serialization.Encoding.PEM)}
     files["ca.key"] = _key_pem(ca_key)
-    for role in ROLES:
+    for role in robots:
         key = ec.generate_private_key(ec.SECP256R1())
         sans: list[x509.GeneralName] = []
         for h in hosts if role == "world" else [common_name(role)]:
@@ -143,9 +159,12 @@ def tls_endpoint(endpoint: str) -> str:
     return "tls/" + endpoint.removeprefix("tcp/") if endpoint.startswith("tcp/") else endpoint
 
 
-def secure(conf: zenoh.Config, directory: Path, role: str) -> None:
-    """Turn ``conf`` into ``role``'s secure configuration: mTLS with the role's certificate and,
-    for the world, the access-control rules of every role."""
+def secure(
+    conf: zenoh.Config, directory: Path, role: str, team: tuple[int, int, bool] | None = None
+) -> None:
+    """Turn ``conf`` into ``role``'s secure configuration (``role`` a file stem: ``world``,
+    ``seeker``, ``supporter-2``): mTLS with its certificate and, for the world, the
+    access-control rules of every robot of the run (``team``: M Seekers, K Supporters)."""
     ca, cert, key = _files(directory, role)
     side = "listen" if role == "world" else "connect"
     for k, v in {
@@ -158,7 +177,7 @@ def secure(conf: zenoh.Config, directory: Path, role: str) -> None:
         conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
     conf.insert_json5("transport/link/protocols", json.dumps(["tls"]))
     if role == "world":
-        conf.insert_json5("access_control", json.dumps(access_control()))
+        conf.insert_json5("access_control", json.dumps(access_control(*(team or (1, 1, False)))))
 
 
 def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict[str, Any]:
@@ -171,44 +190,61 @@ def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dic
     }
 
 
-# what each robot publishes and what it receives (the world is the router: its own session is
-# not behind a face, the rules govern what the robots' faces may send in and get out)
-PUBLISHES = {
-    "seeker": ["path", "move", "abort", "report/seeker"],
-    "supporter": ["abstraction", "abort", "report/supporter"],
-}
-RECEIVES = {
-    "seeker": ["sense/seeker", "abstraction", "end", "abort"],
-    "supporter": ["sense/supporter", "path", "end", "abort"],
-}
+# what each robot publishes and what it receives, by key suffix (the world is the router: its
+# own session is not behind a face, the rules govern what the robots' faces send in and get out)
+def robot_keys(
+    seekers: int = 1, supporters: int = 1, team: bool | None = None
+) -> dict[str, tuple[list[str], list[str]]]:
+    """Per robot name: the key suffixes it publishes and those it receives (a pair's names and
+    keys, docs/protocol.md §10, unless ``team``, §14; by default a team when M or K > 1)."""
+    team = seekers > 1 or supporters > 1 if team is None else team
+    sk = [keys.robot("seeker", i, team) for i in range(seekers)]
+    sp = [keys.robot("supporter", j, team) for j in range(supporters)]
+    link = (lambda n: n) if team else (lambda n: None)
+    out = {}
+    for n in sk:
+        mine = [keys.kind_abstraction(link(s), link(n)) for s in sp]
+        out[n] = (
+            [keys.kind_path(link(n)), keys.kind_move(link(n)), "abort", f"report/{n}"],
+            [f"sense/{n}", *mine, "end", "abort"],
+        )
+    for s in sp:
+        others = [keys.kind_abstraction(link(o), link(n)) for o in sp if o != s for n in sk]
+        out[s] = (
+            [*(keys.kind_abstraction(link(s), link(n)) for n in sk), "abort", f"report/{s}"],
+            [f"sense/{s}", *(keys.kind_path(link(n)) for n in sk), *others, "end", "abort"],
+        )
+    return out
 
 
-def access_control() -> dict[str, Any]:
+def access_control(
+    seekers: int = 1, supporters: int = 1, team: bool | None = None
+) -> dict[str, Any]:
     """Zenoh's ``access_control`` for the world's router: deny by default, one rule set per
     robot, whose subject is its certificate's common name."""
     rules, subjects, policies = [], [], []
-    for role in ("seeker", "supporter"):
-        out = [f"{R}/{k}" for k in PUBLISHES[role]]
-        inp = [f"{R}/{k}" for k in RECEIVES[role]]
-        hello, mine, world = f"{R}/hello/{role}", f"{R}/alive/{role}", f"{R}/alive/world"
-        ids = [f"{role}-{n}" for n in ("put", "learn", "listen", "get", "hello", "live", "watch")]
+    for name, (pub, sub) in robot_keys(seekers, supporters, team).items():
+        role, _, index = name.partition("/")
+        cn = stem(role, int(index or 0))
+        out = [f"{R}/{k}" for k in pub]
+        inp = [f"{R}/{k}" for k in sub]
+        hello, mine, world = f"{R}/hello/{name}", f"{R}/alive/{name}", f"{R}/alive/world"
+        ids = [f"{cn}-{n}" for n in ("put", "learn", "listen", "get", "hello", "live", "watch")]
         rules += [
             _rule(ids[0], "ingress", ["put"], out),
             _rule(ids[1], "egress", ["declare_subscriber"], out),  # it learns who listens
             _rule(ids[2], "ingress", ["declare_subscriber"], inp),
             _rule(ids[3], "egress", ["put"], inp),
             _rule(ids[4], "ingress", ["declare_queryable", "reply"], [hello]),
-            _rule(f"{role}-asked", "egress", ["query"], [hello]),
+            _rule(f"{cn}-asked", "egress", ["query"], [hello]),
             _rule(ids[5], "ingress", ["liveliness_token"], [mine]),
             _rule(
                 ids[6], "ingress", ["declare_liveliness_subscriber", "liveliness_query"], [world]
             ),
-            _rule(f"{role}-sees", "egress", ["liveliness_token", "reply"], [world]),
+            _rule(f"{cn}-sees", "egress", ["liveliness_token", "reply"], [world]),
         ]
-        subjects.append({"id": role, "cert_common_names": [common_name(role)]})
-        policies.append(
-            {"id": role, "rules": [*ids, f"{role}-asked", f"{role}-sees"], "subjects": [role]}
-        )
+        subjects.append({"id": cn, "cert_common_names": [common_name(cn)]})
+        policies.append({"id": cn, "rules": [*ids, f"{cn}-asked", f"{cn}-sees"], "subjects": [cn]})
     return {
         "enabled": True,
         "default_permission": "deny",

@@ -11,7 +11,7 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     from .credentials import create, default_hosts
 
     hosts = args.host or default_hosts()
-    written = create(Path(args.dir), hosts)
+    written = create(Path(args.dir), hosts, args.seekers, args.supporters)
     print(f"credentials in {args.dir}: " + ", ".join(p.name for p in written))
     print(f"  the world's certificate is valid for: {', '.join(hosts)}")
     print("  give each machine ca.pem and its role's .pem and .key; keep ca.key off the robots")
@@ -29,4 +29,13 @@ def register_credentials_command(sub: Any) -> None:
         help="a name or address robots reach the world by (repeatable; default: localhost, "
         "127.0.0.1 and this machine's name)",
     )
+    for role in ("seekers", "supporters"):
+        c.add_argument(
+            f"--{role}",
+            type=int,
+            default=1,
+            choices=range(1, 17),
+            metavar="N",
+            help=f"{role} of the team (1 to 16; one certificate each; default 1)",
+        )
     c.set_defaults(func=cmd_credentials)

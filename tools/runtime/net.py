@@ -165,9 +165,10 @@ def zenoh_config(args: argparse.Namespace, *, router: bool) -> zenoh.Config:
     if creds:
         from pathlib import Path
 
-        from .credentials import secure
+        from .credentials import secure, stem
 
-        secure(conf, Path(creds), "world" if router else str(args.command))
+        me = "world" if router else stem(str(args.command), int(getattr(args, "index", 0)))
+        secure(conf, Path(creds), me, getattr(args, "team", None))
     return conf
 
 
