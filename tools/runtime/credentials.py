@@ -45,6 +45,19 @@ def stem(role: str, index: int = 0) -> str:
     return role if index == 0 else f"{role}-{index}"
 
 
+def robot_stems(seekers: int = 1, supporters: int = 1) -> list[str]:
+    """The world's and every robot's file stem, in the order :func:`create` writes them."""
+    out = ["world"] + [stem("seeker", i) for i in range(seekers)]
+    return out + [stem("supporter", j) for j in range(supporters)]
+
+
+def file_names(seekers: int = 1, supporters: int = 1) -> list[str]:
+    """The files :func:`create` writes: the CA's certificate and key, a pair per robot."""
+    return ["ca.pem", "ca.key"] + [
+        f"{r}.{e}" for r in robot_stems(seekers, supporters) for e in ("pem", "key")
+    ]
+
+
 def create(directory: Path, hosts: list[str], seekers: int = 1, supporters: int = 1) -> list[Path]:
     """Write a CA and one key pair per robot (and the world's) into ``directory``, refusing
     to overwrite."""
@@ -54,9 +67,8 @@ def create(directory: Path, hosts: list[str], seekers: int = 1, supporters: int 
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
     directory.mkdir(parents=True, exist_ok=True)
-    robots = ["world"] + [stem("seeker", i) for i in range(seekers)]
-    robots += [stem("supporter", j) for j in range(supporters)]
-    names = ["ca.pem", "ca.key"] + [f"{r}.{e}" for r in robots for e in ("pem", "key")]
+    robots = robot_stems(seekers, supporters)
+    names = file_names(seekers, supporters)
     taken = [n for n in names if (directory / n).exists()]
     if taken:
         raise NetError(
