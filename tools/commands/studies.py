@@ -152,9 +152,7 @@ def cmd_teams(args: argparse.Namespace) -> int:
         if args.quick:  # short episodes: a check that the table is made, not a result
             base = base.replace(max_steps=40, supporter_route=base.supporter_route[:10])
         sims = 2 if args.quick else args.sims
-        sizes = (
-            SIZES[:2] + SIZES[3:4] if args.quick else _sizes(args.sizes) if args.sizes else SIZES
-        )
+        sizes = SIZES[:2] + SIZES[3:4] if args.quick else chosen
         rows = team_table(base, sims, args.seed, args.jobs or default_jobs(), sizes)
         print(f"{base.name}: {sims} simulations per team size ({time.perf_counter() - t0:.1f} s)")
         print(markdown_team_table(rows, base.name))
