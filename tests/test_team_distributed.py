@@ -115,6 +115,24 @@ def _tools_read_the_team(path: Path, ref: Any) -> None:
             check=False,
         )
         assert out.returncode == 0, out.stdout + out.stderr
+    png = path.with_suffix(".png")
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "render", str(path), "--out", str(png), "--tick", "5"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )  # one panel for the truth, one per Seeker
+    assert out.returncode == 0 and png.stat().st_size > 0, out.stderr
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "cat", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )  # not yet for a team: refused in one line, naming the tools that read one
+    assert out.returncode == 1 and len(out.stderr.splitlines()) == 1, out.stderr
+    assert "a team's recording" in out.stderr and "Traceback" not in out.stderr
     rec = open_recording(path)
     assert verify(rec).messages == sum(r.steps for r in ref.seekers) + ref.messages + sum(
         1

@@ -234,6 +234,23 @@ def _times(args: argparse.Namespace, rec: Recording) -> Any:
     return time_range(args.start, args.end, min((m.log_time for m in rec.messages), default=0))
 
 
+def _render_team(args: argparse.Namespace, rec: Recording) -> int:
+    """A team's run: one PNG of one tick (a panel per Seeker; tools.recording.team_render)."""
+    from .model import OptionError
+    from .team_render import render_team
+
+    if Path(args.out).suffix.lower() != ".png" or args.gif:
+        raise OptionError(
+            f"--out {args.out}: a team's recording is drawn as one FILE.png (one tick, --tick T); "
+            "frames and animations are for a pair's only so far"
+        )
+    if Path(args.out).exists() and not args.force:
+        raise OptionError(f"--out {args.out} exists; choose another file or give --force")
+    path, tick = render_team(rec, args.out, args.tick, args.dpi)
+    print(f"{path}: tick {tick}")
+    return EXIT_OK
+
+
 @_guarded("cat")
 def cmd_cat(args: argparse.Namespace) -> int:
     _check_times(args)
@@ -283,6 +300,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .render import render  # matplotlib: only this command imports it
 
     rec = open_recording(args.recording)
+    if rec.config.team:
+        return _render_team(args, rec)
     res = render(
         rec, args.out, args.tick, args.gif, args.dpi, args.force, _bar(args, "tick", "render")
     )

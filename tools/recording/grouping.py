@@ -24,7 +24,7 @@ from protocol.errors import ProtocolError
 from protocol.link import SeekerModel
 from protocol.messages import decode_path
 
-from .model import Fault, Msg, Recording, Run, Tick
+from .model import Fault, Msg, Recording, RecordingError, Run, Tick
 
 ROLES = ("seeker", "supporter")
 RUN_KEYS = ("path", "abstraction", "move", "end", "abort")
@@ -253,7 +253,16 @@ class _Grouper:
 
 
 def ticks(rec: Recording) -> Run:
-    """Group the lockstep messages by tick (module docstring); never raises on a message."""
+    """Group the lockstep messages by tick (module docstring); never raises on a message.
+
+    A team's recording is not grouped here (its ticks hold a message per robot and per link):
+    :class:`RecordingError` names the tools that read one (``tools.recording.team``)."""
+    if rec.config.team:
+        raise RecordingError(
+            f"{rec.path} is a team's recording ({len(rec.config.seekers)} Seekers, "
+            f"{rec.config.supporters} Supporters); this tool reads a pair's only so far: use "
+            f"`commap info`, `commap doctor`, `commap replay --verify` or `commap cat --raw`"
+        )
     g = _Grouper(rec)
     for m in rec.messages:
         if m.index in rec.faults:  # a Hello left out at opening, or left out by an earlier call
