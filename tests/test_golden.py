@@ -26,7 +26,7 @@ from protocol.codebook import (
     load_codebook,
     with_nothing,
 )
-from protocol.config import RunConfig
+from protocol.config import RunConfig, SeekerSpec
 from protocol.errors import DecodeError
 from protocol.messages import (
     MAX_PATH_MOVES,
@@ -84,6 +84,12 @@ def test_the_cases_cover_the_protocol() -> None:
     route = control.decode(payload(CASES["sim_hello_route"]))
     assert isinstance(route, control.Hello) and route.config.method == "route"
     assert route.config.walls == "paper" and route.config.codebook.templates[-1].blocks == ()
+    team = control.decode(payload(CASES["sim_hello_team"]))
+    assert isinstance(team, control.Hello) and team.role == "supporter/1" and team.config.team
+    assert [s.start for s in team.config.seekers] == [(1, 1), (10, 1)]
+    assert team.config.routes[1] == ((8, 2), (8, 3), (8, 4))
+    # a pair's hello has neither team field: its bytes are those of a hello before teams
+    assert "more_seekers" not in CASES["sim_hello"]["expected"]["config"]
 
 
 @pytest.mark.parametrize("name", _of("abstraction") + _of("cells"))
@@ -154,6 +160,13 @@ def _message(doc: dict[str, Any]) -> control.SimMessage:
             sigma=c["sigma"], n_m=c["n_m"], lambda0=c["lambda0"],
             codebook=codebook_from_dict(c["codebook"]),
             walls=c.get("walls", "measured"), method=c.get("method", "paper"),
+            more_seekers=tuple(
+                SeekerSpec(tuple(s["start"]), tuple(s["goal"]), s["window"])
+                for s in c.get("more_seekers", [])
+            ),
+            more_routes=tuple(
+                tuple(tuple(p) for p in r) for r in c.get("more_routes", [])
+            ),
         )  # fmt: skip
         return control.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":

@@ -27,7 +27,7 @@ import numpy as np
 from protocol import control
 from protocol.bits import BitWriter
 from protocol.codebook import Codebook, full_resolution, load_codebook, with_nothing
-from protocol.config import RunConfig
+from protocol.config import RunConfig, SeekerSpec
 from protocol.messages import (
     MAX_PATH_MOVES,
     Abstraction,
@@ -346,6 +346,20 @@ def cases() -> list[dict[str, Any]]:
                     codebook=with_nothing(load_codebook("default")),
                     walls="paper",
                     method="route",
+                ),
+            ),
+        ),
+        sim_case(
+            "sim_hello_team",
+            "hello to supporter/1 of a team of 2 Seekers and 2 Supporters (docs/protocol.md §14):"
+            " the optional more_seekers and more_routes fields",
+            control.Hello(
+                "run-0",
+                "supporter/1",
+                dataclasses.replace(
+                    hello_config(),
+                    more_seekers=(SeekerSpec((10, 1), (1, 10), 5),),
+                    more_routes=(((8, 2), (8, 3), (8, 4)),),
                 ),
             ),
         ),
