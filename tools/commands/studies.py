@@ -153,7 +153,13 @@ def cmd_teams(args: argparse.Namespace) -> int:
             base = base.replace(max_steps=40, supporter_route=base.supporter_route[:10])
         sims = 2 if args.quick else args.sims
         sizes = SIZES[:2] + SIZES[3:4] if args.quick else chosen
-        rows = team_table(base, sims, args.seed, args.jobs or default_jobs(), sizes)
+
+        def done(row: dict[str, Any]) -> None:  # a long table: each row as it is made
+            print(
+                f"  K={row['K']} M={row['M']} done ({time.perf_counter() - t0:.0f} s)", flush=True
+            )
+
+        rows = team_table(base, sims, args.seed, args.jobs or default_jobs(), sizes, done)
         print(f"{base.name}: {sims} simulations per team size ({time.perf_counter() - t0:.1f} s)")
         print(markdown_team_table(rows, base.name))
         out[base.name] = rows

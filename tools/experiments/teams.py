@@ -8,6 +8,7 @@ episodes and changes nothing else. U has no Supporter: its column is the same fo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -40,9 +41,11 @@ def team_table(
     seed: int = 0,
     jobs: int = 1,
     sizes: tuple[tuple[int, int], ...] = SIZES,
+    done: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Per team size: each framework's r_time, r_oracle, failures, reached, and the bits (per
-    simulation in total, and per link) over the same ``sims`` simulations."""
+    simulation in total, and per link) over the same ``sims`` simulations; ``done`` is called
+    with each row as soon as it is complete."""
     rows = []
     for k, m in sizes:
         results = run_experiment(with_team(base, k, m), sims, seed, jobs)
@@ -61,6 +64,8 @@ def team_table(
             }
         row["AS"]["r_bits"] = tb["frameworks"]["AS"]["r_bits"]
         rows.append(row)
+        if done is not None:
+            done(row)
     return rows
 
 
