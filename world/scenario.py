@@ -24,7 +24,8 @@ from .errors import ScenarioError
 from .routes import family_route, route_from_moves
 
 Cell = tuple[int, int]
-BUILTIN = ("realistic", "maze", "team")
+BUILTIN = ("realistic", "maze")  # the paper's two experiments (the map suite starts with them)
+BUILTIN_TEAMS = ("team",)  # a team to run and watch: world/data/team.toml
 MAX_STEPS_LIMIT = 1_000_000
 VARY_CHOICES = ("none", "supporter_start", "seeker_endpoints", "scen")
 # The keys of [map]; any other key is a generator option (see world/realistic.py, world/maps.maze).
@@ -429,13 +430,14 @@ def validate(scen: Scenario, shape: tuple[int, int]) -> None:
 
 def load_scenario(source: str | Path) -> Scenario:
     """A built-in scenario by name (``realistic``, ``maze``) or a TOML file."""
-    if str(source) in BUILTIN:
+    if str(source) in (*BUILTIN, *BUILTIN_TEAMS):
         text = resources.files("world").joinpath(f"data/{source}.toml").read_text()
         return scenario_from_dict(tomllib.loads(text), str(source))
     path = Path(source)
     if not path.is_file():
         raise ScenarioError(
-            f"scenario {str(source)!r} is neither a built-in ({', '.join(BUILTIN)}) nor a file"
+            f"scenario {str(source)!r} is neither a built-in ({', '.join((*BUILTIN, *BUILTIN_TEAMS))}) "
+            "nor a file"
         )
     try:
         doc = tomllib.loads(path.read_text())
