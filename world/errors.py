@@ -27,6 +27,15 @@ class RecordingFailed(WorldError):
     """The recording cannot be created or written (a directory, no permission, a full disk)."""
 
 
-class DuplicateRobot(JoinTimeout):
+class JoinFailed(JoinTimeout):
+    """A robot cannot join, known before the join timeout: it went away after answering the
+    hello, or two robots of one role answered (robots without ``--run-id`` on a shared router)."""
+
+
+class RunAborted(PeerLost):
+    """A robot aborted the run: every process has its Abort already (the world adds none)."""
+
+
+class DuplicateRobot(JoinFailed):
     """Two robots answered as the same robot of a team (the same role and index); the run does
     not start (exit code 1, as for a robot that does not join)."""

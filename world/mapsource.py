@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from . import maps
+from . import bounds, maps
 from .errors import MapError, ScenarioError
 from .reach import components
 from .realistic import realistic
@@ -107,7 +107,13 @@ def _build(spec: object) -> LoadedMap:
     if options:
         raise MapError(f"map: options {sorted(options)} only apply to generators")
     path = Path(str(file))
-    if not path.exists():
+    try:
+        there = path.exists()
+    except OSError as exn:  # a name too long for the file system, a loop of links
+        raise ScenarioError(
+            f"map.file {str(path)[:80]!r}: not a usable path ({exn.strerror}); check it"
+        ) from None
+    if not there:
         raise ScenarioError(
             f"map.file {str(path)!r} does not exist; check the path (relative to the scenario file)"
         )
@@ -126,9 +132,14 @@ def _build(spec: object) -> LoadedMap:
     notes: tuple[str, ...] = ()
     if size is not None:
         target = size if isinstance(size, int) else (int(size[0]), int(size[1]))
+        if isinstance(target, int):
+            bounds.check_run_shape(f"{path}: map.size", target, 1)
+        else:
+            bounds.check_run_shape(f"{path}: map.size", *target)
         method = str(getattr(spec, "resample", "mean"))
         grid = maps.resample(fine, target, method)
         notes = _drivable_note(path, fine, grid, method)
+    bounds.check_run_shape(f"{path} (after map.crop and map.size)", *grid.shape)
     shape = (int(raw.shape[0]), int(raw.shape[1]))
     return LoadedMap(np.asarray(grid, dtype=np.float64), box, shape, notes)
 
@@ -144,6 +155,9 @@ def _generate(generator: str, size: object, seed: int, options: dict[str, object
         shape = (size, size)
     else:
         shape = (int(size[0]), int(size[1]))  # type: ignore[index]
+    # before anything is allocated: the size, and the options' names, kinds and ranges
+    bounds.check_run_shape(f"map.size {list(shape)}", *shape)
+    bounds.check_generator_options(generator, options)
     try:
         if generator == "realistic":
             return realistic(seed, shape, **options)  # type: ignore[arg-type]

@@ -29,7 +29,7 @@ from protocol.errors import DecodeError
 from protocol.link import Received
 from protocol.messages import Path as PathMsg
 
-from .mcapio import McapFileError, Scan, scan
+from .mcapio import McapFileError, Scan, excerpt, plain, scan
 from .selection import FILTER_METADATA
 
 PROFILE = "commap"
@@ -60,8 +60,32 @@ class Msg:
     offset: int  # byte offset of its record
 
 
+class FaultLog:
+    """What the tools left out of a run, by message index (or (tick, key) for a message a tick
+    lacks): a :class:`Recording`, or a live run's messages (``tools.recording.views.LiveRun``).
+    Subclasses are dataclasses with ``run_id``, ``config`` and ``faults``."""
+
+    run_id: str
+    config: RunConfig
+    faults: dict[int | tuple[int, str], Fault]
+
+    def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
+        """Leave ``m`` out of the run and remember why (once: the command reports it)."""
+        return self.faults.setdefault(m.index, Fault(m, tick, what))
+
+    def gap(self, tick: int, key: str, what: str) -> Fault:
+        """Remember that tick ``tick`` lacks its message on ``key``."""
+        return self.faults.setdefault((tick, key), Fault(None, tick, what, key))
+
+    def problems(self) -> list[Fault]:
+        """Every fault met so far: the messages left out in file order, then the gaps."""
+        msgs = sorted((k, f) for k, f in self.faults.items() if isinstance(k, int))
+        gaps = sorted((k, f) for k, f in self.faults.items() if not isinstance(k, int))
+        return [f for _, f in msgs] + [f for _, f in gaps]
+
+
 @dataclass
-class Recording:
+class Recording(FaultLog):
     path: Path
     scan: Scan
     run_id: str
@@ -97,20 +121,6 @@ class Recording:
                 "from tick 0; give it the source recording, or a copy made with `commap filter "
                 "--ticks 0:B` (whole ticks from 0, every topic)"
             )
-
-    def fault(self, m: Msg, tick: int | None, what: str) -> Fault:
-        """Leave ``m`` out of the run and remember why (once: the command reports it)."""
-        return self.faults.setdefault(m.index, Fault(m, tick, what))
-
-    def gap(self, tick: int, key: str, what: str) -> Fault:
-        """Remember that tick ``tick`` lacks its message on ``key``."""
-        return self.faults.setdefault((tick, key), Fault(None, tick, what, key))
-
-    def problems(self) -> list[Fault]:
-        """Every fault met so far: the messages left out in file order, then the gaps."""
-        msgs = sorted((k, f) for k, f in self.faults.items() if isinstance(k, int))
-        gaps = sorted((k, f) for k, f in self.faults.items() if not isinstance(k, int))
-        return [f for _, f in msgs] + [f for _, f in gaps]
 
     @property
     def complete(self) -> bool:
@@ -153,7 +163,7 @@ def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | No
     meta = {m.name: dict(m.metadata) for m in sc.of(Metadata)}
     if "commap" not in meta:
         raise RecordingError(
-            f"{path}: no 'commap' metadata record (profile {sc.header.profile!r}); this is not a "
+            f"{path}: no 'commap' metadata record (profile {excerpt(sc.header.profile)}); this is not a "
             f"commap recording: {RE_RECORD}"
         )
     return meta["commap"], meta.get("summary")
@@ -162,10 +172,11 @@ def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | No
 def _check_version(meta: dict[str, str], path: Path) -> None:
     got = meta.get("protocol_version", "?")
     if got != str(control.PROTOCOL_VERSION):
+        version = plain(meta.get("commap", "?"), 24)
         raise RecordingError(
-            f"{path}: metadata 'commap' says protocol version {got}, this commap speaks "
-            f"{control.PROTOCOL_VERSION}; read it with the commap that wrote it "
-            f"(version {meta.get('commap', '?')}: pip install commap=={meta.get('commap', '?')})"
+            f"{path}: metadata 'commap' says protocol version {plain(got, 24)}, this commap "
+            f"speaks {control.PROTOCOL_VERSION}; read it with the commap that wrote it "
+            f"(version {version}: pip install commap=={version})"
         )
 
 
