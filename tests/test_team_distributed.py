@@ -163,8 +163,9 @@ def test_two_robots_answering_as_one_are_refused(procs: Procs, team: Path, tmp_p
 
 def test_an_index_the_world_does_not_expect(procs: Procs, team: Path, tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    procs.start("stray", "supporter", "--connect", endpoint, "--index", "7", "--join-timeout", "3")
-    _world(procs, team, endpoint, tmp_path, "--join-timeout", "3")
+    _world(procs, team, endpoint, tmp_path, "--join-timeout", "20")
+    time.sleep(3.0)  # the world listens: the stray reaches it, and no hello is for it
+    procs.start("stray", "supporter", "--connect", endpoint, "--index", "7", "--join-timeout", "5")
     code, out = procs.wait("stray", timeout=60)
     assert code == 1 and "has a supporter 7" in out and "Traceback" not in out, out
     code, out = procs.wait("world", timeout=60)
