@@ -153,7 +153,7 @@ def test_two_robots_answering_as_one_are_refused(procs: Procs, team: Path, tmp_p
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     for name in ("a", "b"):
         procs.start(name, "seeker", "--connect", endpoint, "--index", "1", "--peer-timeout", "5")
-    time.sleep(5.0)  # both are up before the world's first hello (a later twin is not seen)
+    time.sleep(8.0)  # both are up before the world's first hello (a later twin is not seen)
     _world(procs, team, endpoint, tmp_path, "--join-timeout", "20")
     code, out = procs.wait("world", timeout=120)
     assert code == 1, out
