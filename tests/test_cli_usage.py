@@ -49,7 +49,11 @@ CASES: dict[str, list[list[str]]] = {
         ["world", "--record", "{taken}"],
         ["world", "--foxglove", "x:y"],
     ],
-    "seeker": [["seeker", "--join-timeout", "0"], ["seeker", "--cpu-latency", "x"]],
+    "seeker": [
+        ["seeker", "--join-timeout", "0"],
+        ["seeker", "--cpu-latency", "x"],
+        ["seeker", "--index", "99"],
+    ],
     "supporter": [["supporter", "--peer-timeout", "-1"]],
     "demo": [["demo", "--timeout", "0"], ["demo", "--mode", "x"], ["demo", "--cpu-latency", "-1"]],
     "credentials": [["credentials", "{dir}/creds"]],
@@ -62,6 +66,11 @@ CASES: dict[str, list[list[str]]] = {
     ],
     "sweep": [["sweep", "--lambdas", "0,abc"], ["sweep", "--lambdas", "0", "--json", "{taken}"]],
     "suite": [["suite", "--frameworks", "FI,U"], ["suite", "--json", "{taken}"]],
+    "teams": [
+        ["teams", "--sims", "0"],
+        ["teams", "--sizes", "2y1"],
+        ["teams", "--json", "{taken}"],
+    ],
     "seeds": [
         ["seeds", "--seeds", "9-3"],
         ["seeds", "--seeds", "x"],

@@ -31,7 +31,7 @@ import zenoh
 
 from protocol import keys
 
-from .errors import JoinFailed, JoinTimeout
+from .errors import DuplicateRobot, JoinFailed, JoinTimeout
 
 log = logging.getLogger(__name__)
 REPEAT_S = 2.0  # a robot that answered gets the hello again this often until it is alive
@@ -94,6 +94,11 @@ class Joining:
                     oks += 1
                 elif reply.err is not None:
                     self._refused(seat.role, reply.err.payload.to_bytes())
+            if oks > 1 and "/" in seat.role:  # a team's robot (docs/protocol.md §14)
+                raise DuplicateRobot(
+                    f"{oks} robots answered as {seat.role} of run {self.run}: start each robot of "
+                    "the team once, with its own --index (and --run-id on a shared router)"
+                )
             if oks > 1:
                 raise JoinFailed(
                     f"{oks} {seat.role}s answered the hello of run {self.run}: robots started "
@@ -160,7 +165,8 @@ class Joining:
                     f"{', '.join(never)} did not join run {self.run!r} within "
                     f"{join_timeout_s:.0f} s; start "
                     + " and ".join(
-                        f"`commap {m} --connect <this world's endpoint>`" for m in never
+                        f"`commap {m.replace('/', ' --index ')} --connect <this world's endpoint>`"
+                        for m in never
                     ),
                 )
             lines += [

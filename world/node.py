@@ -45,9 +45,8 @@ from protocol.errors import DecodeError
 from .episode import (
     Episode,
     Exchange,
-    PairRobots,
     Window,
-    fi_equivalent_bits,
+    fi_team_bits,
     lockstep,
     run_config,
 )
@@ -96,7 +95,7 @@ def _on_sample(inbox: _Inbox) -> Callable[[zenoh.Sample], None]:
     return put
 
 
-class ZenohRobots(PairRobots):
+class ZenohRobots:
     """The :class:`world.episode.Robots` of a distributed run."""
 
     def __init__(
@@ -118,9 +117,20 @@ class ZenohRobots(PairRobots):
             pace_s,
         )
         self.peer_timeout_s = peer_timeout_s
-        self.sensed_ahead = -1  # the tick whose Supporter Sense is already out
-        self.ahead = b""  # its bytes
-        self.roles = ("seeker",) if cfg.mode == "u" else ("seeker", "supporter")
+        team = cfg.team
+        self.seekers = [keys.robot("seeker", i, team) for i in range(len(cfg.seekers))]
+        self.supporters = [keys.robot("supporter", j, team) for j in range(cfg.supporters)]
+        self.roles = (*self.seekers, *self.supporters)  # every robot's name
+        link = (lambda name: name) if team else (lambda name: None)
+        self.path_keys = {i: keys.path(run_id, link(n)) for i, n in enumerate(self.seekers)}
+        self.move_keys = {i: keys.move(run_id, link(n)) for i, n in enumerate(self.seekers)}
+        self.link_keys = {
+            (j, i): keys.abstraction(run_id, link(sup), link(sk))
+            for j, sup in enumerate(self.supporters)
+            for i, sk in enumerate(self.seekers)
+        }
+        self.sensed_ahead: dict[int, int] = {}  # Supporter -> the tick whose Sense is out
+        self.ahead: dict[int, bytes] = {}  # its bytes
         self.inbox = _Inbox()
         self.alive: set[str] = set()
         self.gone: dict[str, tuple[float, int]] = {}  # role -> (since, tick) while away
@@ -137,24 +147,30 @@ class ZenohRobots(PairRobots):
             + [keys.end(run_id), keys.abort(run_id)]
         }
         listen = [
-            keys.path(run_id),
-            keys.abstraction(run_id),
-            keys.move(run_id),
+            *self.path_keys.values(),
+            *self.link_keys.values(),
+            *self.move_keys.values(),
             keys.abort(run_id),
         ]
         listen += [keys.report(run_id, r) for r in self.roles]
         self._subs = [session.declare_subscriber(k, _on_sample(self.inbox)) for k in listen]
         self._live = session.liveliness().declare_subscriber(
-            f"{keys.ROOT}/{run_id}/alive/*", self._on_liveliness, history=True
+            f"{keys.ROOT}/{run_id}/alive/**", self._on_liveliness, history=True
         )
+        # who sends what (the robot a missing message waits on)
+        self._owner = {k: self.seekers[i] for i, k in self.path_keys.items()}
+        self._owner |= {k: self.seekers[i] for i, k in self.move_keys.items()}
+        self._owner |= {k: self.supporters[j] for (j, _), k in self.link_keys.items()}
+
         self._joined = session.liveliness().declare_subscriber(
-            f"{keys.ROOT}/{run_id}/joined/*", self._on_liveliness, history=True
+            f"{keys.ROOT}/{run_id}/joined/**", self._on_liveliness, history=True
         )
         self.joining = Joining(run_id, self.roles, peer_timeout_s)
         self.heard_from: dict[str, float] = {}  # role -> its last message (or the start)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        what, role = str(sample.key_expr).rsplit("/", 2)[-2:]
+        rest = str(sample.key_expr).removeprefix(f"{keys.ROOT}/{self.run}/")
+        what, _, role = rest.partition("/")  # alive/seeker/1: a team's robot name has a /
         kind = "+" if sample.kind == zenoh.SampleKind.PUT else "-"
         self.inbox.put(f"{'liveliness' if what == 'alive' else what}{kind}", role.encode())
 
@@ -242,7 +258,7 @@ class ZenohRobots(PairRobots):
     def _heard(self, key: str) -> None:
         """A message on ``key`` is its sender's sign of life (repeats too)."""
         suffix = key.split("/", 2)[-1]
-        role = self._NEEDS.get(suffix) or suffix.removeprefix("report/")
+        role = self._owner.get(key) or suffix.removeprefix("report/")
         if role in self.roles:
             self.heard_from[role] = time.monotonic()
 
@@ -276,16 +292,13 @@ class ZenohRobots(PairRobots):
 
     # ---- the lockstep exchange -----------------------------------------------------------
 
-    _NEEDS = {"path": "seeker", "abstraction": "supporter", "move": "seeker"}
-    _ORDER = ("path", "abstraction", "move")
-
     def _repeat(self, key: str, payload: bytes, tag: int | None, got: dict[str, bytes]) -> bool:
         """True for a message that came again after an outage: one of an earlier tick (a Move
         names its tick, paths and abstractions are tagged), or this tick's a second time."""
-        suffix = key.rsplit("/", 1)[-1]
-        if suffix not in self._NEEDS:
+        kind = keys.kind_of(key)
+        if key not in self._owner:
             return False
-        if suffix == "move":
+        if kind == "move":
             try:
                 mv = control.decode(payload)
             except DecodeError:
@@ -303,15 +316,29 @@ class ZenohRobots(PairRobots):
             return True
         return False
 
-    def _wait(self, want: set[str], ahead: Window | None) -> dict[str, bytes]:
+    def _needed(self, missing: set[str]) -> set[str]:
+        """The robots the tick waits on: per Seeker, the first of its chain path → the
+        abstractions → move that is missing (whoever owes it)."""
+        needed = set()
+        for i in self.move_keys:
+            chain = [[self.path_keys[i]], [k for (_, s), k in self.link_keys.items() if s == i]]
+            chain.append([self.move_keys[i]])
+            for step in chain:
+                owed = [k for k in step if k in missing]
+                if owed:
+                    needed |= {self._owner[k] for k in owed}
+                    break
+        return needed
+
+    def _wait(self, want: set[str], ahead: dict[int, Window]) -> dict[str, bytes]:
         got: dict[str, bytes] = {}
         resent = time.monotonic()
+        owed = {
+            j: {k for (s, _), k in self.link_keys.items() if s == j and k in want} for j in ahead
+        }
         while want - set(got):
-            # who owes the next message of the chain path -> abstraction -> move
-            missing = [k for k in self._ORDER if f"{keys.ROOT}/{self.run}/{k}" in want - set(got)]
-            needed = {self._NEEDS[missing[0]]}
             now = time.monotonic()
-            self._check_peers(needed, now)
+            self._check_peers(self._needed(want - set(got)), now)
             if self.back or now - resent > RESEND_S:
                 self.back, resent = False, now
                 self._resend()
@@ -331,57 +358,73 @@ class ZenohRobots(PairRobots):
                     f"tick {self.tick}: unexpected message on {key} ({len(payload)} bytes)"
                 )
             got[key] = payload
-            if key == keys.abstraction(self.run) and ahead is not None:
-                self._sense_ahead(ahead)
+            for j, mine in owed.items():
+                if key in mine and mine <= set(got):
+                    self._sense_ahead(j, ahead[j])
         return got
 
-    def _sense_ahead(self, ahead: Window) -> None:
-        """Send the Supporter its Sense of the next tick now that it has answered this one.
+    def _sense_ahead(self, j: int, ahead: Window) -> None:
+        """Send Supporter ``j`` its Sense of the next tick now that it has answered this one.
 
-        Its window depends on its route alone, so sending it now instead of after the Seeker's
-        move changes no result, and gives the Supporter the Seeker's decode, move and planning
+        Its window depends on its route alone, so sending it now instead of after the Seekers'
+        moves changes no result, and gives the Supporter the Seekers' decode, move and planning
         time to speculate on the next tick (``SupporterAgent.speculate``). The loop offers it
         only for a tick that surely comes (:func:`world.episode.sense_ahead`).
         """
         nxt = self.tick + 1
         sense = control.encode(control.Sense(nxt, ahead.pos, tuple(ahead.values)))
-        self._publish(keys.sense(self.run, "supporter"), sense)
-        self.sensed_ahead, self.ahead = nxt, sense
+        self._publish(keys.sense(self.run, self.supporters[j]), sense)
+        self.sensed_ahead[j], self.ahead[j] = nxt, sense
 
-    def pair_step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+    def step(
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window],
     ) -> Exchange:
         t0 = time.monotonic()
         self.tick = tick
         if t0 >= self._status_at:
             self._status_at = t0 + STATUS_PERIOD_S
             log.info("run %s: tick %d", self.run, tick)
-        mine = keys.sense(self.run, "seeker")
-        self.senses = {mine: control.encode(control.Sense(tick, seeker.pos, tuple(seeker.values)))}
-        self._publish(mine, self.senses[mine])
-        want = {keys.move(self.run)}
-        if supporter is not None:
-            theirs = keys.sense(self.run, "supporter")
-            if self.sensed_ahead != tick:
-                sense = control.encode(control.Sense(tick, supporter.pos, tuple(supporter.values)))
-                self._publish(theirs, sense)
+        self.senses = {}
+        want: set[str] = set()
+        for i, w in sorted(seekers.items()):
+            key = keys.sense(self.run, self.seekers[i])
+            self.senses[key] = control.encode(control.Sense(tick, w.pos, tuple(w.values)))
+            self._publish(key, self.senses[key])
+            want.add(self.move_keys[i])
+        for j, w in sorted(supporters.items()):
+            key = keys.sense(self.run, self.supporters[j])
+            if self.sensed_ahead.get(j) != tick:
+                sense = control.encode(control.Sense(tick, w.pos, tuple(w.values)))
+                self._publish(key, sense)
             else:
-                sense = self.ahead
-            self.senses[theirs] = sense
-            want |= {keys.path(self.run), keys.abstraction(self.run)}
+                sense = self.ahead[j]
+            self.senses[key] = sense
+            want |= {self.link_keys[(j, i)] for i in seekers}
+        if supporters:
+            want |= {self.path_keys[i] for i in seekers}
         got = self._wait(want, ahead)
-        try:
-            mv = control.decode(got[keys.move(self.run)])
-        except DecodeError as exn:
-            raise DecodeError(f"tick {tick}: {keys.move(self.run)}: {exn}") from None
-        if not isinstance(mv, control.Move) or mv.tick != tick:
-            raise DecodeError(
-                f"tick {tick}: expected the Move of tick {tick} on {keys.move(self.run)}, got {mv}"
-            )
+        moves = {}
+        for i in sorted(seekers):
+            key = self.move_keys[i]
+            try:
+                mv = control.decode(got[key])
+            except DecodeError as exn:
+                raise DecodeError(f"tick {tick}: {key}: {exn}") from None
+            if not isinstance(mv, control.Move) or mv.tick != tick:
+                raise DecodeError(
+                    f"tick {tick}: expected the Move of tick {tick} on {key}, got {mv}"
+                )
+            moves[i] = mv.move
         if self.pace_s > 0:
             time.sleep(max(0.0, self.pace_s - (time.monotonic() - t0)))
-        return Exchange.of_pair(
-            got.get(keys.path(self.run)), got.get(keys.abstraction(self.run)), mv.move
+        return Exchange(
+            {i: got[k] for i, k in self.path_keys.items() if k in got},
+            {link: got[k] for link, k in self.link_keys.items() if k in got},
+            moves,
         )
 
     def finish(self, ep: Episode) -> dict[str, dict[str, int]]:
@@ -445,6 +488,14 @@ def summary_metadata(ep: Episode, reports: dict[str, dict[str, int]]) -> dict[st
         "path_bytes": ep.path_bytes,
         "messages": ep.messages,
     }
+    if len(ep.seekers) > 1 or len(ep.links) > 1:  # a team: each robot's and each link's part
+        for i, r in enumerate(ep.seekers):
+            out |= {f"seeker/{i}.{k}": getattr(r, k) for k in ("reached", "steps", "cost")}
+        for (j, i), link in sorted(ep.links.items()):
+            name = f"supporter/{j}->seeker/{i}"
+            out |= {
+                f"{name}.{k}": getattr(link, k) for k in ("paper_bits", "payload_bytes", "messages")
+            }
     for role, tcp in reports.items():
         for k, v in tcp.items():
             out[f"tcp.{role}.{k}"] = v
@@ -511,7 +562,7 @@ def serve_world(
                 raise
             finally:
                 token.undeclare()
-            fi_bits = fi_equivalent_bits(cfg, ep.trail, ep.messages)
+            fi_bits = fi_team_bits(cfg, ep)
             if rec:
                 rec.add_metadata(
                     "summary",

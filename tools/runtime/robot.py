@@ -117,29 +117,36 @@ def run_robot(
     join_timeout_s: float,
     peer_timeout_s: float = DEFAULT_PEER_TIMEOUT_S,
     warm: kernels.Warmup | None = None,
+    index: int = 0,
 ) -> int:
-    """Serve one run as ``role``; returns the process exit code (raises NetError at start-up).
+    """Serve one run as robot ``index`` of ``role``; returns the process exit code (raises
+    NetError at start-up).
 
     ``warm`` is the role's kernels loading since the process started (:mod:`.kernels`); the
-    robot waits for it after it has answered the hello, before it makes its node."""
+    robot waits for it after it has answered the hello, before it makes its node. Robot 0
+    answers the Hello of a pair (``hello/<role>``) and of a team (``hello/<role>/0``); robot
+    I > 0 only a team's (``hello/<role>/I``). The Hello names the robot it is for, so the name
+    the robot then uses everywhere (keys, reports, its tokens) is the world's."""
     warm = warm or kernels.start(role)
     events: queue.Queue[tuple[str, object]] = queue.Queue()
     inbox = Inbox(events)
-    greeter = Greeter(role, run_id, events, _say)
+    names = (role, f"{role}/0") if index == 0 else (f"{role}/{index}",)
+    greeter = Greeter(role, run_id, events, _say, names)
     deadline = time.monotonic() + join_timeout_s
     session = connect_client(conf, role, endpoint, join_timeout_s)
     undeclare: list[Any] = []
     code = EXIT_ERROR
     try:
-        queryable = session.declare_queryable(greeter.selector, greeter.on_query)
+        queryables = [session.declare_queryable(s, greeter.on_query) for s in greeter.selectors]
         aborts = session.declare_subscriber(keys.abort(run_id or "*"), greeter.on_abort)
-        undeclare += [aborts, queryable]
+        undeclare += [aborts, *queryables]
         try:
             kind, first = events.get(timeout=max(0.1, deadline - time.monotonic()))
         except queue.Empty:
             _say(
                 f"commap {role}: no world said hello within {join_timeout_s:.0f} s; start "
                 f"`commap world` (with --listen {endpoint}) or check --connect and --run-id"
+                + (f" (and that the world's scenario has a {role} {index})" if index else "")
             )
             return EXIT_ERROR
         run = str(greeter.run)
@@ -148,6 +155,7 @@ def run_robot(
             code = EXIT_PEER_LOST
             return code
         assert isinstance(first, control.Hello)
+        role = first.role  # the robot's name in this run (seeker/1 in a team)
         undeclare.append(session.liveliness().declare_token(keys.joined(run, role)))
         log.info("joined run %s (mode %s)", run, first.config.mode.upper())
         if (why := bit_identity_warning()) is not None:
@@ -231,7 +239,7 @@ def _run(
         else:
             pubs[key].put(payload, attachment=keys.tick_tag(tick))
 
-    for suffix in ("abort", f"report/{role}", *("path", "abstraction", "move")):
+    for suffix in ("abort", f"report/{role}", *getattr(node, "outputs", ())):
         key = f"{keys.ROOT}/{run}/{suffix}"
         pubs[key] = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     events = inbox.events
