@@ -130,7 +130,7 @@ def make_recording(path: Path, scen: Scenario, mode: str = "as") -> tuple[Episod
     reports = {r: REPORTS[r] for r in roles}
     for role in roles:
         rec.record(keys.report(RUN, role), control.encode(control.Report(role, reports[role])))
-    fi = fi_equivalent_bits(cfg, ep.trail, ep.messages, ep.supporter_trail)
+    fi = fi_equivalent_bits(cfg, ep.trail, ep.messages, supporter=ep.supporter_trail)
     rec.add_metadata("summary", {**summary_metadata(ep, reports), "fi_equivalent_bits": fi})
     rec.finish()
     return ep, fi

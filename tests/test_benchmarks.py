@@ -30,6 +30,7 @@ BENCHMARKS: list[tuple[str, tuple[str, ...], str]] = [
     ("route_step.py", (), r"route [0-9.]+ ms per step: [0-9.]+x.*guarded [0-9.]+ ms per step"),
     ("scout_step.py", (), r"fixed route [0-9.]+ ms, scout route [0-9.]+ ms per step: [0-9.]+x"),
     ("suite.py", (), r"suite: \d+ scenarios, \d+ simulations each"),
+    ("team_tick.py", (), r"(?s)in-process:\s+K=1: .*K=3: .*distributed:\s+K=1: .*K=3: "),
     (
         "first_run.py",
         (),

@@ -26,7 +26,7 @@ from protocol.codebook import (
     load_codebook,
     with_nothing,
 )
-from protocol.config import RunConfig
+from protocol.config import RunConfig, SeekerSpec
 from protocol.errors import DecodeError
 from protocol.messages import (
     MAX_PATH_MOVES,
@@ -90,6 +90,12 @@ def test_the_cases_cover_the_protocol() -> None:
         2,
     )
     assert "route" not in CASES["sim_hello"]["expected"]["config"]  # a fixed Hello keeps its bytes
+    team = control.decode(payload(CASES["sim_hello_team"]))
+    assert isinstance(team, control.Hello) and team.role == "supporter/1" and team.config.team
+    assert [s.start for s in team.config.seekers] == [(1, 1), (10, 1)]
+    assert team.config.routes[1] == ((8, 2), (8, 3), (8, 4))
+    # a pair's hello has neither team field: its bytes are those of a hello before teams
+    assert "more_seekers" not in CASES["sim_hello"]["expected"]["config"]
 
 
 @pytest.mark.parametrize("name", _of("abstraction") + _of("cells"))
@@ -161,6 +167,13 @@ def _message(doc: dict[str, Any]) -> control.SimMessage:
             codebook=codebook_from_dict(c["codebook"]),
             walls=c.get("walls", "measured"), method=c.get("method", "paper"),
             route=c.get("route", "fixed"), speed=c.get("speed", 1),
+            more_seekers=tuple(
+                SeekerSpec(tuple(s["start"]), tuple(s["goal"]), s["window"])
+                for s in c.get("more_seekers", [])
+            ),
+            more_routes=tuple(
+                tuple(tuple(p) for p in r) for r in c.get("more_routes", [])
+            ),
         )  # fmt: skip
         return control.Hello(doc["run"], doc["role"], cfg, doc["v"])
     if kind == "sense":

@@ -1,4 +1,5 @@
-"""``commap demo``: the world, the Seeker and the Supporter as three processes on loopback.
+"""``commap demo``: the world, the Seeker and the Supporter as three processes on loopback (a
+team's scenario: the world and every robot, each its own process; docs/protocol.md §14).
 
 The demo is a small process supervisor (docs/running.md, "The demo"):
 
@@ -28,6 +29,9 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import IO
+
+from protocol.keys import robot
+from world.scenario import load_scenario
 
 from .cliutil import new_run_id
 from .runtime.net import free_port
@@ -156,13 +160,22 @@ def run_demo(
                     *(("--pace", str(pace_s)) if pace_s > 0 else ()),
                     *secure,
                 ),
-                "seeker": ("--connect", endpoint, "--run-id", run_id, *secure),
             }
+            # every robot of the scenario, by name (seeker/1 in a team: docs/protocol.md §14)
+            scen = load_scenario(scenario)
+            robots = [("seeker", i) for i in range(len(scen.seekers))]
             if mode != "u":
-                no_spec = () if speculate else ("--no-speculate",)
-                roles["supporter"] = ("--connect", endpoint, "--run-id", run_id, *no_spec, *secure)
+                robots += [("supporter", j) for j in range(len(scen.routes))]
+            command = {"world": "world"}
+            for kind, i in robots:
+                name = robot(kind, i, scen.team)
+                no_spec = () if speculate or kind == "seeker" else ("--no-speculate",)
+                roles[name] = ("--connect", endpoint, "--run-id", run_id, *no_spec, *secure)
+                roles[name] += ("--index", str(i)) if scen.team else ()
+                command[name] = kind
             for role, args in roles.items():
-                procs[role] = launch(role, *args, prefix=pre.get(role, ()), quiet=quiet)
+                kind = command[role]
+                procs[role] = launch(kind, *args, prefix=pre.get(kind, ()), quiet=quiet)
             said = {r: _Lines(_err(p), echo) for r, p in procs.items()}
             world_out = _Lines(procs["world"].stdout, None)  # type: ignore[arg-type]
             code = _supervise(procs, timeout_s)

@@ -34,3 +34,8 @@ class JoinFailed(JoinTimeout):
 
 class RunAborted(PeerLost):
     """A robot aborted the run: every process has its Abort already (the world adds none)."""
+
+
+class DuplicateRobot(JoinFailed):
+    """Two robots answered as the same robot of a team (the same role and index); the run does
+    not start (exit code 1, as for a robot that does not join)."""

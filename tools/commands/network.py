@@ -76,6 +76,9 @@ def format_summary(res: WorldResult) -> list[str]:
         ep.steps,
         res.reports,
     )
+    from .episodes import team_lines
+
+    lines += team_lines(ep)
     if res.record:
         lines.append(f"recording: {res.record}")
     return lines
@@ -101,6 +104,7 @@ def cmd_world(args: argparse.Namespace) -> int:
     from ..runtime.net import zenoh_config
 
     scen = load_scenario(args.scenario)
+    args.team = (len(scen.seekers), 0 if args.mode == "u" else len(scen.routes), scen.team)
     conf = zenoh_config(args, router=True)
     feed = _foxglove_feed(args) if args.foxglove is not None else None
     if feed is None and args.foxglove is not None:
@@ -192,6 +196,15 @@ def _serve(
     return EXIT_THROUGH_WALLS if res.episode.infeasible else EXIT_OK
 
 
+def _index(text: str) -> int:
+    """A robot's --index: 0 to MAX_TEAM - 1 (argparse reports anything else, exit 64)."""
+    from protocol.config import MAX_TEAM
+
+    if not text.isdigit() or int(text) >= MAX_TEAM:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an index from 0 to {MAX_TEAM - 1}")
+    return int(text)
+
+
 def _cpu_seconds() -> float:
     import resource
 
@@ -210,9 +223,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
     from ..runtime.net import zenoh_config
     from ..runtime.robot import run_robot
 
-    make: Callable[[RunConfig], Node] = SeekerNode
+    make: Callable[[RunConfig], Node] = functools.partial(SeekerNode, index=args.index)
     if args.command == "supporter":
-        make = functools.partial(SupporterNode, speculate=not args.no_speculate)
+        make = functools.partial(SupporterNode, speculate=not args.no_speculate, index=args.index)
     try:
         run_id = check_run_id(args.run_id) if args.run_id is not None else None
     except (ValueError, RunIdError) as exn:
@@ -235,6 +248,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
             args.join_timeout,
             args.peer_timeout,
             warm,
+            args.index,
         )
     except KeyboardInterrupt:
         print(f"commap {args.command}: stopped by a signal", file=sys.stderr)
@@ -266,8 +280,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return code
     print(text)
     how = " in the secure mode (mTLS, per-role access control)" if args.credentials else ""
+    from world.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    robots = len(scen.seekers) + (0 if args.mode == "u" else len(scen.routes))
     procs = (
-        "two processes (world, seeker: U has no Supporter)"
+        f"{1 + robots} processes (the world and every robot of the team)"
+        if scen.team
+        else "two processes (world, seeker: U has no Supporter)"
         if args.mode == "u"
         else "three processes (world, seeker, supporter)"
     )
@@ -306,6 +326,12 @@ def register(sub: Any) -> None:
     w.set_defaults(func=cmd_world)
     for role in ("seeker", "supporter"):
         r = command(sub, role, f"the {role} robot (needs only the world's endpoint)")
+        r.add_argument(
+            "--index",
+            type=_index,
+            default=0,
+            help=f"which {role} of the scenario's team this is (from 0; a pair's is 0)",
+        )
         if role == "supporter":
             add_speculate_arg(r)
         add_network_args(r, router=False)

@@ -216,7 +216,7 @@ def _outcome(rec: Recording, run: Run, dec: Decoded) -> str:
 def _fi_per_tick(rec: Recording, run: Run, dec: Decoded, n: int) -> list[int]:
     """FI's bits tick by tick: differences of the cumulative :func:`fi_equivalent_bits`."""
     cells = supporter_cells(rec, run)
-    cum = [fi_equivalent_bits(rec.config, dec.trail, t, cells) for t in range(n + 1)]
+    cum = [fi_equivalent_bits(rec.config, dec.trail, t, supporter=cells) for t in range(n + 1)]
     return [b - a for a, b in zip(cum, cum[1:], strict=False)]
 
 

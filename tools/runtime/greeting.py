@@ -50,9 +50,15 @@ class Greeter:
     Abort of that world (or of a world that failed before any greeted this robot)."""
 
     def __init__(
-        self, role: str, run_id: str | None, events: Events, say: Callable[[str], None]
+        self,
+        role: str,
+        run_id: str | None,
+        events: Events,
+        say: Callable[[str], None],
+        names: tuple[str, ...] | None = None,
     ) -> None:
         self.role, self.run_id, self.events, self.say = role, run_id, events, say
+        self.names = names or (role,)  # the robot names it answers as (robot 0: role, role/0)
         self.run: str | None = None  # the run this robot serves, once a world's word is taken
         self.heard = time.monotonic()  # the last hello (or abort) of that run
         self._lock = threading.Lock()
@@ -61,6 +67,11 @@ class Greeter:
     @property
     def selector(self) -> str:
         return keys.hello(self.run_id or "*", self.role)
+
+    @property
+    def selectors(self) -> list[str]:
+        """One hello key per name it answers as."""
+        return [keys.hello(self.run_id or "*", n) for n in self.names]
 
     def _take(self, run: str) -> str | None:
         """``"new"`` if ``run`` is now this robot's run (the first world's word decides),
@@ -78,8 +89,10 @@ class Greeter:
         run = run_of(str(query.key_expr))
         try:
             msg = control.decode(query.payload.to_bytes() if query.payload is not None else b"")
-            if isinstance(msg, control.Hello) and (msg.role != self.role or msg.run_id != run):
-                raise DecodeError(f"expected a Hello for the {self.role} of run {run}, got {msg}")
+            if isinstance(msg, control.Hello) and (msg.role not in self.names or msg.run_id != run):
+                raise DecodeError(
+                    f"expected a Hello for the {' or '.join(self.names)} of run {run}, got {msg}"
+                )
             if not isinstance(msg, control.Hello | control.Abort):
                 raise DecodeError(f"expected a Hello or an Abort, got {msg}")
         except DecodeError as exn:
