@@ -452,7 +452,10 @@ _CONFIG_FIELDS = (
 
 def _config(v: Any) -> RunConfig:
     d = _fields(
-        v, "hello.config", _CONFIG_FIELDS, ("walls", "method", "more_seekers", "more_routes", "route", "speed")
+        v,
+        "hello.config",
+        _CONFIG_FIELDS,
+        ("walls", "method", "more_seekers", "more_routes", "route", "speed"),
     )
     more_seekers = []
     for i, s in enumerate(_list(d.get("more_seekers", []), "config.more_seekers", 0, MAX_TEAM - 1)):
