@@ -122,11 +122,15 @@ class TimedRobots(InProcessRobots):
         self.cpu: list[tuple[bool, float]] = []  # (supporter flying, CPU seconds)
 
     def step(
-        self, tick: int, seeker: Window, supporter: Window | None, ahead: Window | None = None
+        self,
+        tick: int,
+        seekers: dict[int, Window],
+        supporters: dict[int, Window],
+        ahead: dict[int, Window],
     ):  # type: ignore[no-untyped-def]
         t0 = time.process_time()
-        out = super().step(tick, seeker, supporter, ahead)
-        self.cpu.append((supporter is not None, time.process_time() - t0))
+        out = super().step(tick, seekers, supporters, ahead)
+        self.cpu.append((bool(supporters), time.process_time() - t0))  # a Supporter still flies
         return out
 
 

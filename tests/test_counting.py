@@ -14,7 +14,7 @@ from seeker.planner import planning_cost
 from supporter.encoder import choose
 from supporter.weights import path_weights
 from tools.experiments.inprocess import run_episode
-from world.episode import Exchange, Window, fi_equivalent_bits, lockstep, run_config
+from world.episode import Exchange, fi_equivalent_bits, lockstep, run_config
 from world.scenario import load_scenario, scenario_from_dict
 
 
@@ -24,8 +24,8 @@ class _Scripted:
     def __init__(self, moves: list[int]) -> None:
         self.moves = moves
 
-    def step(self, tick: int, seeker: Window, supporter: Window | None, ahead=None) -> Exchange:
-        return Exchange(None, None, self.moves[tick])
+    def step(self, tick: int, seekers: dict, supporters: dict, ahead: dict) -> Exchange:
+        return Exchange.of_pair(None, None, self.moves[tick])
 
 
 def test_accumulated_cost_is_the_entered_cells_not_the_left_ones(tmp_path) -> None:

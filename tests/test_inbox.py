@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass, field
 
 from protocol import control
+from tools.runtime.greeting import Greeter
 from tools.runtime.robot import EXIT_ERROR, EXIT_OK, Inbox, _serve
 
 
@@ -101,11 +102,25 @@ class QuietNode(FailingNode):
         return False
 
 
+class _Probe:
+    """A world's router that never answers: the test's world speaks only through the inbox."""
+
+    answered = 0.0
+
+    def maybe_send(self, quiet_since: float) -> None:
+        pass
+
+
+def _world() -> tuple[float, Greeter, _Probe]:
+    """_serve's peer timeout, greeter and probe for a world that is there (60 s, as the CLI)."""
+    return 60.0, Greeter("supporter", None, queue.Queue(), lambda line: None), _Probe()
+
+
 def test_failing_idle_work_aborts_the_run() -> None:
     """An error in idle work is a bug: the robot publishes an abort naming it and exits 1."""
     inbox, _ = inbox_with(path=Channel())
     sent: list[tuple[str, bytes]] = []
-    code = _serve("supporter", FailingNode(), inbox, lambda k, p, t: sent.append((k, p)))
+    code = _serve("supporter", FailingNode(), inbox, lambda k, p, t: sent.append((k, p)), *_world())
     assert code == EXIT_ERROR
     ((key, payload),) = sent
     abort = control.decode(payload)
@@ -117,5 +132,6 @@ def test_end_reports_and_exits_0() -> None:
     inbox, events = inbox_with(path=Channel())
     events.put(("end", b""))
     sent: list[tuple[str, bytes]] = []
-    assert _serve("supporter", QuietNode(), inbox, lambda k, p, t: sent.append((k, p))) == EXIT_OK
+    publish = lambda k, p, t: sent.append((k, p))  # noqa: E731
+    assert _serve("supporter", QuietNode(), inbox, publish, *_world()) == EXIT_OK
     assert [k for k, _ in sent] == ["report/supporter"]

@@ -241,7 +241,7 @@ def test_a_corrupted_string_is_quoted_as_a_short_excerpt(recorded: Path, tmp_pat
     for cmd in (("doctor", str(bad)), ("replay", str(bad), "--verify")):
         r = commap(*cmd)
         assert r.returncode == 3
-        lines = (r.stdout + r.stderr).splitlines()
+        lines = (r.stdout + r.stderr).replace(str(tmp_path), "TMP").splitlines()
         assert any("paper_bits" in line for line in lines)
         assert max(len(line) for line in lines) < 400, max(lines, key=len)
 
@@ -259,7 +259,8 @@ def test_a_flipped_bit_in_a_recorded_string_gives_short_lines(
         args = [cmd, str(bad)] + ([str(tmp_path / "out.mcap")] if cmd == "recover" else [])
         r = commap(*args)
         assert r.returncode in (1, 3) and "Traceback" not in r.stderr
-        lines = (r.stdout + r.stderr).splitlines()
+        # the file names are the test's temporary paths, whose length is the machine's
+        lines = (r.stdout + r.stderr).replace(str(tmp_path), "TMP").splitlines()
         assert lines and max(len(line) for line in lines) < 400, max(lines, key=len)[:300]
 
 
