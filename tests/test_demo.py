@@ -127,19 +127,21 @@ def test_the_demo_says_what_it_is_doing(
 def test_a_world_that_fails_at_once_ends_the_demo_at_once(
     tmp_path: Path, kill_leftovers: list[str]
 ) -> None:
-    """A misspelt scenario: the world's one line on stderr, exit 1, well before the robots'
-    60 s join timeout (which a demo waiting for its children would wait out), no advice to
-    start a world on stdout."""
+    """A misspelt scenario: one line on stderr naming it, exit 1, well before the robots' 60 s
+    join timeout (which a demo waiting for its children would wait out), no advice to start a
+    world on stdout. The demo reads the scenario itself (to know the team it starts), so the
+    line is its own, said before any process starts; the world's would do too."""
     demo = Demo(tmp_path, "--scenario", "realsitic")
-    kill_leftovers.append(demo.run_id())
+    kill_leftovers.append("realsitic")  # every process of this demo names the scenario
     code, out, err, seconds = demo.finish()
     assert code == 1, err
     assert seconds < 40, err
     assert out == ""
     assert any(
-        ln.startswith("commap world: error: ") and "realsitic" in ln for ln in err.splitlines()
+        ln.startswith(("commap demo: error: ", "commap world: error: ")) and "realsitic" in ln
+        for ln in err.splitlines()
     ), err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "recording to" not in err  # nothing claimed, nothing made
     assert _running_with(kill_leftovers[0]) == []
 
 

@@ -133,6 +133,8 @@ def run_demo(
     run_id = run_id or new_run_id("demo")
     record = f"{record_dir}/{run_id}.mcap"
     quiet = echo is None
+    # the scenario first: a bad one is one line (ScenarioError) before anything starts or is said
+    scen = load_scenario(scenario)
     if echo is not None:
         echo(f"demo: run {run_id} on {endpoint}, recording to {record}")
     main = threading.current_thread() is threading.main_thread()
@@ -162,7 +164,6 @@ def run_demo(
                 ),
             }
             # every robot of the scenario, by name (seeker/1 in a team: docs/protocol.md §14)
-            scen = load_scenario(scenario)
             robots = [("seeker", i) for i in range(len(scen.seekers))]
             if mode != "u":
                 robots += [("supporter", j) for j in range(len(scen.routes))]
