@@ -35,25 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 JS = ROOT / "tests" / "js"
-QUICK_SCENARIO = """
-name = "small-maze"
-max_steps = 300
-[map]
-generator = "maze"
-size = 21
-seed = 3
-[seeker]
-start = [1, 1]
-goal = [19, 19]
-window = 3
-[supporter]
-start = [5, 10]
-route = "DDDDDDDDRRRRRRRR"
-window = 7
-[encoder]
-sigma = 3.33
-lambda0 = 0.001
-"""
+QUICK_SCENARIO = (ROOT / "tests" / "data" / "small-maze.toml").read_text()  # the tests' small maze
 TIMEOUT_S = 600.0
 
 

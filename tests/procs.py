@@ -10,25 +10,7 @@ from pathlib import Path
 from typing import Any
 
 # a small maze run (81 ticks, 16 of them with the Supporter) that the integration tests share
-SMALL_SCENARIO = """
-name = "small-maze"
-max_steps = 300
-[map]
-generator = "maze"
-size = 21
-seed = 3
-[seeker]
-start = [1, 1]
-goal = [19, 19]
-window = 3
-[supporter]
-start = [5, 10]
-route = "DDDDDDDDRRRRRRRR"
-window = 7
-[encoder]
-sigma = 3.33
-lambda0 = 0.001
-"""
+SMALL_SCENARIO = (Path(__file__).parent / "data" / "small-maze.toml").read_text()
 
 # a team on the small maze: 2 Seekers, 3 Supporters (the third's route ends early)
 TEAM_SCENARIO = """
