@@ -216,9 +216,10 @@ def test_recording_fails_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     no_shm = tmp_path / "no-shm.json5"  # Zenoh's shared-memory segment is a file, too
     no_shm.write_text("{ transport: { shared_memory: { enabled: false } } }")
-    _world(
-        procs, scenario, endpoint, tmp_path, "--config", str(no_shm), preexec_fn=_limit_file_size
-    )
+    # paced, so the recorder's flushes (every 0.5 s) come mid-run on a quiet machine too: a
+    # run quicker than one flush period would fill the file only at its finish
+    pace = ("--config", str(no_shm), "--pace", "0.05")
+    _world(procs, scenario, endpoint, tmp_path, *pace, preexec_fn=_limit_file_size)
     _robots(procs, endpoint)
     code, out = procs.wait("world", 60)
     t0 = time.monotonic()
@@ -233,7 +234,7 @@ def test_recording_fails_mid_run(procs: Procs, scenario: Path, tmp_path: Path) -
         rcode, rout = procs.wait(role, 10)
         assert rcode == 2, rout
         assert f"commap {role}: run aborted: world: the recording {rec} failed" in rout
-    assert time.monotonic() - t0 < 5
+    assert time.monotonic() - t0 < 20  # at once: not after the robots' --peer-timeout (60 s)
     assert 4000 < rec.stat().st_size <= FILE_LIMIT
 
 

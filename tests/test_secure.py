@@ -103,9 +103,9 @@ def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path:
         "0.05",
         *secure,
     )
-    procs.start("seeker", "seeker", "--connect", endpoint, *secure)
-    procs.start("supporter", "supporter", "--connect", endpoint, *secure)
     tls = "tls/" + endpoint.removeprefix("tcp/")
+    # the world waits for its robots (60 s): strangers and the rogue come first, the robots
+    # after, so every refusal below is the world's, never a world that has already ended
 
     # a stranger cannot connect: not in plain TCP, not in TLS without a certificate of the CA
     with pytest.raises(NetError, match="no world reachable"):
@@ -116,8 +116,9 @@ def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path:
     )
     with pytest.raises(NetError, match="no world reachable"):
         connect_client(stranger, "rogue", tls, 3, lambda _: None)
+    assert procs.procs["world"].poll() is None, procs.wait("world")
 
-    # the Seeker's credentials: every forbidden key, over and over while the run goes on
+    # the Seeker's credentials: every forbidden key, from before the robots join to the run's end
     seen: list[bytes] = []
     with connect_client(_client(endpoint, "seeker", creds), "rogue", tls, 30) as s:
         sub = s.declare_subscriber(
@@ -128,7 +129,9 @@ def test_a_secure_run_holds_against_a_rogue(procs: Procs, creds: Path, tmp_path:
             "commap/s1/hello/supporter", lambda q: q.reply(str(q.key_expr), b"ok")
         )
         end = control.encode(control.End(0, True, 1, 0.0))
-        stop = time.monotonic() + 6
+        procs.start("seeker", "seeker", "--connect", endpoint, *secure)
+        procs.start("supporter", "supporter", "--connect", endpoint, *secure)
+        stop = time.monotonic() + 120  # the run takes seconds; a hung one fails below
         while time.monotonic() < stop and procs.procs["world"].poll() is None:
             s.put("commap/s1/abstraction", b"\x00\x01")
             s.put(

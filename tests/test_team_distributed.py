@@ -151,10 +151,11 @@ def _tools_read_the_team(path: Path, ref: Any) -> None:
 
 def test_two_robots_answering_as_one_are_refused(procs: Procs, team: Path, tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    for name in ("a", "b"):
-        procs.start(name, "seeker", "--connect", endpoint, "--index", "1", "--peer-timeout", "5")
-    time.sleep(8.0)  # both are up before the world's first hello (a later twin is not seen)
     _world(procs, team, endpoint, tmp_path, "--join-timeout", "20")
+    twin = ("seeker", "--connect", endpoint, "--index", "1", "--peer-timeout", "5")
+    procs.start("a", *twin)
+    time.sleep(3.0)  # the first has answered (and is alive, or setting up) when its twin comes
+    procs.start("b", *twin)
     code, out = procs.wait("world", timeout=120)
     assert code == 1, out
     lines = [x for x in out.splitlines() if "answered as seeker/1" in x]

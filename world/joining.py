@@ -4,9 +4,10 @@ what it says when a robot does not join (docs/running.md, "Timeouts").
 A robot answers the hello, declares its ``joined`` token at once, loads its kernels and makes
 its node (seconds; tens of seconds on a first run), then declares its subscribers and its
 ``alive`` token: the world starts when every robot is alive. Meanwhile the world repeats the
-hello to every robot that answered (every :data:`REPEAT_S`): the repeat is the world's sign of
-life to a robot still setting up, so a robot counts the world's silence as the world counts
-its robots'. What can go wrong is named:
+hello to every robot that answered (every :data:`REPEAT_S`), alive ones too, until the run
+starts: the repeat is the world's sign of life to a robot still setting up (so a robot counts
+the world's silence as the world counts its robots'), and it finds a second robot answering as
+one that has joined, however late before the start the twin came. What can go wrong is named:
 
 - nobody answered (the robot is not running, or connected elsewhere): "did not join";
 - the robot answered, then its ``joined`` token went away (it was killed, or it froze or was
@@ -73,12 +74,13 @@ class Joining:
         return all(s.alive for s in self.seats.values())
 
     def greet(self, session: zenoh.Session, hello: Callable[[str], bytes]) -> list[str]:
-        """Send the hello to every robot not alive yet (again to one that answered, every
-        :data:`REPEAT_S`); returns the roles that answered for the first time."""
+        """Send the hello to every robot that has not answered, and again every
+        :data:`REPEAT_S` to one that has (alive or not: a twin may come at any time before the
+        start); returns the roles that answered for the first time."""
         first: list[str] = []
         for seat in self.seats.values():
             now = time.monotonic()
-            if seat.alive or (seat.answered is not None and now - seat.greeted < REPEAT_S):
+            if seat.answered is not None and now - seat.greeted < REPEAT_S:
                 continue
             seat.greeted = now
             oks = 0
@@ -109,6 +111,13 @@ class Joining:
                 seat.answered = time.monotonic()
                 first.append(seat.role)
         return first
+
+    def roll_call(self, session: zenoh.Session, hello: Callable[[str], bytes]) -> None:
+        """Every robot alive: one more hello to each, just before the start, so a twin that
+        came since the last round is found (:class:`DuplicateRobot`) before any tick."""
+        for seat in self.seats.values():
+            seat.greeted = 0.0
+        self.greet(session, hello)
 
     def _refused(self, role: str, why: bytes) -> None:
         text = why.decode(errors="replace")[:200]

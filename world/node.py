@@ -215,6 +215,7 @@ class ZenohRobots:
                 self._record(keys.hello(self.run, role), hellos[role])
             self._drain_liveliness(0.05)
             self.joining.check(join_timeout_s)
+        self.joining.roll_call(self.session, hellos.__getitem__)
         self.heard_from = dict.fromkeys(self.roles, time.monotonic())  # all alive: the start
 
     def _drain_liveliness(self, wait_s: float) -> None:
