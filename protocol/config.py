@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import keys
 from .codebook import Codebook, full_resolution
 from .scout import MAX_SPEED, ROUTES
 
@@ -102,6 +103,13 @@ class RunConfig:
     def team(self) -> bool:
         """More than one Seeker or more than one Supporter: robots are named with an index."""
         return bool(self.more_seekers or self.more_routes)
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        """Every robot's name in keys (``seeker/0`` … ``supporter/K-1`` in a team, the bare
+        roles in a pair), Seekers first."""
+        seekers = [keys.robot("seeker", i, self.team) for i in range(len(self.seekers))]
+        return (*seekers, *(keys.robot("supporter", j, self.team) for j in range(self.supporters)))
 
     @property
     def ticks_helped(self) -> int:

@@ -221,8 +221,11 @@ def test_a_world_frozen_below_the_peer_timeout_ends_as_an_unbroken_run(
     _same_as_in_process(tmp_path / "summary.json", scenario)
 
 
+@pytest.mark.parametrize(
+    "team", [False, True], ids=["pair", "team: seeker/1 and supporter/2, not robot 0"]
+)
 def test_a_world_that_cannot_record_tells_its_robots(
-    procs: Procs, scenario: Path, tmp_path: Path
+    procs: Procs, scenario: Path, tmp_path: Path, team: bool
 ) -> None:
     """The disk is full as the world starts (here /dev/full): the robots waiting for it stop
     at once with the world's reason instead of waiting out their 60 s join timeout. (A robot
@@ -230,10 +233,11 @@ def test_a_world_that_cannot_record_tells_its_robots(
     have said that they are waiting for it.)"""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     said = {}
-    for role in ("seeker", "supporter"):
+    for role, index in (("seeker", "1"), ("supporter", "2")):
         said[role] = tmp_path / f"{role}.txt"
+        extra = ("--index", index) if team else ()
         with open(said[role], "w") as fh:
-            procs.start(role, "-q", role, "--connect", endpoint, stdout=fh)
+            procs.start(role, "-q", role, "--connect", endpoint, *extra, stdout=fh)
     give_up = time.monotonic() + 60
     while not all("no world at" in p.read_text() for p in said.values()):
         assert time.monotonic() < give_up, {r: p.read_text() for r, p in said.items()}
@@ -243,7 +247,7 @@ def test_a_world_that_cannot_record_tells_its_robots(
         "-q",
         "world",
         "--scenario",
-        str(scenario),
+        "team" if team else str(scenario),
         "--listen",
         endpoint,
         "--record",

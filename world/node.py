@@ -120,9 +120,9 @@ class ZenohRobots:
         )
         self.peer_timeout_s = peer_timeout_s
         team = cfg.team
-        self.seekers = [keys.robot("seeker", i, team) for i in range(len(cfg.seekers))]
-        self.supporters = [keys.robot("supporter", j, team) for j in range(cfg.supporters)]
-        self.roles = (*self.seekers, *self.supporters)  # every robot's name
+        self.roles = cfg.robots  # every robot's name
+        self.seekers = [r for r in self.roles if r.startswith("seeker")]
+        self.supporters = [r for r in self.roles if r.startswith("supporter")]
         link = (lambda name: name) if team else (lambda name: None)
         self.path_keys = {i: keys.path(run_id, link(n)) for i, n in enumerate(self.seekers)}
         self.move_keys = {i: keys.move(run_id, link(n)) for i, n in enumerate(self.seekers)}
@@ -625,7 +625,7 @@ def tell_robots(
             robots.abort(payload)
         else:
             session.put(keys.abort(run_id), payload)
-        roles = ["seeker"] if cfg.mode == "u" else ["seeker", "supporter"]
+        roles = cfg.robots
         answered = robots.joining.answered() if robots is not None else set()
         todo = [r for r in roles if r not in answered]
         give_up = time.monotonic() + within_s
