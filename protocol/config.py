@@ -26,6 +26,10 @@ DEFAULT_METHOD = "paper"
 CANDIDATE_METHOD = "guarded"
 Cell = tuple[int, int]
 MAX_TEAM = 16  # robots of one role in a run (Seekers, and Supporters): bounds the Hello
+# cells of a run's map: every robot keeps a few dozen per-cell arrays (about 190 B a cell, ~1 GB
+# at this bound; world/bounds.py says how it was measured), so a Hello over it is refused before
+# a robot allocates anything
+MAX_RUN_CELLS = 2048 * 2048
 
 
 @dataclass(frozen=True, slots=True)

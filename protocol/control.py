@@ -42,7 +42,7 @@ from .codebook import (
     codebook_from_dict,
     codebook_to_dict,
 )
-from .config import MAX_TEAM, METHODS, MODES, WALLS, RunConfig, SeekerSpec
+from .config import MAX_RUN_CELLS, MAX_TEAM, METHODS, MODES, WALLS, RunConfig, SeekerSpec
 from .errors import CodebookError, DecodeError, EncodeError
 from .keys import check_run_id
 from .messages import MAX_MAP_SIDE
@@ -127,6 +127,11 @@ def check_config(c: RunConfig) -> None:
     shape = _cell(c.shape, "config.shape", (MAX_MAP_SIDE + 1, MAX_MAP_SIDE + 1))
     if min(shape) < 1:
         raise EncodeError(f"config.shape {list(shape)} must have at least one row and one column")
+    if shape[0] * shape[1] > MAX_RUN_CELLS:
+        raise EncodeError(
+            f"config.shape {list(shape)} has {shape[0] * shape[1]} cells, over MAX_RUN_CELLS = "
+            f"{MAX_RUN_CELLS} (2048²): a robot would allocate gigabytes"
+        )
     if c.mode not in MODES:
         raise EncodeError(f"config.mode = {c.mode!r} is not one of {', '.join(MODES)}")
     _cell(c.seeker_start, "config.seeker_start", shape)

@@ -413,6 +413,8 @@ def test_hello_config_is_validated_on_decode() -> None:
         ("goal", [12, 0], "config.goal"),
         ("supporter_window", 5, "supporter window"),
         ("mode", "x", "config.mode"),
+        ("shape", [4096, 4096], "MAX_RUN_CELLS"),  # a robot would allocate gigabytes
+        ("shape", [2049, 2048], "MAX_RUN_CELLS"),
         ("codebook", {"format": "commap-codebook/1", "window": 7, "templates": []}, "templates"),
     ]:
         bad = doc | {"config": doc["config"] | {key: value}}

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from protocol import control
 from protocol.codebook import Codebook, Template, load_codebook
-from protocol.config import MODES, RunConfig
+from protocol.config import MAX_RUN_CELLS, MODES, RunConfig
 from protocol.messages import MAX_BLOCKS, MAX_INDEX_BITS, MAX_MAP_SIDE, MOVES, Abstraction, Path
 from protocol.quantize import MAX_VALUE_BITS
 
@@ -78,7 +78,7 @@ def _finite(lo: float, hi: float) -> st.SearchStrategy[float]:
 
 @st.composite
 def configs(draw: st.DrawFn) -> RunConfig:
-    shape = draw(shapes())
+    shape = draw(shapes().filter(lambda s: s[0] * s[1] <= MAX_RUN_CELLS))  # a run's map
     codebook = draw(st.one_of(st.just(DEFAULT), codebooks()))
     return RunConfig(
         shape=shape,

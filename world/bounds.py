@@ -39,14 +39,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol.codebook import MAX_WINDOW
+from protocol.config import MAX_RUN_CELLS
 from protocol.control import MAX_ROUTE
 from protocol.grid import TIE_TOL
 from protocol.quantize import MAX_VALUE_BITS, MIN_VALUE_BITS
 
 from .errors import ScenarioError
 
-MAX_RUN_SIDE = 2048
-MAX_RUN_CELLS = MAX_RUN_SIDE * MAX_RUN_SIDE
+MAX_RUN_SIDE = math.isqrt(MAX_RUN_CELLS)  # 2048: the Hello's bound (protocol.config)
 MAX_SEED = (1 << 63) - 1
 MAX_STEPS_LIMIT = 1_000_000
 MAX_NAME = 200  # characters of a scenario's name (it is printed and recorded)
