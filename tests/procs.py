@@ -72,3 +72,32 @@ class Procs:
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGKILL)
                 p.wait(timeout=10)
+
+
+def start_two_worlds(procs: Procs, scenario: Path, *extra: str) -> str:
+    """Runs ``w1`` and ``w2`` of ``scenario`` on one router (``w2``'s world connects to
+    ``w1``'s), unrecorded; returns ``w1``'s endpoint, where robots connect. ``extra`` goes to
+    both worlds (their timeouts)."""
+    from tools.runtime.net import free_port
+
+    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    for run, listen, more in (("w1", a, ()), ("w2", b, ("--connect", a))):
+        procs.start(
+            run, "world", "--scenario", str(scenario), "--listen", listen, "--run-id", run,
+            "--record", "", *extra, *more,
+        )  # fmt: skip
+    return a
+
+
+def start_world(
+    procs: Procs, run: str, scenario: Path, endpoint: str, tmp: Path, *extra: str, **popen: Any
+) -> None:
+    """The world of run ``run`` as process ``world``, listening on ``endpoint``, recording to
+    ``tmp/run.mcap`` with its summary in ``tmp/summary.json``; ``extra`` are more flags (a
+    leading ``-q`` is the command line's, before the command)."""
+    quiet = ("-q",) if extra[:1] == ("-q",) else ()
+    procs.start(
+        "world", *quiet, "world", "--scenario", str(scenario), "--listen", endpoint,
+        "--run-id", run, "--record", str(tmp / "run.mcap"), "--summary", str(tmp / "summary.json"),
+        *extra[len(quiet):], **popen,
+    )  # fmt: skip

@@ -18,27 +18,13 @@ from tools.recording.model import open_recording
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
-from .procs import Procs
+from .procs import Procs, start_world
 
 pytestmark = pytest.mark.integration
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
-    procs.start(
-        "world",
-        "world",
-        "--scenario",
-        str(scenario),
-        "--listen",
-        endpoint,
-        "--run-id",
-        "t1",
-        "--record",
-        str(tmp / "run.mcap"),
-        "--summary",
-        str(tmp / "summary.json"),
-        *extra,
-    )
+    start_world(procs, "t1", scenario, endpoint, tmp, *extra)
 
 
 def _robots(procs: Procs, endpoint: str) -> None:

@@ -22,7 +22,7 @@ from tools.experiments.inprocess import run_episode
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
-from .procs import Procs
+from .procs import Procs, start_two_worlds, start_world
 from .test_distributed import wait_for_moves
 
 pytestmark = pytest.mark.integration
@@ -178,23 +178,7 @@ def test_no_world_within_the_join_timeout() -> None:
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str, **kw) -> None:
-    procs.start(
-        "world",
-        "-q",
-        "world",
-        "--scenario",
-        str(scenario),
-        "--listen",
-        endpoint,
-        "--run-id",
-        "f1",
-        "--record",
-        str(tmp / "run.mcap"),
-        "--summary",
-        str(tmp / "summary.json"),
-        *extra,
-        **kw,
-    )
+    start_world(procs, "f1", scenario, endpoint, tmp, "-q", *extra, **kw)
 
 
 def _robots(procs: Procs, endpoint: str, *extra: str) -> None:
@@ -346,23 +330,7 @@ def test_two_worlds_greet_robots_without_a_run_id(
 ) -> None:
     """Each robot serves the first world that greets it and refuses the other: no crash, and a
     world that got both robots completes; one that did not says who did not join."""
-    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
-    for run, listen, extra in (("w1", a, ()), ("w2", b, ("--connect", a))):
-        procs.start(
-            run,
-            "world",
-            "--scenario",
-            str(scenario),
-            "--listen",
-            listen,
-            "--run-id",
-            run,
-            "--record",
-            "",
-            "--join-timeout",
-            "15",
-            *extra,
-        )
+    a = start_two_worlds(procs, scenario, "--join-timeout", "15")
     time.sleep(3)  # both worlds greet
     _robots(procs, a)
     outs = {name: procs.wait(name) for name in ("w1", "w2", "seeker", "supporter")}

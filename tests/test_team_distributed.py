@@ -20,7 +20,7 @@ from tools.recording.team import verify
 from tools.runtime.net import free_port
 from world.scenario import load_scenario
 
-from .procs import TEAM_SCENARIO, Procs
+from .procs import TEAM_SCENARIO, Procs, start_world
 
 pytestmark = pytest.mark.integration
 ROBOTS = [("seeker", 0), ("seeker", 1), ("supporter", 0), ("supporter", 1), ("supporter", 2)]
@@ -34,21 +34,7 @@ def team(tmp_path: Path) -> Path:
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
-    procs.start(
-        "world",
-        "world",
-        "--scenario",
-        str(scenario),
-        "--listen",
-        endpoint,
-        "--run-id",
-        "t2",
-        "--record",
-        str(tmp / "run.mcap"),
-        "--summary",
-        str(tmp / "summary.json"),
-        *extra,
-    )
+    start_world(procs, "t2", scenario, endpoint, tmp, *extra)
 
 
 def test_six_processes_equal_one(procs: Procs, team: Path, tmp_path: Path) -> None:

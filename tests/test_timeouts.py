@@ -22,28 +22,14 @@ from protocol import keys
 from tools.recording.doctor import diagnose
 from tools.runtime.net import connect_client, free_port, zenoh_config
 
-from .procs import Procs
+from .procs import Procs, start_two_worlds, start_world
 from .test_distributed import wait_for_moves
 
 pytestmark = pytest.mark.integration
 
 
 def _world(procs: Procs, scenario: Path, endpoint: str, tmp: Path, *extra: str) -> None:
-    procs.start(
-        "world",
-        "world",
-        "--scenario",
-        str(scenario),
-        "--listen",
-        endpoint,
-        "--run-id",
-        "t5",
-        "--record",
-        str(tmp / "run.mcap"),
-        "--summary",
-        str(tmp / "summary.json"),
-        *extra,
-    )
+    start_world(procs, "t5", scenario, endpoint, tmp, *extra)
 
 
 @contextmanager
@@ -298,25 +284,7 @@ def test_robots_without_run_ids_on_a_shared_router_say_so_at_once(
     whom, every process ends well before the old 62-122 s, and every one that fails names
     --run-id (a world seeing two robots of a role, a robot refusing the other world, a world
     refused by a robot, a robot whose world aborted for that reason)."""
-    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
-    for run, listen, extra in (("w1", a, ()), ("w2", b, ("--connect", a))):
-        procs.start(
-            run,
-            "world",
-            "--scenario",
-            str(scenario),
-            "--listen",
-            listen,
-            "--run-id",
-            run,
-            "--record",
-            "",
-            "--join-timeout",
-            "20",
-            "--peer-timeout",
-            "10",
-            *extra,
-        )
+    a = start_two_worlds(procs, scenario, "--join-timeout", "20", "--peer-timeout", "10")
     time.sleep(3)  # both worlds greet
     for k in (1, 2):
         for role in ("seeker", "supporter"):
