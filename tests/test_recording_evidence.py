@@ -231,6 +231,35 @@ def test_a_damaged_data_section_is_carried_into_the_recovered_file(
     assert "data section" in r.stdout
 
 
+def test_a_record_that_does_not_parse_is_left_out_and_the_rest_is_read(
+    recorded: Path, tmp_path: Path
+) -> None:
+    """A flipped bit makes the 'commap' metadata invalid UTF-8: that record is left out, and
+    every message after it is still read, recovered and counted (before, reading stopped there
+    and recover saved 0 of 244 messages)."""
+    sc = scan(recorded)
+    meta = next(loc.offset for loc in sc.records if isinstance(loc.record, Metadata))
+    data = bytearray(recorded.read_bytes())
+    data[data.index(b'"name"', meta) + 1] = 0xFF  # not UTF-8
+    bad = tmp_path / "meta.mcap"
+    bad.write_bytes(bytes(data))
+    damaged = scan(bad)
+    assert damaged.complete and damaged.stop is None
+    assert f"the metadata record at byte {meta} " in damaged.problems[0]
+    assert "does not parse: UnicodeDecodeError: " in damaged.problems[0]
+    assert damaged.problems[0].endswith("; it is left out")
+    assert len(damaged.of(Message)) == len(sc.of(Message))
+    r = commap("recover", str(bad), str(tmp_path / "fixed.mcap"))
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert r.stdout.startswith(f"recovered {len(sc.of(Message))} messages ")
+    assert "lost: the metadata record at byte" in r.stdout
+    r = commap("doctor", str(tmp_path / "fixed.mcap"))
+    assert r.returncode == 3 and "recovered from a damaged file" in r.stdout
+    assert "its 'commap' metadata record (run id, scenario) is missing (left out by recover" in (
+        r.stdout
+    )
+
+
 def test_a_corrupted_string_is_quoted_as_a_short_excerpt(recorded: Path, tmp_path: Path) -> None:
     def meta(name: str, d: dict[str, str]) -> dict[str, str]:
         if name == "summary":

@@ -217,7 +217,7 @@ class _Checker:
                 m,
                 tick,
                 f"sense.values[{j}]",
-                f"{got[j]!r}, but the attached true map's cell [{r}, {c}] is {want[j]!r}"
+                f"{float(got[j])!r}, but the attached true map's cell [{r}, {c}] is {float(want[j])!r}"
                 + (f" ({bad.size} values differ)" if bad.size > 1 else ""),
             )
 

@@ -1,12 +1,15 @@
 """MCAP at the record level: read a file however it ends, check every CRC, write a new one.
 
 :func:`scan` reads the records with ``mcap.stream_reader.StreamReader`` (chunks emitted whole, so
-each record has its byte offset), stops at the first record that is cut off or does not parse,
-saying where and why, and checks what the stream reader leaves to its caller: each chunk's CRC
-(of its uncompressed records), each attachment's CRC, the data-section CRC (in DataEnd), the
-summary CRC (in the Footer), the closing magic and trailing bytes, and that no summary-only
-record sits in the data section. A mismatch is a *problem* (the file is damaged: the tools refuse
-it); a CRC field left at 0 by its writer is a *note* (the file cannot be checked there).
+each record has its byte offset). A record that does not parse but whose declared length lands
+on the next record (a flipped bit in a metadata string) is left out, a problem, and reading goes
+on after it (at most :data:`MAX_SKIPPED` times); reading stops at a record that is cut off or
+whose length leads nowhere, saying where and why. It checks what the stream reader leaves to
+its caller: each chunk's CRC (of its uncompressed records), each attachment's CRC, the
+data-section CRC (in DataEnd), the summary CRC (in the Footer), the closing magic and trailing
+bytes, and that no summary-only record sits in the data section. A mismatch is a *problem*
+(the file is damaged: the tools refuse it); a CRC field left at 0 by its writer is a *note*
+(the file cannot be checked there).
 
 Only the data section counts as content: header, schemas, channels, messages, attachments and
 metadata, in file order. A record whose own CRC fails is not content: the messages of such a
@@ -114,6 +117,7 @@ class Scan:
 
 MAX_QUOTED = 40  # characters of a recorded string quoted in a line
 MAX_WHY = 160  # characters of a parser's complaint quoted in a line
+MAX_SKIPPED = 16  # records that do not parse but whose length is sound, skipped before giving up
 
 
 def excerpt(text: object, limit: int = MAX_QUOTED) -> str:
@@ -140,6 +144,21 @@ def _name(op: int) -> str:
         return Opcode(op).name.lower()
     except ValueError:
         return f"opcode 0x{op:02x}"
+
+
+def _starts_record(data: bytes, at: int) -> bool:
+    """A record can start at ``at``: the closing magic, or a known opcode whose declared length
+    fits in the file (so a skip lands on the next record, not in the middle of garbage)."""
+    if data[at:] == MAGIC:
+        return True
+    if len(data) - at < RECORD_HEADER_BYTES:
+        return False
+    try:
+        Opcode(data[at])
+    except ValueError:
+        return False
+    length = int.from_bytes(data[at + 1 : at + RECORD_HEADER_BYTES], "little")
+    return length <= len(data) - at - RECORD_HEADER_BYTES
 
 
 def _read(p: Path) -> bytes:
@@ -214,7 +233,7 @@ def scan(path: str | Path) -> Scan:
     out = Scan(p, len(data), readable_bytes=len(MAGIC))
     bio = io.BytesIO(data)
     records = iter(StreamReader(bio, emit_chunks=True, record_size_limit=len(data)).records)
-    in_data, start = True, len(MAGIC)
+    in_data, start, skipped = True, len(MAGIC), 0
     while True:
         start = max(bio.tell(), len(MAGIC))
         try:
@@ -230,6 +249,21 @@ def scan(path: str | Path) -> Scan:
             else:
                 length = int.from_bytes(data[start + 1 : start + RECORD_HEADER_BYTES], "little")
                 have = len(data) - start - RECORD_HEADER_BYTES
+                after = start + RECORD_HEADER_BYTES + length
+                if length <= have and skipped < MAX_SKIPPED and _starts_record(data, after):
+                    # its length is sound: the record is left out, the ones after it are read
+                    skipped += 1
+                    out.problems.append(
+                        f"the {_name(op)} record at byte {start} ({length} B) does not parse: "
+                        f"{why(exn)}; it is left out"
+                    )
+                    bio.seek(after)
+                    records = iter(
+                        StreamReader(
+                            bio, skip_magic=True, emit_chunks=True, record_size_limit=len(data)
+                        ).records
+                    )
+                    continue
                 out.stop = (
                     f"the {_name(op)} record at byte {start} declares {length} bytes but only "
                     f"{have} are in the file (cut off)"

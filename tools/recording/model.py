@@ -164,6 +164,13 @@ class Tick:
 
 def _metadata(sc: Scan, path: Path) -> tuple[dict[str, str], dict[str, str] | None]:
     meta = {m.name: dict(m.metadata) for m in sc.of(Metadata)}
+    if "commap" not in meta and sc.header.profile == "commap":
+        lost = " (left out by recover: it was damaged)" if "recovered" in meta else ""
+        raise RecordingError(
+            f"{path}: its 'commap' metadata record (run id, scenario) is missing{lost}: the "
+            f"messages are still readable (`commap cat {path} --raw`), but no tool can interpret "
+            "them without the run's scenario"
+        )
     if "commap" not in meta:
         raise RecordingError(
             f"{path}: no 'commap' metadata record (profile {excerpt(sc.header.profile)}); this is not a "
