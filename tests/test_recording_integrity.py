@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from mcap.records import Attachment
+from mcap.records import Attachment, Channel, Message
 
 from tools.recording.doctor import diagnose
 from tools.recording.foxglove import SCHEMA_FILES, schema
 from tools.recording.grouping import ticks
-from tools.recording.mcapio import scan
-from tools.recording.model import open_recording
+from tools.recording.mcapio import MAGIC, scan
+from tools.recording.model import RecordingError, open_recording
+from tools.recording.recover import recover
 from world.episode import Episode
 
 from .recording_helpers import make_recording, small_scenario
@@ -96,6 +97,77 @@ def test_every_sampled_bit_flip_is_seen(recorded: tuple[Path, Episode], tmp_path
         if d.ok:
             missed.append(pos)
     assert not missed
+
+
+def _messages(path: Path) -> set[tuple[str, int, int, bytes]]:
+    """Every message of ``path`` as (topic, sequence, log time, bytes): channel ids may differ
+    between a file and its recovered copy."""
+    sc = scan(path)
+    topics = {c.id: c.topic for c in sc.of(Channel)}
+    return {(topics[m.channel_id], m.sequence, m.log_time, m.data) for m in sc.of(Message)}
+
+
+def test_recover_after_any_sampled_bit_flip_keeps_what_is_sound_and_says_what_is_not(
+    recorded: tuple[Path, Episode], tmp_path: Path
+) -> None:
+    """Every 1/60 of the file: recover keeps only messages as they were, says so when it
+    keeps fewer, and its output is called whole only when it has every message (the flip was
+    in the summary section, which recover rebuilds, or in an index)."""
+    path, _ = recorded
+    size = path.stat().st_size
+    ref = _messages(path)
+    for pos in range(len(MAGIC), size, max(1, size // 60)):  # a bad magic is no MCAP file
+        bad = flipped(path, tmp_path / "f.mcap", pos)
+        try:
+            r = recover(bad, tmp_path / "r.mcap", overwrite=True)
+        except RecordingError as exn:  # the header itself: nothing can be attributed
+            assert "the first record is not the MCAP header" in str(exn), pos
+            continue
+        got = _messages(tmp_path / "r.mcap")
+        assert got <= ref, pos  # nothing changed or invented
+        if len(got) < len(ref):
+            assert r.lost, (pos, "messages were lost and recover said nothing")
+        if diagnose(tmp_path / "r.mcap").ok:  # whole: every message is there
+            assert got == ref, pos
+
+
+def test_a_chunk_whose_fields_overrun_its_length_is_left_out_not_swallowing_the_rest(
+    recorded: tuple[Path, Episode], tmp_path: Path
+) -> None:
+    """A flipped bit in a chunk's own records-length field (inside the record, not its header)
+    made mcap read the chunk on past its end, over every record after it: the messages of the
+    later chunks vanished and recover said nothing was lost. The chunk is left out instead."""
+    path, _ = recorded
+    first = scan(path).chunks[0].offset
+    data = bytearray(path.read_bytes())
+    # opcode, length, start and end times, uncompressed size and CRC, "zstd": then its length
+    field = first + 1 + 8 + 8 + 8 + 8 + 4 + (4 + len("zstd"))
+    data[field + 2] ^= 0x01  # 64 KiB more than the chunk holds
+    bad = tmp_path / "overrun.mcap"
+    bad.write_bytes(bytes(data))
+    sc = scan(bad)
+    assert sc.problems[0] == (
+        f"the chunk record at byte {first} ({_declared(data, first)} B) does not parse: its "
+        "fields run past its declared length; it is left out"
+    )
+    r = recover(bad, tmp_path / "r.mcap")
+    assert r.lost and r.lost[0] == sc.problems[0]
+    later = {m for m in _messages(path) if m not in _messages_of_chunk(path, first)}
+    assert later and later <= _messages(tmp_path / "r.mcap")  # the later chunks are all kept
+
+
+def _declared(data: bytearray, at: int) -> int:
+    return int.from_bytes(data[at + 1 : at + 9], "little")
+
+
+def _messages_of_chunk(path: Path, offset: int) -> set[tuple[str, int, int, bytes]]:
+    sc = scan(path)
+    topics = {c.id: c.topic for c in sc.of(Channel)}
+    return {
+        (topics[loc.record.channel_id], loc.record.sequence, loc.record.log_time, loc.record.data)
+        for loc in sc.records
+        if loc.offset == offset and isinstance(loc.record, Message)
+    }
 
 
 def test_trailing_bytes_are_a_problem(recorded: tuple[Path, Episode], tmp_path: Path) -> None:

@@ -396,9 +396,15 @@ def cmd_recover(args: argparse.Namespace) -> int:
         how = "was complete" if r.finished else "lacked only its summary"
         print(f"{r.source} {how}: copied {r.messages} messages to {r.target}; nothing lost")
     else:
+        restored = (
+            f", {r.restored} channel definitions taken from its summary section"
+            if r.restored
+            else ""
+        )
         print(
             f"recovered {r.messages} messages ({r.records} records, {r.readable_bytes} of "
-            f"{r.source_bytes} B) from {r.source} into {r.target}; lost: " + "; ".join(r.lost)
+            f"{r.source_bytes} B{restored}) from {r.source} into {r.target}; lost: "
+            + "; ".join(r.lost)
         )
     return r.exit_code
 

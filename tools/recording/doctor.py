@@ -55,7 +55,14 @@ def diagnose(path: str | Path) -> Diagnosis:
     d.messages = sum(isinstance(r.record, Message) for r in sc.records)
     d.chunks, d.crcs_checked = len(sc.chunks), sc.crcs_checked
     d.problems += sc.problems + sc.notes
-    if not sc.complete:
+    if not sc.complete and sc.data_complete:  # the DataEnd was read: only the summary is hurt
+        whole = (
+            f"; the data section is whole (`commap recover {sc.path} OUT` rebuilds the summary)"
+            if not sc.problems
+            else ""
+        )
+        d.problems.append(f"the summary section is damaged: {sc.stop}{whole}")
+    elif not sc.complete:
         d.problems.append(f"not finished: {sc.stop}")
     d.problems += summary_problems(sc)
     for m in sc.of(Metadata):
@@ -73,6 +80,20 @@ def diagnose(path: str | Path) -> Diagnosis:
         d.partial = sel is not None and sel.get("whole") != "true"
         d.problems += commap_problems(sc.path, d)
     return d
+
+
+MAX_LINES = 12  # lines of one kind of check: a hole of 50 ticks is one cause, not 100 lines
+
+
+def _capped(path: Path, lines: list[str]) -> list[str]:
+    """The first :data:`MAX_LINES` of ``lines``, then one line counting the rest."""
+    if len(lines) <= MAX_LINES:
+        return lines
+    return [
+        *lines[:MAX_LINES],
+        f"{path}: ... and {len(lines) - MAX_LINES} more like these (`commap cat {path}` lists "
+        "every message)",
+    ]
 
 
 def _team_problems(rec: Recording) -> list[str]:
@@ -121,10 +142,10 @@ def commap_problems(path: Path, into: Diagnosis | None = None) -> list[str]:
         )
         for t in whole[:1]:
             out.append(f"{rec.where(t.seeker_msg, t.tick)}: tick {t.tick} is not whole (no Move)")
-        out += [f"{path}: {f}" for f in rec.problems()]  # left out, or lacking
+        out += _capped(path, [f"{path}: {f}" for f in rec.problems()])  # left out, or lacking
         if run.end is None and run.abort is None:
             out.append(f"{path}: no End or Abort recorded: the run did not finish")
-        out += [str(c) for c in contradictions(rec, run)]
+        out += _capped(path, [str(c) for c in contradictions(rec, run)])
         if rec.summary is None and not aborted:
             out.append(f"{path}: no summary metadata (the writer did not finish the run)")
         return out

@@ -23,6 +23,7 @@ from __future__ import annotations
 import io
 import os
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,7 @@ class Scan:
     footer: Footer | None = None
     crcs_checked: int = 0
     data_complete: bool = False  # the DataEnd was read: every content record was seen
+    summary_sound: bool = False  # the summary section was read and its CRC matches
 
     @property
     def header(self) -> Header:
@@ -144,6 +146,18 @@ def _name(op: int) -> str:
         return Opcode(op).name.lower()
     except ValueError:
         return f"opcode 0x{op:02x}"
+
+
+def _reader(bio: io.BytesIO, size: int, skip_magic: bool) -> Iterator[McapRecord]:
+    """The records from ``bio``'s position on (chunks whole, no record larger than the file)."""
+    return iter(
+        StreamReader(bio, skip_magic=skip_magic, emit_chunks=True, record_size_limit=size).records
+    )
+
+
+def _declared_end(data: bytes, start: int) -> int:
+    """Where the record at ``start`` ends by its length field."""
+    return start + RECORD_HEADER_BYTES + int.from_bytes(data[start + 1 : start + 9], "little")
 
 
 def _starts_record(data: bytes, at: int) -> bool:
@@ -232,15 +246,20 @@ def scan(path: str | Path) -> Scan:
     data = _read(p)
     out = Scan(p, len(data), readable_bytes=len(MAGIC))
     bio = io.BytesIO(data)
-    records = iter(StreamReader(bio, emit_chunks=True, record_size_limit=len(data)).records)
+    records = _reader(bio, len(data), skip_magic=False)
     in_data, start, skipped = True, len(MAGIC), 0
     while True:
         start = max(bio.tell(), len(MAGIC))
         try:
             rec = next(records)
+            bad = None
+            if not isinstance(rec, Footer) and bio.tell() > _declared_end(data, start):
+                bad = "its fields run past its declared length"  # it swallowed what follows
         except StopIteration:
             break
         except Exception as exn:  # mcap raises several types on cut or malformed records
+            bad = why(exn)
+        if bad is not None:
             op = data[start] if start < len(data) else -1
             if out.footer is not None:
                 out.stop = "the footer is not followed by the closing magic"
@@ -249,26 +268,22 @@ def scan(path: str | Path) -> Scan:
             else:
                 length = int.from_bytes(data[start + 1 : start + RECORD_HEADER_BYTES], "little")
                 have = len(data) - start - RECORD_HEADER_BYTES
-                after = start + RECORD_HEADER_BYTES + length
+                after = _declared_end(data, start)
                 if length <= have and skipped < MAX_SKIPPED and _starts_record(data, after):
                     # its length is sound: the record is left out, the ones after it are read
                     skipped += 1
                     out.problems.append(
                         f"the {_name(op)} record at byte {start} ({length} B) does not parse: "
-                        f"{why(exn)}; it is left out"
+                        f"{bad}; it is left out"
                     )
                     bio.seek(after)
-                    records = iter(
-                        StreamReader(
-                            bio, skip_magic=True, emit_chunks=True, record_size_limit=len(data)
-                        ).records
-                    )
+                    records = _reader(bio, len(data), skip_magic=True)
                     continue
                 out.stop = (
                     f"the {_name(op)} record at byte {start} declares {length} bytes but only "
                     f"{have} are in the file (cut off)"
                     if length > have
-                    else f"the {_name(op)} record at byte {start} does not parse: {why(exn)}"
+                    else f"the {_name(op)} record at byte {start} does not parse: {bad}"
                 )
             break
         end = bio.tell() if not isinstance(rec, Footer) else start + FOOTER_BYTES
@@ -301,12 +316,9 @@ def scan(path: str | Path) -> Scan:
         elif isinstance(rec, Footer):
             out.footer = rec
             begin = rec.summary_start or start
-            _crc(
-                out,
-                f"summary section (Footer at byte {start})",
-                rec.summary_crc,
-                zlib.crc32(data[begin : end - 4]),
-            )
+            actual = zlib.crc32(data[begin : end - 4])
+            _crc(out, f"summary section (Footer at byte {start})", rec.summary_crc, actual)
+            out.summary_sound = rec.summary_crc != 0 and rec.summary_crc == actual
         if in_data and isinstance(rec, CONTENT):
             out.records.append(Located(start, rec))
         elif not in_data and not isinstance(rec, DataEnd | Footer):

@@ -16,6 +16,11 @@ call them whole), and the output says what is missing. Records that have no CRC 
 them changed cannot be told, so they are copied and the output carries a ``recovered`` metadata
 record naming every failed check, which ``commap doctor`` reports: a file recovered from a
 damaged one is never called whole.
+
+A channel's record lost with a damaged chunk would orphan every later message of that channel;
+MCAP writers repeat the schema and channel records in the summary section, so when that
+section's CRC matches, the definition is taken from there and the messages are kept (the output
+line counts the definitions restored).
 """
 
 from __future__ import annotations
@@ -23,9 +28,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.records import Message, Metadata
+from mcap.records import Channel, Message, Metadata, Schema
 
-from .mcapio import McapFileError, RecordWriter, scan
+from .mcapio import McapFileError, RecordWriter, Scan, scan
 from .model import RecordingError
 
 EXIT_COMPLETE, EXIT_NOTHING_READ, EXIT_SOME_LOST = 0, 1, 3
@@ -47,6 +52,7 @@ class Recovery:
     lost: list[str]  # what could not be copied, one line each (empty: nothing lost)
     readable_bytes: int
     source_bytes: int
+    restored: int = 0  # schema and channel records taken from the source's summary section
 
     @property
     def complete(self) -> bool:
@@ -68,11 +74,21 @@ def recover(source: str | Path, target: str | Path, overwrite: bool = False) -> 
     except McapFileError as exn:
         raise RecordingError(f"{exn}; nothing to recover") from None
     w = RecordWriter(dst, sc.header, overwrite)
+    spare = _spare_definitions(sc)
+    defined = {loc.record.id for loc in sc.records if isinstance(loc.record, Schema | Channel)}
+    restored = 0
     try:
         for loc in sc.records[1:]:
-            if isinstance(loc.record, Metadata) and loc.record.name == RECOVERED:
+            rec = loc.record
+            if isinstance(rec, Metadata) and rec.name == RECOVERED:
                 continue  # a file recovered before: its note is rewritten below
-            w.copy(loc.record)
+            if isinstance(rec, Message) and rec.channel_id not in defined:
+                # its channel's record was in a damaged chunk: the summary's copy names it
+                for d in spare.get(rec.channel_id, ()):
+                    w.copy(d)
+                    defined.add(d.id)
+                    restored += 1
+            w.copy(rec)
         if sc.problems:  # what was damaged in the source, in the output itself
             w.copy(Metadata(RECOVERED, recovered_note(src, sc.problems)))
     except BaseException:
@@ -86,5 +102,27 @@ def recover(source: str | Path, target: str | Path, overwrite: bool = False) -> 
     if w.messages != n_msgs:  # messages of a channel no record defines cannot be attributed
         lost.append(f"{n_msgs - w.messages} messages name a channel no record defines")
     return Recovery(
-        src, dst, w.messages, len(sc.records), sc.complete, lost, sc.readable_bytes, sc.size
+        src,
+        dst,
+        w.messages,
+        len(sc.records) + restored,
+        sc.complete,
+        lost,
+        sc.readable_bytes,
+        sc.size,
+        restored,
     )
+
+
+def _spare_definitions(sc: Scan) -> dict[int, tuple[Schema | Channel, ...]]:
+    """Channel id -> the records that define it (its schema, if any, then the channel) in the
+    summary section, which MCAP writers repeat there; only when that section's CRC matches, so
+    a definition lost with a damaged chunk is restored from bytes that are sound."""
+    if not sc.summary_sound:
+        return {}
+    schemas = {r.id: r for r in sc.summary if isinstance(r, Schema)}
+    return {
+        c.id: ((schemas[c.schema_id], c) if c.schema_id in schemas else (c,))
+        for c in sc.summary
+        if isinstance(c, Channel) and (c.schema_id == 0 or c.schema_id in schemas)
+    }
