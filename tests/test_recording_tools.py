@@ -13,6 +13,7 @@ import pytest
 from protocol import control
 from tools.commands.network import format_summary
 from tools.recording.cat import lines
+from tools.recording.doctor import diagnose
 from tools.recording.grouping import ticks
 from tools.recording.info import info
 from tools.recording.model import RecordingError, open_recording
@@ -71,6 +72,23 @@ def test_info_does_not_copy_the_summary(
     i = info(open_recording(lie))
     assert (i.paper_bits, i.steps, i.cost) == (ep.paper_bits, ep.steps, ep.cost)
     assert i.summary_agrees is False
+
+
+def test_a_summary_value_that_is_no_number_is_a_disagreement_not_a_crash(
+    recorded: tuple[Path, Episode, int], tmp_path: Path
+) -> None:
+    """A flipped bit made the summary's cost '2.349999999)999956' (found by the bit-flip test
+    of recover): info and doctor raised ValueError."""
+    path, _, _ = recorded
+    bad = tmp_path / "bad.mcap"
+
+    def garbled(name: str, d: dict[str, str]) -> dict[str, str]:
+        return {**d, "cost": d["cost"][:4] + ")" + d["cost"][4:]} if name == "summary" else d
+
+    rewrite(path, bad, metadata=garbled)
+    assert info(open_recording(bad)).summary_agrees is False
+    d = diagnose(bad)
+    assert not d.ok and any("metadata 'summary'" in p and "cost" in p for p in d.problems)
 
 
 def test_summary_lines_are_the_demos(recorded: tuple[Path, Episode, int]) -> None:

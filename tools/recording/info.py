@@ -247,7 +247,11 @@ def _agrees(rec: Recording, info: Info) -> bool | None:
     if info.flies:
         ours.update(flies=str(info.flies), fly_bytes=str(info.fly_bytes))
     same = all(s.get(k) == v for k, v in ours.items())
-    return same and abs(float(s.get("cost", "nan")) - info.cost) <= 1e-9 * max(1.0, info.cost)
+    try:
+        cost = float(s.get("cost", "nan"))
+    except ValueError:  # a damaged summary string (a recovered file keeps what it cannot vouch for)
+        return False
+    return same and abs(cost - info.cost) <= 1e-9 * max(1.0, info.cost)
 
 
 def _topics(rec: Recording) -> list[TopicStats]:

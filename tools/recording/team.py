@@ -100,12 +100,11 @@ def accounting(rec: Recording) -> TeamInfo:
                 out.paper_bits += r.bits
                 out.payload_bytes += len(payload)
     if rec.summary is not None:
-        want = {
-            (j, i): int(rec.summary.get(f"supporter/{j}->seeker/{i}.paper_bits", -1))
-            for (j, i) in out.links
-        }
-        out.summary_agrees = int(rec.summary.get("paper_bits", -1)) == out.paper_bits and all(
-            want[k] == v["paper_bits"] for k, v in out.links.items()
+        # compared as the strings the writer wrote: a damaged value is a disagreement, not a crash
+        s = rec.summary
+        out.summary_agrees = s.get("paper_bits") == str(out.paper_bits) and all(
+            s.get(f"supporter/{j}->seeker/{i}.paper_bits") == str(v["paper_bits"])
+            for (j, i), v in out.links.items()
         )
     return out
 
