@@ -101,9 +101,9 @@ def accounting(rec: Recording) -> TeamInfo:
                 out.payload_bytes += len(payload)
     if rec.summary is not None:
         # compared as the strings the writer wrote: a damaged value is a disagreement, not a crash
-        s = rec.summary
-        out.summary_agrees = s.get("paper_bits") == str(out.paper_bits) and all(
-            s.get(f"supporter/{j}->seeker/{i}.paper_bits") == str(v["paper_bits"])
+        written = rec.summary
+        out.summary_agrees = written.get("paper_bits") == str(out.paper_bits) and all(
+            written.get(f"supporter/{j}->seeker/{i}.paper_bits") == str(v["paper_bits"])
             for (j, i), v in out.links.items()
         )
     return out
