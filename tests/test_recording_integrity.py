@@ -99,12 +99,16 @@ def test_every_sampled_bit_flip_is_seen(recorded: tuple[Path, Episode], tmp_path
     assert not missed
 
 
-def _messages(path: Path) -> set[tuple[str, int, int, bytes]]:
-    """Every message of ``path`` as (topic, sequence, log time, bytes): channel ids may differ
-    between a file and its recovered copy."""
+def _messages(path: Path, chunk: int | None = None) -> set[tuple[str, int, int, bytes]]:
+    """Every message of ``path`` (of the chunk at byte ``chunk``) as (topic, sequence, log
+    time, bytes): channel ids may differ between a file and its recovered copy."""
     sc = scan(path)
     topics = {c.id: c.topic for c in sc.of(Channel)}
-    return {(topics[m.channel_id], m.sequence, m.log_time, m.data) for m in sc.of(Message)}
+    return {
+        (topics[m.channel_id], m.sequence, m.log_time, m.data)
+        for loc in sc.records
+        if isinstance(m := loc.record, Message) and chunk in (None, loc.offset)
+    }
 
 
 def test_recover_after_any_sampled_bit_flip_keeps_what_is_sound_and_says_what_is_not(
@@ -152,22 +156,12 @@ def test_a_chunk_whose_fields_overrun_its_length_is_left_out_not_swallowing_the_
     )
     r = recover(bad, tmp_path / "r.mcap")
     assert r.lost and r.lost[0] == sc.problems[0]
-    later = {m for m in _messages(path) if m not in _messages_of_chunk(path, first)}
+    later = {m for m in _messages(path) if m not in _messages(path, chunk=first)}
     assert later and later <= _messages(tmp_path / "r.mcap")  # the later chunks are all kept
 
 
 def _declared(data: bytearray, at: int) -> int:
     return int.from_bytes(data[at + 1 : at + 9], "little")
-
-
-def _messages_of_chunk(path: Path, offset: int) -> set[tuple[str, int, int, bytes]]:
-    sc = scan(path)
-    topics = {c.id: c.topic for c in sc.of(Channel)}
-    return {
-        (topics[loc.record.channel_id], loc.record.sequence, loc.record.log_time, loc.record.data)
-        for loc in sc.records
-        if loc.offset == offset and isinstance(loc.record, Message)
-    }
 
 
 def test_trailing_bytes_are_a_problem(recorded: tuple[Path, Episode], tmp_path: Path) -> None:

@@ -397,7 +397,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
         print(f"{r.source} {how}: copied {r.messages} messages to {r.target}; nothing lost")
     else:
         restored = (
-            f", {r.restored} channel definitions taken from its summary section"
+            f", {r.restored} schema and channel records taken from its summary section"
             if r.restored
             else ""
         )

@@ -157,7 +157,8 @@ def _reader(bio: io.BytesIO, size: int, skip_magic: bool) -> Iterator[McapRecord
 
 def _declared_end(data: bytes, start: int) -> int:
     """Where the record at ``start`` ends by its length field."""
-    return start + RECORD_HEADER_BYTES + int.from_bytes(data[start + 1 : start + 9], "little")
+    length = int.from_bytes(data[start + 1 : start + RECORD_HEADER_BYTES], "little")
+    return start + RECORD_HEADER_BYTES + length
 
 
 def _starts_record(data: bytes, at: int) -> bool:
@@ -411,6 +412,10 @@ class RecordWriter:
             w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
         elif isinstance(rec, Metadata):
             w.add_metadata(rec.name, dict(rec.metadata))
+
+    def defines(self, rec: Schema | Channel) -> bool:
+        """A schema or channel of the source with ``rec``'s id was copied already."""
+        return rec.id in (self._schemas if isinstance(rec, Schema) else self._channels)
 
     def channel(self, topic: str, encoding: str, schema: int = 0) -> int:
         """Register a new channel (not from the source); returns its id in the new file."""

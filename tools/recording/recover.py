@@ -75,19 +75,18 @@ def recover(source: str | Path, target: str | Path, overwrite: bool = False) -> 
         raise RecordingError(f"{exn}; nothing to recover") from None
     w = RecordWriter(dst, sc.header, overwrite)
     spare = _spare_definitions(sc)
-    defined = {loc.record.id for loc in sc.records if isinstance(loc.record, Schema | Channel)}
     restored = 0
     try:
         for loc in sc.records[1:]:
             rec = loc.record
             if isinstance(rec, Metadata) and rec.name == RECOVERED:
                 continue  # a file recovered before: its note is rewritten below
-            if isinstance(rec, Message) and rec.channel_id not in defined:
-                # its channel's record was in a damaged chunk: the summary's copy names it
+            if isinstance(rec, Message):
+                # a channel whose record was in a damaged chunk: the summary's copy names it
                 for d in spare.get(rec.channel_id, ()):
-                    w.copy(d)
-                    defined.add(d.id)
-                    restored += 1
+                    if not w.defines(d):
+                        w.copy(d)
+                        restored += 1
             w.copy(rec)
         if sc.problems:  # what was damaged in the source, in the output itself
             w.copy(Metadata(RECOVERED, recovered_note(src, sc.problems)))
